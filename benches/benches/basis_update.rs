@@ -1,0 +1,161 @@
+//! The PG-ELLA basis update: one session's change to `(A/T + λI) vec(L) = b/T` and the solve
+//! for `L`, on the incremental system of `linalg-kron`.
+//!
+//! * `revisit`: remove a task's old contribution, add its new one, solve. This is the
+//!   `O(k²d³)` path the paper claims (rank-`2d` update of the Cholesky factor), measured
+//!   against `dense_refactor`, the same session with a full `O(k³d³)` refactorization of the
+//!   unsplit `dk × dk` system, as public implementations do it.
+//! * `new_task`: add a contribution and increment `T` (which moves the diagonal shift `λT`),
+//!   solve. Averaged over many sessions, this includes the refactor on every doubling of `T`.
+//! * `tasks`: the revisit session at `d = 16, k = 8` with `T` from 10 to 10,000 tasks already
+//!   in the system, to show the cost does not depend on `T`.
+//!
+//! Grid: `d ∈ {4, 8, 16, 32, 64}`, `k ∈ {2, 4, 8, 16, 32, 64}` with `dk ≤ 2048`, and
+//! `m ∈ {1, 4}` action blocks (`m = 4` splits the system into four of size `dk/4`).
+
+use std::time::Duration;
+
+use benches::{rng, task};
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use linalg_kron::{BasisSystem, Contribution, Structure, UpdateStrategy};
+
+const LAMBDA: f64 = 1e-2;
+const WARM_TASKS: usize = 20;
+
+/// A system holding `tasks` tasks, solved once, plus two alternative contributions for the
+/// revisited task.
+fn setup(
+    d: usize,
+    k: usize,
+    m: usize,
+    tasks: usize,
+    structure: Structure,
+    strategy: UpdateStrategy,
+) -> (BasisSystem, [Contribution; 2]) {
+    let mut r = rng(((d * 131 + k) * 7 + m) as u64);
+    let mut system =
+        BasisSystem::new(d, k, LAMBDA).unwrap().with_structure(structure).with_strategy(strategy);
+    let first = task(&mut r, d, k, m);
+    system.add(&first).unwrap();
+    for _ in 1..tasks {
+        system.add(&task(&mut r, d, k, m)).unwrap();
+    }
+    system.set_task_count(tasks);
+    system.solve().unwrap();
+    (system, [first, task(&mut r, d, k, m)])
+}
+
+fn revisit(system: &mut BasisSystem, pair: &mut [Contribution; 2]) {
+    system.remove(&pair[0]).unwrap();
+    system.add(&pair[1]).unwrap();
+    std::hint::black_box(system.solve().unwrap());
+    pair.swap(0, 1);
+}
+
+fn grid() -> Vec<(usize, usize)> {
+    let mut cells = Vec::new();
+    for d in [4, 8, 16, 32, 64] {
+        for k in [2, 4, 8, 16, 32, 64] {
+            if d * k <= 2048 {
+                cells.push((d, k));
+            }
+        }
+    }
+    cells
+}
+
+fn bench_revisit(c: &mut Criterion) {
+    for m in [1, 4] {
+        let mut group = c.benchmark_group(format!("basis_update/revisit/m{m}"));
+        for (d, k) in grid() {
+            let (mut system, mut pair) =
+                setup(d, k, m, WARM_TASKS, Structure::ActionBlocks(m), UpdateStrategy::CostModel);
+            group.bench_function(BenchmarkId::from_parameter(format!("d{d}_k{k}")), |b| {
+                b.iter(|| revisit(&mut system, &mut pair));
+            });
+        }
+        group.finish();
+    }
+}
+
+/// The two exact paths of one block side by side, without the cost model choosing: where
+/// they cross is what `linalg_kron::UPDATE_TO_FACTOR_COST` encodes.
+fn bench_crossover(c: &mut Criterion) {
+    for (name, strategy) in
+        [("update", UpdateStrategy::AlwaysUpdate), ("refactor", UpdateStrategy::AlwaysRefactor)]
+    {
+        let mut group = c.benchmark_group(format!("basis_update/crossover_{name}"));
+        for d in [4, 16] {
+            for k in [2, 4, 8, 16, 32] {
+                let (mut system, mut pair) = setup(d, k, 1, WARM_TASKS, Structure::Dense, strategy);
+                group.bench_function(BenchmarkId::from_parameter(format!("d{d}_k{k}")), |b| {
+                    b.iter(|| revisit(&mut system, &mut pair));
+                });
+            }
+        }
+        group.finish();
+    }
+}
+
+fn bench_dense_refactor(c: &mut Criterion) {
+    for m in [1, 4] {
+        let mut group = c.benchmark_group(format!("basis_update/dense_refactor/m{m}"));
+        for (d, k) in grid() {
+            let (mut system, mut pair) =
+                setup(d, k, m, WARM_TASKS, Structure::Dense, UpdateStrategy::AlwaysRefactor);
+            group.bench_function(BenchmarkId::from_parameter(format!("d{d}_k{k}")), |b| {
+                b.iter(|| revisit(&mut system, &mut pair));
+            });
+        }
+        group.finish();
+    }
+}
+
+fn bench_new_task(c: &mut Criterion) {
+    for m in [1, 4] {
+        let mut group = c.benchmark_group(format!("basis_update/new_task/m{m}"));
+        for (d, k) in grid() {
+            let (mut system, _) =
+                setup(d, k, m, WARM_TASKS, Structure::ActionBlocks(m), UpdateStrategy::CostModel);
+            let mut r = rng(99);
+            let fresh: Vec<Contribution> = (0..64).map(|_| task(&mut r, d, k, m)).collect();
+            let mut next = 0usize;
+            group.bench_function(BenchmarkId::from_parameter(format!("d{d}_k{k}")), |b| {
+                b.iter(|| {
+                    system.add(&fresh[next % fresh.len()]).unwrap();
+                    next += 1;
+                    system.set_task_count(system.task_count() + 1);
+                    std::hint::black_box(system.solve().unwrap());
+                });
+            });
+        }
+        group.finish();
+    }
+}
+
+fn bench_tasks(c: &mut Criterion) {
+    let (d, k, m) = (16, 8, 1);
+    let mut group = c.benchmark_group("basis_update/tasks");
+    for tasks in [10, 100, 1000, 10_000] {
+        let (mut system, mut pair) =
+            setup(d, k, m, tasks, Structure::ActionBlocks(m), UpdateStrategy::CostModel);
+        group.bench_function(BenchmarkId::from_parameter(format!("T{tasks}")), |b| {
+            b.iter(|| revisit(&mut system, &mut pair));
+        });
+    }
+    group.finish();
+}
+
+fn config() -> Criterion {
+    Criterion::default()
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1))
+}
+
+criterion_group! {
+    name = benches;
+    config = config();
+    targets = bench_revisit, bench_crossover, bench_dense_refactor, bench_new_task, bench_tasks
+}
+criterion_main!(benches);

@@ -1,0 +1,2 @@
+//! Placeholder until the lasso benchmark lands.
+fn main() {}

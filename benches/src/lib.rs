@@ -1,0 +1,33 @@
+//! Criterion benchmarks of the workspace (in `benches/`), and the random problem generators
+//! they share. Run them with `cargo bench -p benches`.
+
+use faer::Mat;
+use linalg_kron::Contribution;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// A seeded generator for benchmark inputs.
+pub fn rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed)
+}
+
+/// A random Fisher-like `Γ ∈ R^{d×d}`: block-diagonal with `m` dense positive definite blocks
+/// (one per action dimension), as the policy-gradient estimators produce it.
+pub fn block_hessian(rng: &mut ChaCha8Rng, d: usize, m: usize) -> Mat<f64> {
+    let n = d / m;
+    let mut gamma = Mat::zeros(d, d);
+    for a in 0..m {
+        let g = Mat::from_fn(n, n + 2, |_, _| rng.random_range(-1.0..1.0));
+        let block = &g * g.transpose();
+        gamma.as_mut().submatrix_mut(a * n, a * n, n, n).copy_from(&block);
+    }
+    gamma
+}
+
+/// A random task contribution `(s, Γ, α)` with dense `s ∈ R^k` and block-diagonal `Γ`.
+pub fn task(rng: &mut ChaCha8Rng, d: usize, k: usize, m: usize) -> Contribution {
+    let s: Vec<f64> = (0..k).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let alpha: Vec<f64> = (0..d).map(|_| rng.random_range(-1.0..1.0)).collect();
+    let gamma = block_hessian(rng, d, m);
+    Contribution::new(&s, gamma.as_ref(), &alpha).expect("generated tasks are valid")
+}

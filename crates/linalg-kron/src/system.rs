@@ -1,0 +1,691 @@
+//! PG-ELLA's basis system `(A/T + λI) vec(L) = b/T`, maintained incrementally.
+//!
+//! # What is stored
+//!
+//! The system is kept in the equivalent form `(A + λT·I) vec(L) = b`. For each action block
+//! `a` (see below) it stores the exact matrix `A_a` and vector `b_a`, updated in `O(k²n²)` per
+//! contribution, and a Cholesky factor of `A_a + c₀·I` for some shift `c₀` (the last shift the
+//! factor was built at). The factor is a cache: the solution is always computed against the
+//! exact `A + λT·I` by preconditioned conjugate gradients (PCG) with the factor as
+//! preconditioner, so a stale or drifted factor costs iterations, never accuracy.
+//!
+//! # The paths, and their cost (`N = n·k` per block, `r` the rank of the pending change)
+//!
+//! * **Revisit** (remove then add): `A` changes by `(s_new s_newᵀ) ⊗ Γ_new − (s_old s_oldᵀ) ⊗ Γ_old`,
+//!   rank `≤ 2n` per block. The factor is updated and downdated in place
+//!   (`faer::linalg::cholesky::llt::update::rank_r_update_clobber`), `O(r·N²) = O(k²n³)`.
+//!   Updates are applied before downdates so every intermediate matrix is positive definite.
+//!   If a downdate loses positive definiteness numerically, the block is refactored.
+//! * **New task**: `T` grows by one, so the shift `λT` changes — a full-rank change. The factor
+//!   keeps its shift `c₀`; for the current shift `c`, PCG on `A + c·I` preconditioned by
+//!   `(A + c₀I)⁻¹` has all eigenvalues in `[1, c/c₀]`, so with `c ≤ 2c₀` it converges to
+//!   machine precision in about 20 iterations of `O(N²)` each. When `c/c₀` leaves `[½, 2]` the
+//!   block is refactored at `c`. `T` doubles only `log₂ T` times, so the amortized cost of
+//!   these refactors vanishes and a session costs `O(k²n³ + k²n²)` whatever `T` is.
+//! * **Block structure**: `Γ` is block-diagonal across the `m` action dimensions (`m` blocks of
+//!   `n` features, `d = n·m`). After permuting `vec(L)` the `dk × dk` system splits into `m`
+//!   independent systems of size `nk`, which cuts factorization costs by `m²` and update costs
+//!   by `m` (a revisit touches `m` blocks of rank `2n` instead of one of rank `2d`).
+//! * **Cost model**: a rank-`r` update of an `N × N` factor costs about `c_u·r·N²`, a refactor
+//!   about `c_f·N³/3`. With `r = 2n` and `N = nk` the update wins when `k > 6·c_u/c_f`. The
+//!   blocked Cholesky runs near matrix-multiply speed while the rank update is bound by
+//!   memory traffic, so `c_u/c_f` is well above one; [`UPDATE_TO_FACTOR_COST`] holds the
+//!   measured ratio, and [`UpdateStrategy::CostModel`] picks the cheaper path per block.
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt;
+use faer::linalg::matmul::matmul;
+use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
+use faer::reborrow::ReborrowMut;
+use faer::{Accum, Mat, MatMut, MatRef, Par, Side, Spec};
+
+use crate::contribution::Contribution;
+use crate::error::{Error, Result};
+
+/// Measured cost of one column of a rank update relative to `1/3` of a column of a Cholesky
+/// refactorization, per `N²` (see the crate README: the crossover lies at `k ≈ 6 × this`).
+pub const UPDATE_TO_FACTOR_COST: f64 = 1.0;
+
+/// The factor is refactored when the shift has moved by more than this ratio since it was
+/// built: PCG's condition number is bounded by the ratio.
+pub const MAX_SHIFT_RATIO: f64 = 2.0;
+
+/// Backward-error tolerance of the solve: it stops when
+/// `‖b − (A + λT·I)x‖ ≤ SOLVE_TOL · (‖A + λT·I‖_F ‖x‖ + ‖b‖)`.
+pub const SOLVE_TOL: f64 = 1e-15;
+
+const MAX_PCG_ITERATIONS: usize = 60;
+
+/// How the system exploits the block structure of `Γ`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Structure {
+    /// Detect it: start from the finest split and coarsen (exactly, by reassembling the
+    /// blocks) whenever a `Γ` arrives that does not fit. The default.
+    Auto,
+    /// One block of size `dk`: the plain dense system.
+    Dense,
+    /// `m` action blocks of `d/m` features each, as declared by the caller. A `Γ` that is not
+    /// block-diagonal this way is an error.
+    ActionBlocks(usize),
+}
+
+/// Which exact path [`BasisSystem::solve`] takes to bring a block's factor up to date.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UpdateStrategy {
+    /// Per block, the cheaper of rank update and refactor by the cost model. The default.
+    CostModel,
+    /// Always update/downdate (refactor only on a failed downdate or a moved shift).
+    AlwaysUpdate,
+    /// Always refactor: the textbook `O(k³d³)` session, kept as the reference path.
+    AlwaysRefactor,
+}
+
+/// Counters of what the solves did, for benchmarks and diagnostics.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SolveStats {
+    /// Full block factorizations.
+    pub refactors: usize,
+    /// Blocks brought up to date by a rank update/downdate.
+    pub rank_updates: usize,
+    /// Rank downdates that lost positive definiteness and fell back to a refactor.
+    pub downdate_fallbacks: usize,
+    /// PCG iterations summed over blocks and solves.
+    pub pcg_iterations: usize,
+    /// Solves in which PCG did not converge on the stale factor and the block was refactored.
+    pub pcg_fallbacks: usize,
+}
+
+/// One action block's system of size `N = n·k`.
+///
+/// `A_a` and `b_a` are accumulated with compensated (two-sum) summation, as `hi + lo`: a
+/// revisit subtracts exactly what it added, so the stored system stays equal to the sum over
+/// live tasks even when a removed contribution dwarfed the rest.
+#[derive(Debug, Clone)]
+struct Block {
+    /// `A_a = a + a_lo`, full symmetric `N × N`.
+    a: Mat<f64>,
+    a_lo: Mat<f64>,
+    /// `b_a = b + b_lo`, `N × 1`.
+    b: Mat<f64>,
+    b_lo: Mat<f64>,
+    /// `a + a_lo` and `b + b_lo` rounded once, refreshed at each solve.
+    a_eff: Mat<f64>,
+    b_eff: Mat<f64>,
+    /// Lower Cholesky factor of `A_a,applied + shift·I`, if built.
+    factor: Option<Factor>,
+}
+
+#[derive(Debug, Clone)]
+struct Factor {
+    l: Mat<f64>,
+    shift: f64,
+}
+
+/// A low-rank change of the factors not yet applied: per block, `W diag(α) Wᵀ` with
+/// `W = s ⊗ V_a`, where `Γ_a = V_a diag(λ_a) V_aᵀ` (positive eigenpairs only).
+#[derive(Debug, Clone)]
+struct Pending {
+    s: Vec<f64>,
+    /// Per block of the structure at the time: eigenvectors (`n × r`) and signed eigenvalues.
+    blocks: Vec<(Mat<f64>, Vec<f64>)>,
+}
+
+/// PG-ELLA's basis system: owns `A = Σ_t (s_t s_tᵀ) ⊗ Γ_t`, `b = Σ_t s_t ⊗ (Γ_t α_t)`, the
+/// task count `T` and `λ`, and solves `(A/T + λI) vec(L) = b/T` for the basis `L ∈ R^{d×k}`.
+///
+/// See the module documentation for the paths and their costs. Every path returns the
+/// solution of the same system as a dense Cholesky solve, to the accuracy of that solve.
+///
+/// ```
+/// use faer::Mat;
+/// use linalg_kron::{BasisSystem, Contribution};
+///
+/// let (d, k) = (3, 2);
+/// let mut system = BasisSystem::new(d, k, 0.1).unwrap();
+/// let gamma = Mat::<f64>::identity(d, d);
+/// let task = Contribution::new(&[1.0, 0.5], gamma.as_ref(), &[1.0, 2.0, 3.0]).unwrap();
+/// system.add(&task).unwrap();
+/// system.set_task_count(1);
+/// let basis = system.solve().unwrap();
+/// assert_eq!((basis.nrows(), basis.ncols()), (d, k));
+///
+/// // A revisit: remove the old contribution, add the new one.
+/// system.remove(&task).unwrap();
+/// let task = Contribution::new(&[0.8, 0.0], gamma.as_ref(), &[1.5, 2.0, 2.5]).unwrap();
+/// system.add(&task).unwrap();
+/// let basis = system.solve().unwrap();
+/// ```
+#[derive(Debug, Clone)]
+pub struct BasisSystem {
+    d: usize,
+    k: usize,
+    lambda: f64,
+    tasks: usize,
+    structure: Structure,
+    strategy: UpdateStrategy,
+    /// Current number of blocks `m` (so `n = d/m`).
+    m: usize,
+    blocks: Vec<Block>,
+    /// Changes to the exact `A` not yet applied to the factors: additions first, removals after.
+    pending_add: Vec<Pending>,
+    pending_remove: Vec<Pending>,
+    stats: SolveStats,
+}
+
+impl BasisSystem {
+    /// An empty system (`A = 0`, `b = 0`, `T = 0`) for a basis `L ∈ R^{d×k}` with ridge `λ`,
+    /// with [`Structure::Auto`] and [`UpdateStrategy::CostModel`].
+    ///
+    /// # Errors
+    /// [`Error::InvalidLambda`] if `λ` is not finite and positive.
+    ///
+    /// # Panics
+    /// If `d == 0` or `k == 0`.
+    #[track_caller]
+    pub fn new(d: usize, k: usize, lambda: f64) -> Result<Self> {
+        assert!(d > 0 && k > 0, "BasisSystem needs d > 0 and k > 0, got d = {d}, k = {k}");
+        if !(lambda.is_finite() && lambda > 0.0) {
+            return Err(Error::InvalidLambda(lambda));
+        }
+        let mut system = Self {
+            d,
+            k,
+            lambda,
+            tasks: 0,
+            structure: Structure::Auto,
+            strategy: UpdateStrategy::CostModel,
+            m: d,
+            blocks: Vec::new(),
+            pending_add: Vec::new(),
+            pending_remove: Vec::new(),
+            stats: SolveStats::default(),
+        };
+        system.reset_blocks(d);
+        Ok(system)
+    }
+
+    /// Sets how block structure is used. Only allowed on an empty system.
+    ///
+    /// # Panics
+    /// If `ActionBlocks(m)` has an `m` that does not divide `d`, or contributions were added.
+    #[must_use]
+    #[track_caller]
+    pub fn with_structure(mut self, structure: Structure) -> Self {
+        assert!(self.is_empty(), "with_structure must be called before any contribution is added");
+        let m = match structure {
+            Structure::Auto => self.d,
+            Structure::Dense => 1,
+            Structure::ActionBlocks(m) => {
+                assert!(
+                    m > 0 && self.d.is_multiple_of(m),
+                    "ActionBlocks({m}) does not divide d = {}",
+                    self.d
+                );
+                m
+            }
+        };
+        self.structure = structure;
+        self.reset_blocks(m);
+        self
+    }
+
+    /// Sets which exact path the solve takes.
+    #[must_use]
+    pub fn with_strategy(mut self, strategy: UpdateStrategy) -> Self {
+        self.strategy = strategy;
+        self
+    }
+
+    /// `d`, rows of the basis.
+    pub fn dim(&self) -> usize {
+        self.d
+    }
+
+    /// `k`, columns of the basis (latent components).
+    pub fn latent_dim(&self) -> usize {
+        self.k
+    }
+
+    /// `λ`.
+    pub fn lambda(&self) -> f64 {
+        self.lambda
+    }
+
+    /// `T`, the number of tasks the objective averages over.
+    pub fn task_count(&self) -> usize {
+        self.tasks
+    }
+
+    /// Current number of independent blocks the system is split into.
+    pub fn block_count(&self) -> usize {
+        self.m
+    }
+
+    /// What the solves have done so far.
+    pub fn stats(&self) -> SolveStats {
+        self.stats
+    }
+
+    /// Sets `T`. This changes the diagonal shift `λT`, which the next solve handles exactly.
+    pub fn set_task_count(&mut self, tasks: usize) {
+        self.tasks = tasks;
+    }
+
+    /// Adds a task's contribution: `A += (s sᵀ) ⊗ Γ`, `b += s ⊗ (Γ α)`.
+    ///
+    /// # Errors
+    /// [`Error::NotBlockDiagonal`] if the system was declared with [`Structure::ActionBlocks`]
+    /// and `Γ` does not have that structure; [`Error::EigenFailed`]. The system is unchanged.
+    ///
+    /// # Panics
+    /// If the contribution's `d` or `k` differs from the system's.
+    #[track_caller]
+    pub fn add(&mut self, c: &Contribution) -> Result<()> {
+        self.apply(c, 1.0)
+    }
+
+    /// Removes a contribution added earlier (for a revisit): `A −= (s sᵀ) ⊗ Γ`,
+    /// `b −= s ⊗ (Γ α)`. Pass the same [`Contribution`] that was added.
+    ///
+    /// # Errors
+    /// As [`BasisSystem::add`]. The system is unchanged on error.
+    ///
+    /// # Panics
+    /// If the contribution's `d` or `k` differs from the system's.
+    #[track_caller]
+    pub fn remove(&mut self, c: &Contribution) -> Result<()> {
+        self.apply(c, -1.0)
+    }
+
+    /// Solves `(A/T + λI) vec(L) = b/T` and returns `L` (`d × k`).
+    ///
+    /// # Errors
+    /// [`Error::NoTasks`] if `T = 0`; [`Error::NotPositiveDefinite`] if the system is not
+    /// positive definite, which only a removal of a never-added contribution can cause.
+    pub fn solve(&mut self) -> Result<Mat<f64>> {
+        if self.tasks == 0 {
+            return Err(Error::NoTasks);
+        }
+        let shift = self.lambda * self.tasks as f64;
+        let n = self.d / self.m;
+        let pending_add = std::mem::take(&mut self.pending_add);
+        let pending_remove = std::mem::take(&mut self.pending_remove);
+        let mut basis = Mat::zeros(self.d, self.k);
+        for index in 0..self.m {
+            let x = self.solve_block(index, shift, &pending_add, &pending_remove)?;
+            for j in 0..self.k {
+                for i in 0..n {
+                    basis[(index * n + i, j)] = x[(j * n + i, 0)];
+                }
+            }
+        }
+        Ok(basis)
+    }
+
+    /// The dense `dk × dk` matrix `A` in the natural `vec(L)` order (for inspection and tests).
+    pub fn a_dense(&self) -> Mat<f64> {
+        let (d, k, n) = (self.d, self.k, self.d / self.m);
+        let mut a = Mat::zeros(d * k, d * k);
+        for (index, block) in self.blocks.iter().enumerate() {
+            for j2 in 0..k {
+                for i2 in 0..n {
+                    for j1 in 0..k {
+                        for i1 in 0..n {
+                            let at = (j1 * n + i1, j2 * n + i2);
+                            a[(j1 * d + index * n + i1, j2 * d + index * n + i2)] =
+                                block.a[at] + block.a_lo[at];
+                        }
+                    }
+                }
+            }
+        }
+        a
+    }
+
+    /// The vector `b` in the natural `vec(L)` order.
+    pub fn b_dense(&self) -> faer::Col<f64> {
+        let (d, k, n) = (self.d, self.k, self.d / self.m);
+        let mut b = faer::Col::zeros(d * k);
+        for (index, block) in self.blocks.iter().enumerate() {
+            for j in 0..k {
+                for i in 0..n {
+                    b[j * d + index * n + i] = block.b[(j * n + i, 0)] + block.b_lo[(j * n + i, 0)];
+                }
+            }
+        }
+        b
+    }
+
+    fn is_empty(&self) -> bool {
+        self.blocks.iter().all(|b| b.a.norm_max() == 0.0 && b.b.norm_max() == 0.0)
+            && self.pending_add.is_empty()
+            && self.pending_remove.is_empty()
+    }
+
+    fn reset_blocks(&mut self, m: usize) {
+        let size = self.d / m * self.k;
+        self.m = m;
+        self.blocks = (0..m)
+            .map(|_| Block {
+                a: Mat::zeros(size, size),
+                a_lo: Mat::zeros(size, size),
+                b: Mat::zeros(size, 1),
+                b_lo: Mat::zeros(size, 1),
+                a_eff: Mat::zeros(0, 0),
+                b_eff: Mat::zeros(0, 0),
+                factor: None,
+            })
+            .collect();
+        self.pending_add.clear();
+        self.pending_remove.clear();
+    }
+
+    #[track_caller]
+    fn apply(&mut self, c: &Contribution, sign: f64) -> Result<()> {
+        assert!(c.dim() == self.d, "contribution has d = {}, system has d = {}", c.dim(), self.d);
+        assert!(c.s.len() == self.k, "contribution has k = {}, system has k = {}", c.s.len(), self.k);
+
+        // Everything that can fail happens before the system is touched.
+        let m = self.fitting_blocks(c)?;
+        let n = self.d / m;
+        let live: Vec<usize> = (0..self.k).filter(|&j| c.s[j] != 0.0).collect();
+        let mut factors = Vec::with_capacity(m);
+        if !live.is_empty() {
+            for index in 0..m {
+                let g = c.gamma.as_ref().submatrix(index * n, index * n, n, n);
+                let eig = g.self_adjoint_eigen(Side::Lower).map_err(|_| Error::EigenFailed)?;
+                let (u, vals) = (eig.U(), eig.S().column_vector());
+                let top = (0..n).map(|i| vals[i].abs()).fold(0.0, f64::max);
+                let keep: Vec<usize> =
+                    (0..n).filter(|&i| vals[i] > crate::contribution::PSD_TOL * top).collect();
+                let v = Mat::from_fn(n, keep.len(), |i, col| u[(i, keep[col])]);
+                factors.push((v, keep.iter().map(|&i| sign * vals[i]).collect::<Vec<f64>>()));
+            }
+        }
+
+        if m != self.m {
+            self.coarsen(m);
+        }
+        for (index, block) in self.blocks.iter_mut().enumerate() {
+            let off = index * n;
+            for &j2 in &live {
+                for &j1 in &live {
+                    let w = sign * c.s[j1] * c.s[j2];
+                    for i2 in 0..n {
+                        for i1 in 0..n {
+                            let at = (j1 * n + i1, j2 * n + i2);
+                            two_sum_add(
+                                &mut block.a[at],
+                                &mut block.a_lo[at],
+                                w * c.gamma[(off + i1, off + i2)],
+                            );
+                        }
+                    }
+                }
+                for i in 0..n {
+                    let at = (j2 * n + i, 0);
+                    two_sum_add(
+                        &mut block.b[at],
+                        &mut block.b_lo[at],
+                        sign * c.s[j2] * c.gamma_alpha[off + i],
+                    );
+                }
+            }
+        }
+        if !live.is_empty() {
+            let pending = Pending { s: c.s.clone(), blocks: factors };
+            if sign > 0.0 { self.pending_add.push(pending) } else { self.pending_remove.push(pending) }
+        }
+        Ok(())
+    }
+
+    /// The number of blocks the system must have to hold `c` exactly.
+    fn fitting_blocks(&self, c: &Contribution) -> Result<usize> {
+        match self.structure {
+            Structure::Dense => Ok(1),
+            Structure::ActionBlocks(m) => match c.off_block_entry(m) {
+                None => Ok(m),
+                Some((row, col, value)) => {
+                    Err(Error::NotBlockDiagonal { blocks: m, block_size: self.d / m, row, col, value })
+                }
+            },
+            Structure::Auto => {
+                // The largest divisor of the current block count that Γ fits.
+                let m = (1..=self.m)
+                    .rev()
+                    .filter(|&m| self.m.is_multiple_of(m))
+                    .find(|&m| c.off_block_entry(m).is_none())
+                    .unwrap_or(1);
+                Ok(m)
+            }
+        }
+    }
+
+    /// Reassembles the blocks into `m` coarser ones (`m` divides the current count). Exact:
+    /// entries between old blocks are zero. Factors are dropped and rebuilt on the next solve.
+    fn coarsen(&mut self, m: usize) {
+        let (k, old_n, new_n) = (self.k, self.d / self.m, self.d / m);
+        let ratio = self.m / m;
+        let old = std::mem::take(&mut self.blocks);
+        self.reset_blocks(m);
+        for (old_index, block) in old.iter().enumerate() {
+            let target = &mut self.blocks[old_index / ratio];
+            let off = (old_index % ratio) * old_n;
+            for j2 in 0..k {
+                for i2 in 0..old_n {
+                    for j1 in 0..k {
+                        for i1 in 0..old_n {
+                            let (to, from) = (
+                                (j1 * new_n + off + i1, j2 * new_n + off + i2),
+                                (j1 * old_n + i1, j2 * old_n + i2),
+                            );
+                            target.a[to] = block.a[from];
+                            target.a_lo[to] = block.a_lo[from];
+                        }
+                    }
+                    let (to, from) = ((j2 * new_n + off + i2, 0), (j2 * old_n + i2, 0));
+                    target.b[to] = block.b[from];
+                    target.b_lo[to] = block.b_lo[from];
+                }
+            }
+        }
+    }
+
+    fn solve_block(
+        &mut self,
+        index: usize,
+        shift: f64,
+        pending_add: &[Pending],
+        pending_remove: &[Pending],
+    ) -> Result<Mat<f64>> {
+        let n = self.d / self.m;
+        let size = n * self.k;
+        let rank: usize = pending_add.iter().chain(pending_remove).map(|p| p.blocks[index].1.len()).sum();
+        let strategy = self.strategy;
+        let block = &mut self.blocks[index];
+        block.a_eff = &block.a + &block.a_lo;
+        block.b_eff = &block.b + &block.b_lo;
+
+        let refactor = match &block.factor {
+            None => true,
+            Some(f) => {
+                let ratio = shift / f.shift;
+                let shift_moved = !(1.0 / MAX_SHIFT_RATIO..=MAX_SHIFT_RATIO).contains(&ratio);
+                shift_moved
+                    || match strategy {
+                        UpdateStrategy::AlwaysRefactor => rank > 0,
+                        UpdateStrategy::AlwaysUpdate => false,
+                        UpdateStrategy::CostModel => UPDATE_TO_FACTOR_COST * rank as f64 > size as f64 / 3.0,
+                    }
+            }
+        };
+
+        if refactor {
+            factor_block(block, index, shift, &mut self.stats)?;
+        } else if rank > 0 {
+            let factor = block.factor.as_mut().expect("factor exists on the update path");
+            let mut w = Mat::zeros(size, rank);
+            let mut alpha = faer::Col::<f64>::zeros(rank);
+            let mut col = 0;
+            for p in pending_add.iter().chain(pending_remove) {
+                let (v, vals) = &p.blocks[index];
+                for (c, &val) in vals.iter().enumerate() {
+                    for (j, &sj) in p.s.iter().enumerate() {
+                        if sj != 0.0 {
+                            for i in 0..n {
+                                w[(j * n + i, col)] = sj * v[(i, c)];
+                            }
+                        }
+                    }
+                    alpha[col] = val;
+                    col += 1;
+                }
+            }
+            if llt::update::rank_r_update_clobber(factor.l.as_mut(), w.as_mut(), alpha.as_diagonal_mut())
+                .is_ok()
+            {
+                self.stats.rank_updates += 1;
+            } else {
+                self.stats.downdate_fallbacks += 1;
+                factor_block(block, index, shift, &mut self.stats)?;
+            }
+        }
+
+        let (x, iterations, converged) = pcg(block, shift);
+        self.stats.pcg_iterations += iterations;
+        if converged {
+            return Ok(x);
+        }
+        // The stale factor was not a good enough preconditioner (drift after very many
+        // updates): rebuild it at the current shift, where PCG is iterative refinement of a
+        // direct Cholesky solve and cannot be less accurate than the dense reference.
+        self.stats.pcg_fallbacks += 1;
+        factor_block(block, index, shift, &mut self.stats)?;
+        let (x, iterations, _) = pcg(block, shift);
+        self.stats.pcg_iterations += iterations;
+        Ok(x)
+    }
+}
+
+/// `hi + lo ← hi + lo + x` without losing the rounding error of the addition (Knuth's two-sum).
+fn two_sum_add(hi: &mut f64, lo: &mut f64, x: f64) {
+    let sum = *hi + x;
+    let virtual_x = sum - *hi;
+    let error = (*hi - (sum - virtual_x)) + (x - virtual_x);
+    *hi = sum;
+    *lo += error;
+}
+
+/// Factors `A_a + shift·I` into the block's factor.
+fn factor_block(block: &mut Block, index: usize, shift: f64, stats: &mut SolveStats) -> Result<()> {
+    let size = block.a.nrows();
+    let mut l = block.factor.take().map_or_else(|| Mat::zeros(size, size), |f| f.l);
+    for j in 0..size {
+        for i in 0..size {
+            l[(i, j)] = if i < j { 0.0 } else { block.a_eff[(i, j)] };
+        }
+        l[(j, j)] += shift;
+    }
+    let mut mem =
+        MemBuffer::new(llt::factor::cholesky_in_place_scratch::<f64>(size, Par::Seq, Spec::default()));
+    let result = llt::factor::cholesky_in_place(
+        l.as_mut(),
+        llt::factor::LltRegularization::default(),
+        Par::Seq,
+        MemStack::new(&mut mem),
+        Spec::default(),
+    );
+    stats.refactors += 1;
+    match result {
+        Ok(_) => {
+            block.factor = Some(Factor { l, shift });
+            Ok(())
+        }
+        Err(llt::factor::LltError::NonPositivePivot { index: pivot }) => {
+            Err(Error::NotPositiveDefinite { block: index, pivot })
+        }
+    }
+}
+
+/// `y ← (A + shift·I) x`.
+fn apply_operator(y: MatMut<'_, f64>, a: MatRef<'_, f64>, x: MatRef<'_, f64>, shift: f64) {
+    let mut y = y;
+    matmul(y.rb_mut(), Accum::Replace, a, x, 1.0, Par::Seq);
+    for i in 0..x.nrows() {
+        y[(i, 0)] += shift * x[(i, 0)];
+    }
+}
+
+fn precondition(l: MatRef<'_, f64>, mut r: MatMut<'_, f64>) {
+    solve_lower_triangular_in_place(l, r.rb_mut(), Par::Seq);
+    solve_upper_triangular_in_place(l.transpose(), r.rb_mut(), Par::Seq);
+}
+
+fn dot(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> f64 {
+    (0..a.nrows()).map(|i| a[(i, 0)] * b[(i, 0)]).sum()
+}
+
+/// PCG on `(A + shift·I) x = b` preconditioned by the block's factor, started from the
+/// preconditioned right-hand side. Returns `(x, iterations, converged)`.
+fn pcg(block: &Block, shift: f64) -> (Mat<f64>, usize, bool) {
+    let l = block.factor.as_ref().expect("a factor exists before PCG").l.as_ref();
+    let (a, b) = (block.a_eff.as_ref(), block.b_eff.as_ref());
+    let size = a.nrows();
+    let op_norm = (a.squared_norm_l2()
+        + 2.0 * shift * (0..size).map(|i| a[(i, i)]).sum::<f64>()
+        + shift * shift * size as f64)
+        .max(0.0)
+        .sqrt();
+    let b_norm = b.norm_l2();
+    let tolerance = |x: &Mat<f64>| SOLVE_TOL * (op_norm * x.norm_l2() + b_norm);
+
+    let mut x = b.to_owned();
+    precondition(l, x.as_mut());
+    let mut r = Mat::zeros(size, 1);
+    apply_operator(r.as_mut(), a, x.as_ref(), shift);
+    for i in 0..size {
+        r[(i, 0)] = b[(i, 0)] - r[(i, 0)];
+    }
+    let mut z = r.clone();
+    precondition(l, z.as_mut());
+    let mut p = z.clone();
+    let mut q = Mat::zeros(size, 1);
+    let mut rz = dot(r.as_ref(), z.as_ref());
+    for iteration in 0..MAX_PCG_ITERATIONS {
+        if r.norm_l2() <= tolerance(&x) {
+            // Confirm on the true residual: the recursive one drifts.
+            apply_operator(q.as_mut(), a, x.as_ref(), shift);
+            let true_residual = (0..size).map(|i| (b[(i, 0)] - q[(i, 0)]).powi(2)).sum::<f64>().sqrt();
+            if true_residual <= 4.0 * tolerance(&x) {
+                return (x, iteration, true);
+            }
+            for i in 0..size {
+                r[(i, 0)] = b[(i, 0)] - q[(i, 0)];
+            }
+            z.copy_from(&r);
+            precondition(l, z.as_mut());
+            p.copy_from(&z);
+            rz = dot(r.as_ref(), z.as_ref());
+        }
+        apply_operator(q.as_mut(), a, p.as_ref(), shift);
+        let pq = dot(p.as_ref(), q.as_ref());
+        if pq <= 0.0 || !pq.is_finite() {
+            return (x, iteration, false);
+        }
+        let step = rz / pq;
+        for i in 0..size {
+            x[(i, 0)] += step * p[(i, 0)];
+            r[(i, 0)] -= step * q[(i, 0)];
+        }
+        z.copy_from(&r);
+        precondition(l, z.as_mut());
+        let rz_next = dot(r.as_ref(), z.as_ref());
+        let beta = rz_next / rz;
+        rz = rz_next;
+        for i in 0..size {
+            p[(i, 0)] = z[(i, 0)] + beta * p[(i, 0)];
+        }
+    }
+    let converged = r.norm_l2() <= tolerance(&x);
+    (x, MAX_PCG_ITERATIONS, converged)
+}

@@ -1,0 +1,371 @@
+//! The incremental basis system against an independent dense solve.
+//!
+//! The reference rebuilds `A = Σ_t (s_t s_tᵀ) ⊗ Γ_t` and `b = Σ_t s_t ⊗ (Γ_t α_t)` from the
+//! live tasks with faer's Kronecker product and solves `(A/T + λI) vec(L) = b/T` with faer's
+//! dense Cholesky. It shares no code with the block, update or PCG paths.
+
+use faer::linalg::solvers::Solve;
+use faer::{Mat, MatRef, Side};
+use linalg_kron::{BasisSystem, Contribution, Error, Structure, UpdateStrategy};
+use proptest::prelude::*;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+#[derive(Clone)]
+struct Task {
+    s: Vec<f64>,
+    gamma: Mat<f64>,
+    alpha: Vec<f64>,
+}
+
+fn dense_reference(tasks: &[&Task], d: usize, k: usize, lambda: f64, t: usize) -> Mat<f64> {
+    let mut a = Mat::<f64>::zeros(d * k, d * k);
+    let mut b = Mat::<f64>::zeros(d * k, 1);
+    for task in tasks {
+        let s = Mat::from_fn(k, 1, |i, _| task.s[i]);
+        let sst = &s * s.transpose();
+        a += linalg_kron::kron(sst.as_ref(), task.gamma.as_ref());
+        let ga = &task.gamma * Mat::from_fn(d, 1, |i, _| task.alpha[i]);
+        b += linalg_kron::kron(s.as_ref(), ga.as_ref());
+    }
+    let t = t as f64;
+    let lhs = Mat::from_fn(d * k, d * k, |i, j| a[(i, j)] / t + if i == j { lambda } else { 0.0 });
+    let rhs = Mat::from_fn(d * k, 1, |i, _| b[(i, 0)] / t);
+    // Dense Cholesky plus two steps of iterative refinement.
+    let llt = lhs.llt(Side::Lower).expect("reference system is SPD");
+    let mut x = llt.solve(&rhs);
+    for _ in 0..2 {
+        let r = &rhs - &lhs * &x;
+        x += llt.solve(&r);
+    }
+    Mat::from_fn(d, k, |i, j| x[(j * d + i, 0)])
+}
+
+fn rel_err(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> f64 {
+    let diff = (a - b).norm_l2();
+    diff / b.norm_l2().max(1e-300)
+}
+
+/// A random symmetric PSD `Γ`, block-diagonal with `m` blocks unless `dense`, of random rank
+/// per block (possibly zero) and random scale.
+fn random_gamma(rng: &mut ChaCha8Rng, n: usize, m: usize, dense: bool) -> Mat<f64> {
+    let d = n * m;
+    if dense {
+        let r = rng.random_range(1..=d);
+        let g = Mat::from_fn(d, r, |_, _| rng.random_range(-1.0..1.0));
+        return &g * g.transpose();
+    }
+    let mut gamma = Mat::zeros(d, d);
+    for a in 0..m {
+        let r = rng.random_range(0..=n);
+        let scale = 10f64.powf(rng.random_range(-1.0..1.0));
+        let g = Mat::from_fn(n, r, |_, _| scale * rng.random_range(-1.0..1.0));
+        let block = &g * g.transpose();
+        gamma.as_mut().submatrix_mut(a * n, a * n, n, n).copy_from(&block);
+    }
+    gamma
+}
+
+fn random_task(rng: &mut ChaCha8Rng, n: usize, m: usize, k: usize, dense: bool) -> Task {
+    // Sparse coefficients, as the lasso produces them.
+    let s = (0..k).map(|_| if rng.random_bool(0.3) { 0.0 } else { rng.random_range(-2.0..2.0) }).collect();
+    let alpha = (0..n * m).map(|_| rng.random_range(-3.0..3.0)).collect();
+    Task { s, gamma: random_gamma(rng, n, m, dense), alpha }
+}
+
+fn contribution(task: &Task) -> Contribution {
+    Contribution::new(&task.s, task.gamma.as_ref(), &task.alpha).expect("valid task")
+}
+
+/// Runs a random sequence of new tasks, revisits, `T` changes and solves, comparing every
+/// solve with the dense reference. Returns the worst relative error.
+fn run_sequence(
+    seed: u64,
+    structure: Structure,
+    strategy: UpdateStrategy,
+    n: usize,
+    m: usize,
+    k: usize,
+    ops: usize,
+) -> f64 {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let d = n * m;
+    let lambda = 10f64.powf(rng.random_range(-3.0..0.0));
+    let structure = match structure {
+        Structure::ActionBlocks(_) => Structure::ActionBlocks(m),
+        other => other,
+    };
+    let allow_dense = matches!(structure, Structure::Auto | Structure::Dense);
+    let mut system =
+        BasisSystem::new(d, k, lambda).unwrap().with_structure(structure).with_strategy(strategy);
+    let mut tasks: Vec<(Task, Contribution)> = Vec::new();
+    let mut worst = 0.0f64;
+    let mut t_override = None;
+    for _ in 0..ops {
+        let roll: f64 = rng.random();
+        if tasks.is_empty() || roll < 0.3 {
+            let dense = allow_dense && rng.random_bool(0.1);
+            let task = random_task(&mut rng, n, m, k, dense);
+            let c = contribution(&task);
+            system.add(&c).unwrap();
+            tasks.push((task, c));
+            system.set_task_count(t_override.unwrap_or(tasks.len()));
+        } else if roll < 0.85 {
+            // Revisit: often the same task many times.
+            let i = if rng.random_bool(0.5) { 0 } else { rng.random_range(0..tasks.len()) };
+            system.remove(&tasks[i].1).unwrap();
+            let dense = allow_dense && rng.random_bool(0.05);
+            let task = random_task(&mut rng, n, m, k, dense);
+            let c = contribution(&task);
+            system.add(&c).unwrap();
+            tasks[i] = (task, c);
+        } else {
+            // An arbitrary change of T, up or down.
+            let t = rng.random_range(1..=3 * tasks.len() + 1);
+            t_override = Some(t);
+            system.set_task_count(t);
+        }
+        if rng.random_bool(0.7) {
+            let got = system.solve().unwrap();
+            let live: Vec<&Task> = tasks.iter().map(|(t, _)| t).collect();
+            let want = dense_reference(&live, d, k, lambda, system.task_count());
+            worst = worst.max(rel_err(got.as_ref(), want.as_ref()));
+            if std::env::var("KRON_DEBUG").is_ok() {
+                let a = system.a_dense();
+                let t = system.task_count() as f64;
+                let lhs =
+                    Mat::from_fn(d * k, d * k, |i, j| a[(i, j)] / t + if i == j { lambda } else { 0.0 });
+                let ev = lhs.self_adjoint_eigenvalues(Side::Lower).unwrap();
+                eprintln!(
+                    "err {:e} cond {:e} stats {:?}",
+                    rel_err(got.as_ref(), want.as_ref()),
+                    ev[d * k - 1] / ev[0],
+                    system.stats()
+                );
+            }
+        }
+    }
+    worst
+}
+
+const TOL: f64 = 1e-9;
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+
+    #[test]
+    fn cost_model_auto_matches_dense(seed in any::<u64>(), n in 1usize..5, m in 1usize..4, k in 1usize..6) {
+        let e = run_sequence(seed, Structure::Auto, UpdateStrategy::CostModel, n, m, k, 40);
+        prop_assert!(e <= TOL, "relative error {e:e}");
+    }
+
+    #[test]
+    fn rank_updates_match_dense(seed in any::<u64>(), n in 1usize..5, m in 1usize..4, k in 1usize..6) {
+        let e = run_sequence(seed, Structure::ActionBlocks(0), UpdateStrategy::AlwaysUpdate, n, m, k, 40);
+        prop_assert!(e <= TOL, "relative error {e:e}");
+    }
+
+    #[test]
+    fn dense_structure_updates_match_dense(seed in any::<u64>(), n in 1usize..5, m in 1usize..4, k in 1usize..6) {
+        let e = run_sequence(seed, Structure::Dense, UpdateStrategy::AlwaysUpdate, n, m, k, 40);
+        prop_assert!(e <= TOL, "relative error {e:e}");
+    }
+
+    #[test]
+    fn refactor_path_matches_dense(seed in any::<u64>(), n in 1usize..5, m in 1usize..4, k in 1usize..6) {
+        let e = run_sequence(seed, Structure::Auto, UpdateStrategy::AlwaysRefactor, n, m, k, 30);
+        prop_assert!(e <= TOL, "relative error {e:e}");
+    }
+}
+
+#[test]
+fn thousands_of_revisits_of_one_task_stay_exact() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let (n, m, k) = (4, 2, 6);
+    let d = n * m;
+    let lambda = 0.05;
+    let mut system = BasisSystem::new(d, k, lambda).unwrap().with_strategy(UpdateStrategy::AlwaysUpdate);
+    let mut tasks: Vec<(Task, Contribution)> = (0..5)
+        .map(|_| {
+            let t = random_task(&mut rng, n, m, k, false);
+            let c = contribution(&t);
+            system.add(&c).unwrap();
+            (t, c)
+        })
+        .collect();
+    system.set_task_count(tasks.len());
+    system.solve().unwrap();
+    let mut worst = 0.0f64;
+    for step in 0..3000 {
+        system.remove(&tasks[0].1).unwrap();
+        let t = random_task(&mut rng, n, m, k, false);
+        let c = contribution(&t);
+        system.add(&c).unwrap();
+        tasks[0] = (t, c);
+        let got = system.solve().unwrap();
+        if step % 100 == 99 {
+            let live: Vec<&Task> = tasks.iter().map(|(t, _)| t).collect();
+            let want = dense_reference(&live, d, k, lambda, tasks.len());
+            worst = worst.max(rel_err(got.as_ref(), want.as_ref()));
+        }
+    }
+    assert!(worst <= TOL, "relative error {worst:e}");
+    let stats = system.stats();
+    // The factor was kept up to date by rank updates, not rebuilt every session.
+    assert!(stats.rank_updates >= 3000, "{stats:?}");
+    assert!(stats.refactors <= 10, "{stats:?}");
+}
+
+#[test]
+fn new_tasks_refactor_only_when_the_shift_doubles() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (n, m, k) = (3, 1, 4);
+    let mut system = BasisSystem::new(n * m, k, 0.1).unwrap().with_strategy(UpdateStrategy::AlwaysUpdate);
+    let mut live = Vec::new();
+    for t in 1..=1000usize {
+        let task = random_task(&mut rng, n, m, k, false);
+        system.add(&contribution(&task)).unwrap();
+        live.push(task);
+        system.set_task_count(t);
+        let got = system.solve().unwrap();
+        if t % 97 == 0 || t == 1000 {
+            let refs: Vec<&Task> = live.iter().collect();
+            let want = dense_reference(&refs, n * m, k, 0.1, t);
+            assert!(rel_err(got.as_ref(), want.as_ref()) <= TOL);
+        }
+    }
+    // ⌈log₂ 1000⌉ = 10 doublings of the shift, plus the first factorization.
+    let stats = system.stats();
+    assert!(stats.refactors <= 12, "{stats:?}");
+    assert_eq!(stats.pcg_fallbacks, 0, "{stats:?}");
+}
+
+#[test]
+fn downdate_losing_definiteness_falls_back_to_refactor() {
+    // Two small tasks (Γ = 1e-5·I) and a huge one (a dense Γ of norm ~1e10) on a tiny shift.
+    // Removing the huge one leaves a matrix of size 1e-5, about the rounding error of the
+    // factor it is downdated from, so the downdate loses positive definiteness and must fall
+    // back to a refactor (seen to happen for this case; 1e-5 stays well above the threshold
+    // at which the first factorization itself would fail).
+    let (hv, tv) = (1e9, 1e-5);
+
+    // Two small tasks and a huge one, on a tiny shift. Removing the huge one leaves a matrix
+    // of size 1e-6, below the rounding error (1e12 · ε ≈ 1e-4) of the factor it is downdated
+    // from, so the downdate cannot keep positive definiteness and must fall back.
+    let (d, k) = (3, 2);
+    let lambda = 1e-12;
+    let mut system = BasisSystem::new(d, k, lambda)
+        .unwrap()
+        .with_structure(Structure::Dense)
+        .with_strategy(UpdateStrategy::AlwaysUpdate);
+    let tiny = || Mat::from_fn(d, d, |i, j| if i == j { tv } else { 0.0 });
+    let small = Task { s: vec![1.0, 0.5], gamma: tiny(), alpha: vec![1.0, -1.0, 2.0] };
+    let other = Task { s: vec![0.3, -1.0], gamma: tiny(), alpha: vec![0.0, 2.0, 1.0] };
+    let r = Mat::from_fn(d, d, |i, j| ((i * 7 + j * 3) % 5) as f64 - 2.0 + if i == j { 3.0 } else { 0.0 });
+    let g = (&r * r.transpose()) * faer::Scale(hv);
+    let huge = Task { s: vec![1.0, -1.0], gamma: g, alpha: vec![0.5, 0.5, 0.5] };
+    let (cs, co, ch) = (contribution(&small), contribution(&other), contribution(&huge));
+    system.add(&cs).unwrap();
+    system.add(&co).unwrap();
+    system.add(&ch).unwrap();
+    system.set_task_count(3);
+    system.solve().unwrap();
+    system.remove(&ch).unwrap();
+    system.set_task_count(2);
+    let got = system.solve().unwrap();
+    let want = dense_reference(&[&small, &other], d, k, lambda, 2);
+    let err = rel_err(got.as_ref(), want.as_ref());
+    assert!(err <= TOL, "relative error {err:e}");
+    let stats = system.stats();
+    assert_eq!(stats.downdate_fallbacks, 1, "{stats:?}");
+}
+
+#[test]
+fn structure_is_detected_and_coarsened() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (n, m, k) = (3, 4, 2);
+    let mut system = BasisSystem::new(n * m, k, 0.5).unwrap();
+    let block = random_task(&mut rng, n, m, k, false);
+    // Full-rank blocks, so the finest structure is exactly m blocks.
+    let mut block = block;
+    for a in 0..m {
+        for i in 0..n {
+            block.gamma[(a * n + i, a * n + i)] += 1.0;
+            if i + 1 < n {
+                block.gamma[(a * n + i, a * n + i + 1)] += 0.1;
+                block.gamma[(a * n + i + 1, a * n + i)] += 0.1;
+            }
+        }
+    }
+    system.add(&contribution(&block)).unwrap();
+    assert_eq!(system.block_count(), m);
+    let dense = random_task(&mut rng, n, m, k, true);
+    system.add(&contribution(&dense)).unwrap();
+    assert_eq!(system.block_count(), 1);
+    system.set_task_count(2);
+    let got = system.solve().unwrap();
+    let want = dense_reference(&[&block, &dense], n * m, k, 0.5, 2);
+    assert!(rel_err(got.as_ref(), want.as_ref()) <= TOL);
+}
+
+#[test]
+fn bad_input_is_a_typed_error_and_leaves_the_system_unchanged() {
+    let (d, k) = (4, 2);
+    assert_eq!(BasisSystem::new(d, k, 0.0).unwrap_err(), Error::InvalidLambda(0.0));
+    assert!(matches!(BasisSystem::new(d, k, f64::NAN), Err(Error::InvalidLambda(_))));
+    assert!(matches!(BasisSystem::new(d, k, -1.0), Err(Error::InvalidLambda(_))));
+
+    let mut system = BasisSystem::new(d, k, 0.1).unwrap().with_structure(Structure::ActionBlocks(2));
+    assert_eq!(system.solve().unwrap_err(), Error::NoTasks);
+    let eye = Mat::<f64>::identity(d, d);
+    system.add(&Contribution::new(&[1.0, 2.0], eye.as_ref(), &[1.0; 4]).unwrap()).unwrap();
+    system.set_task_count(1);
+    let before = (system.a_dense(), system.b_dense(), system.solve().unwrap());
+
+    let err = Contribution::new(&[f64::NAN, 1.0], eye.as_ref(), &[1.0; 4]).unwrap_err();
+    assert!(matches!(err, Error::NonFinite { what: "s", index: 0, value } if value.is_nan()));
+    let err = Contribution::new(&[1.0, 1.0], eye.as_ref(), &[1.0, f64::INFINITY, 0.0, 0.0]).unwrap_err();
+    assert!(matches!(err, Error::NonFinite { what: "alpha", index: 1, .. }));
+    let mut g = eye.clone();
+    g[(2, 1)] = f64::NAN;
+    assert!(matches!(
+        Contribution::new(&[1.0, 1.0], g.as_ref(), &[0.0; 4]),
+        Err(Error::NonFinite { what: "gamma", .. })
+    ));
+    let mut g = eye.clone();
+    g[(0, 1)] = 0.5;
+    assert!(matches!(
+        Contribution::new(&[1.0, 1.0], g.as_ref(), &[0.0; 4]),
+        Err(Error::NotSymmetric { row: 1, col: 0, .. })
+    ));
+    let mut g = eye.clone();
+    g[(3, 3)] = -0.5;
+    assert!(matches!(
+        Contribution::new(&[1.0, 1.0], g.as_ref(), &[0.0; 4]),
+        Err(Error::NotPositiveSemiDefinite { eigenvalue, .. }) if (eigenvalue + 0.5).abs() < 1e-12
+    ));
+    // Valid, but not of the declared structure.
+    let mut g = eye.clone();
+    g[(0, 3)] = 0.25;
+    g[(3, 0)] = 0.25;
+    let c = Contribution::new(&[1.0, 1.0], g.as_ref(), &[0.0; 4]).unwrap();
+    assert!(matches!(system.add(&c), Err(Error::NotBlockDiagonal { blocks: 2, block_size: 2, .. })));
+    assert!(matches!(system.remove(&c), Err(Error::NotBlockDiagonal { .. })));
+
+    assert_eq!(system.a_dense(), before.0);
+    assert_eq!(system.b_dense(), before.1);
+    assert_eq!(system.solve().unwrap(), before.2);
+}
+
+#[test]
+fn removing_what_was_never_added_is_reported() {
+    let d = 2;
+    let mut system = BasisSystem::new(d, 1, 1e-3).unwrap();
+    let eye = Mat::<f64>::identity(d, d);
+    system.add(&Contribution::new(&[1.0], eye.as_ref(), &[1.0, 1.0]).unwrap()).unwrap();
+    system.set_task_count(1);
+    system.solve().unwrap();
+    let big = Mat::from_fn(d, d, |i, j| if i == j { 10.0 } else { 0.0 });
+    system.remove(&Contribution::new(&[1.0], big.as_ref(), &[0.0, 0.0]).unwrap()).unwrap();
+    assert!(matches!(system.solve(), Err(Error::NotPositiveDefinite { .. })));
+}
