@@ -34,17 +34,19 @@
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt;
-use faer::linalg::matmul::matmul;
 use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
 use faer::reborrow::ReborrowMut;
-use faer::{Accum, Mat, MatMut, MatRef, Par, Side, Spec};
+use faer::{Mat, MatMut, MatRef, Par, Side, Spec};
 
 use crate::contribution::Contribution;
 use crate::error::{Error, Result};
 
-/// Measured cost of one column of a rank update relative to `1/3` of a column of a Cholesky
-/// refactorization, per `N²` (see the crate README: the crossover lies at `k ≈ 6 × this`).
-pub const UPDATE_TO_FACTOR_COST: f64 = 1.0;
+/// Cost of one column of a rank update relative to `1/3` of a column of a refactorization,
+/// per `N²`, as measured for a whole revisit session (benchmark `basis_update/crossover_*`:
+/// the two paths cost the same at `k ≈ 32` for both `d = 4` and `d = 16`, so
+/// `6 · c = 32`). The blocked Cholesky runs at matrix-multiply speed; faer's rank update is
+/// bound by vector operations and runs about 4× slower per flop.
+pub const UPDATE_TO_FACTOR_COST: f64 = 5.3;
 
 /// The factor is refactored when the shift has moved by more than this ratio since it was
 /// built: PCG's condition number is bounded by the ratio.
@@ -99,17 +101,17 @@ pub struct SolveStats {
 ///
 /// `A_a` and `b_a` are accumulated with compensated (two-sum) summation, as `hi + lo`: a
 /// revisit subtracts exactly what it added, so the stored system stays equal to the sum over
-/// live tasks even when a removed contribution dwarfed the rest.
+/// live tasks even when a removed contribution dwarfed the rest. Only the lower triangle of
+/// `A_a` is stored (the upper one is zero), which halves the memory traffic of an update.
 #[derive(Debug, Clone)]
 struct Block {
-    /// `A_a = a + a_lo`, full symmetric `N × N`.
+    /// `A_a = a + a_lo`, lower triangles of `N × N` matrices.
     a: Mat<f64>,
     a_lo: Mat<f64>,
     /// `b_a = b + b_lo`, `N × 1`.
     b: Mat<f64>,
     b_lo: Mat<f64>,
-    /// `a + a_lo` and `b + b_lo` rounded once, refreshed at each solve.
-    a_eff: Mat<f64>,
+    /// `b + b_lo` rounded once.
     b_eff: Mat<f64>,
     /// Lower Cholesky factor of `A_a,applied + shift·I`, if built.
     factor: Option<Factor>,
@@ -331,7 +333,9 @@ impl BasisSystem {
                 for i2 in 0..n {
                     for j1 in 0..k {
                         for i1 in 0..n {
-                            let at = (j1 * n + i1, j2 * n + i2);
+                            // Lower triangle stored; the upper one mirrors it.
+                            let (r, c) = (j1 * n + i1, j2 * n + i2);
+                            let at = if r >= c { (r, c) } else { (c, r) };
                             a[(j1 * d + index * n + i1, j2 * d + index * n + i2)] =
                                 block.a[at] + block.a_lo[at];
                         }
@@ -371,8 +375,7 @@ impl BasisSystem {
                 a_lo: Mat::zeros(size, size),
                 b: Mat::zeros(size, 1),
                 b_lo: Mat::zeros(size, 1),
-                a_eff: Mat::zeros(0, 0),
-                b_eff: Mat::zeros(0, 0),
+                b_eff: Mat::zeros(size, 1),
                 factor: None,
             })
             .collect();
@@ -406,29 +409,42 @@ impl BasisSystem {
         if m != self.m {
             self.coarsen(m);
         }
+        let size = n * self.k;
+        let mut column = vec![0.0; size];
         for (index, block) in self.blocks.iter_mut().enumerate() {
             let off = index * n;
-            for &j2 in &live {
+            // Column (j2, i2) of (s sᵀ) ⊗ Γ_a is s_j2 · (s ⊗ Γ_a[:, i2]).
+            for i2 in 0..n {
                 for &j1 in &live {
-                    let w = sign * c.s[j1] * c.s[j2];
-                    for i2 in 0..n {
-                        for i1 in 0..n {
-                            let at = (j1 * n + i1, j2 * n + i2);
-                            two_sum_add(
-                                &mut block.a[at],
-                                &mut block.a_lo[at],
-                                w * c.gamma[(off + i1, off + i2)],
-                            );
+                    for i1 in 0..n {
+                        column[j1 * n + i1] = c.s[j1] * c.gamma[(off + i1, off + i2)];
+                    }
+                }
+                for &j2 in &live {
+                    let w = sign * c.s[j2];
+                    let col = j2 * n + i2;
+                    let hi = block.a.col_as_slice_mut(col);
+                    let lo = block.a_lo.col_as_slice_mut(col);
+                    // The lower triangle: rows from `col` on.
+                    for &j1 in live.iter().filter(|&&j1| j1 >= j2) {
+                        let rows = (j1 * n).max(col)..(j1 + 1) * n;
+                        let entries =
+                            hi[rows.clone()].iter_mut().zip(&mut lo[rows.clone()]).zip(&column[rows]);
+                        for ((h, l), &x) in entries {
+                            two_sum_add(h, l, w * x);
                         }
                     }
                 }
+            }
+            for &j in &live {
                 for i in 0..n {
-                    let at = (j2 * n + i, 0);
+                    let at = (j * n + i, 0);
                     two_sum_add(
                         &mut block.b[at],
                         &mut block.b_lo[at],
-                        sign * c.s[j2] * c.gamma_alpha[off + i],
+                        sign * c.s[j] * c.gamma_alpha[off + i],
                     );
+                    block.b_eff[at] = block.b[at] + block.b_lo[at];
                 }
             }
         }
@@ -486,6 +502,7 @@ impl BasisSystem {
                     let (to, from) = ((j2 * new_n + off + i2, 0), (j2 * old_n + i2, 0));
                     target.b[to] = block.b[from];
                     target.b_lo[to] = block.b_lo[from];
+                    target.b_eff[to] = block.b_eff[from];
                 }
             }
         }
@@ -503,8 +520,6 @@ impl BasisSystem {
         let rank: usize = pending_add.iter().chain(pending_remove).map(|p| p.blocks[index].1.len()).sum();
         let strategy = self.strategy;
         let block = &mut self.blocks[index];
-        block.a_eff = &block.a + &block.a_lo;
-        block.b_eff = &block.b + &block.b_lo;
 
         let refactor = match &block.factor {
             None => true,
@@ -582,7 +597,7 @@ fn factor_block(block: &mut Block, index: usize, shift: f64, stats: &mut SolveSt
     let mut l = block.factor.take().map_or_else(|| Mat::zeros(size, size), |f| f.l);
     for j in 0..size {
         for i in 0..size {
-            l[(i, j)] = if i < j { 0.0 } else { block.a_eff[(i, j)] };
+            l[(i, j)] = if i < j { 0.0 } else { block.a[(i, j)] + block.a_lo[(i, j)] };
         }
         l[(j, j)] += shift;
     }
@@ -607,12 +622,28 @@ fn factor_block(block: &mut Block, index: usize, shift: f64, stats: &mut SolveSt
     }
 }
 
-/// `y ← (A + shift·I) x`.
-fn apply_operator(y: MatMut<'_, f64>, a: MatRef<'_, f64>, x: MatRef<'_, f64>, shift: f64) {
-    let mut y = y;
-    matmul(y.rb_mut(), Accum::Replace, a, x, 1.0, Par::Seq);
-    for i in 0..x.nrows() {
-        y[(i, 0)] += shift * x[(i, 0)];
+/// `y ← (A + shift·I) x` with `A = hi + lo` given by lower triangles.
+fn apply_operator(y: &mut Mat<f64>, block: &Block, x: &Mat<f64>, shift: f64) {
+    let (x, y) = (x.col_as_slice(0), y.col_as_slice_mut(0));
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi = shift * xi;
+    }
+    symv_lower_add(y, block.a.as_ref(), x);
+    symv_lower_add(y, block.a_lo.as_ref(), x);
+}
+
+/// `y += A x` for symmetric `A` given by its lower triangle (column-major, as BLAS `symv`).
+fn symv_lower_add(y: &mut [f64], a: MatRef<'_, f64>, x: &[f64]) {
+    let size = x.len();
+    for j in 0..size {
+        let column = &a.col(j).try_as_col_major().expect("owned matrices are column-major").as_slice()[j..];
+        let (xj, mut acc) = (x[j], 0.0);
+        y[j] += column[0] * xj;
+        for ((yi, &xi), &aij) in y[j + 1..].iter_mut().zip(&x[j + 1..]).zip(&column[1..]) {
+            *yi += aij * xj;
+            acc += aij * xi;
+        }
+        y[j] += acc;
     }
 }
 
@@ -629,20 +660,22 @@ fn dot(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> f64 {
 /// preconditioned right-hand side. Returns `(x, iterations, converged)`.
 fn pcg(block: &Block, shift: f64) -> (Mat<f64>, usize, bool) {
     let l = block.factor.as_ref().expect("a factor exists before PCG").l.as_ref();
-    let (a, b) = (block.a_eff.as_ref(), block.b_eff.as_ref());
+    let (a, b) = (block.a.as_ref(), block.b_eff.as_ref());
     let size = a.nrows();
-    let op_norm = (a.squared_norm_l2()
-        + 2.0 * shift * (0..size).map(|i| a[(i, i)]).sum::<f64>()
-        + shift * shift * size as f64)
-        .max(0.0)
-        .sqrt();
+    // ‖A + shift·I‖_F from the lower triangle (`hi` alone: `lo` is far below its precision).
+    let diagonal: f64 = (0..size).map(|i| a[(i, i)]).sum();
+    let diagonal_sq: f64 = (0..size).map(|i| a[(i, i)] * a[(i, i)]).sum();
+    let op_norm =
+        (2.0 * a.squared_norm_l2() - diagonal_sq + 2.0 * shift * diagonal + shift * shift * size as f64)
+            .max(0.0)
+            .sqrt();
     let b_norm = b.norm_l2();
     let tolerance = |x: &Mat<f64>| SOLVE_TOL * (op_norm * x.norm_l2() + b_norm);
 
     let mut x = b.to_owned();
     precondition(l, x.as_mut());
     let mut r = Mat::zeros(size, 1);
-    apply_operator(r.as_mut(), a, x.as_ref(), shift);
+    apply_operator(&mut r, block, &x, shift);
     for i in 0..size {
         r[(i, 0)] = b[(i, 0)] - r[(i, 0)];
     }
@@ -654,7 +687,7 @@ fn pcg(block: &Block, shift: f64) -> (Mat<f64>, usize, bool) {
     for iteration in 0..MAX_PCG_ITERATIONS {
         if r.norm_l2() <= tolerance(&x) {
             // Confirm on the true residual: the recursive one drifts.
-            apply_operator(q.as_mut(), a, x.as_ref(), shift);
+            apply_operator(&mut q, block, &x, shift);
             let true_residual = (0..size).map(|i| (b[(i, 0)] - q[(i, 0)]).powi(2)).sum::<f64>().sqrt();
             if true_residual <= 4.0 * tolerance(&x) {
                 return (x, iteration, true);
@@ -667,7 +700,7 @@ fn pcg(block: &Block, shift: f64) -> (Mat<f64>, usize, bool) {
             p.copy_from(&z);
             rz = dot(r.as_ref(), z.as_ref());
         }
-        apply_operator(q.as_mut(), a, p.as_ref(), shift);
+        apply_operator(&mut q, block, &p, shift);
         let pq = dot(p.as_ref(), q.as_ref());
         if pq <= 0.0 || !pq.is_finite() {
             return (x, iteration, false);
