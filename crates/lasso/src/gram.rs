@@ -1,0 +1,229 @@
+//! The Lasso in Gram form: `min_s μ‖s‖₁ + sᵀQs − 2cᵀs + ‖y‖²`.
+//!
+//! This is the form PG-ELLA needs (paper Eq. 5; SPEC.md §3): with `Q = LᵀΓL`, `c = LᵀΓα` and
+//! `‖y‖² = αᵀΓα` the objective is exactly `μ‖s‖₁ + (α − Ls)ᵀΓ(α − Ls)`, solved without a
+//! matrix square root of `Γ`. For a design matrix `X` and response `y` it is
+//! `μ‖s‖₁ + ‖y − Xs‖²` with `Q = XᵀX`, `c = Xᵀy`.
+//!
+//! Cyclic coordinate descent: coordinate `j` minimizes `Q_jj s_j² − 2ρ_j s_j + μ|s_j|` with
+//! `ρ_j = c_j − Σ_{i≠j} Q_ji s_i`, so `s_j = soft(ρ_j, μ/2) / Q_jj`; `Qs` is kept up to date in
+//! `O(k)` per changed coordinate. The constant `‖y‖²` does not change the minimizer; it is what
+//! makes the duality gap computable (the dual point is the scaled residual, as in
+//! scikit-learn's Gram solver), so every solution carries a certificate.
+
+use crate::error::{Error, Result, check_finite, check_len, check_penalty};
+use crate::solution::{Options, Solution, Status, elastic_net_gap, kkt_violation, soft_threshold};
+
+/// Relative tolerance of the symmetry and `2 × 2`-minor checks on `Q`.
+const PSD_TOL: f64 = 1e-10;
+
+/// A validated Gram-form Lasso problem. `Q` is `k × k`, column-major.
+///
+/// ```
+/// use lasso::{GramLasso, Options};
+///
+/// // Q = XᵀX and c = Xᵀy for X = I₂, y = (3, 0.2): the solution soft-thresholds y by μ/2.
+/// let q = [1.0, 0.0, 0.0, 1.0];
+/// let c = [3.0, 0.2];
+/// let problem = GramLasso::new(&q, &c, 9.04, 1.0).unwrap();
+/// let solution = problem.solve(&Options::default()).unwrap();
+/// assert!(solution.converged());
+/// assert!((solution.coefficients[0] - 2.5).abs() < 1e-12);
+/// assert_eq!(solution.coefficients[1], 0.0);
+/// assert_eq!(problem.critical_penalty(), 6.0);
+/// ```
+#[derive(Debug, Clone, Copy)]
+pub struct GramLasso<'a> {
+    q: &'a [f64],
+    c: &'a [f64],
+    k: usize,
+    y_sq: f64,
+    mu: f64,
+}
+
+impl<'a> GramLasso<'a> {
+    /// Validates `Q` (`k × k` column-major, symmetric PSD as far as can be told cheaply),
+    /// `c ∈ R^k`, the constant `‖y‖² ≥ 0` and the penalty `μ ≥ 0`.
+    ///
+    /// # Errors
+    /// [`Error::DimensionMismatch`], [`Error::NonFinite`], [`Error::InvalidPenalty`],
+    /// [`Error::NotPositiveSemiDefinite`], or [`Error::Unbounded`] if a coordinate without
+    /// curvature has a slope above the penalty.
+    pub fn new(q: &'a [f64], c: &'a [f64], y_sq: f64, mu: f64) -> Result<Self> {
+        let k = c.len();
+        check_len("q", q.len(), k * k)?;
+        check_finite("q", q)?;
+        check_finite("c", c)?;
+        check_penalty("y_sq", y_sq)?;
+        check_penalty("mu", mu)?;
+        let scale = q.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for j in 0..k {
+            let qjj = q[j + j * k];
+            if qjj < 0.0 {
+                return Err(Error::NotPositiveSemiDefinite { reason: "negative diagonal", row: j, col: j });
+            }
+            for i in j + 1..k {
+                let (qij, qji, qii) = (q[i + j * k], q[j + i * k], q[i + i * k]);
+                if (qij - qji).abs() > PSD_TOL * scale {
+                    return Err(Error::NotPositiveSemiDefinite { reason: "not symmetric", row: i, col: j });
+                }
+                if qij * qij > qii * qjj * (1.0 + PSD_TOL) + PSD_TOL * scale * scale {
+                    return Err(Error::NotPositiveSemiDefinite {
+                        reason: "negative 2×2 principal minor",
+                        row: i,
+                        col: j,
+                    });
+                }
+            }
+            if qjj == 0.0 && 2.0 * c[j].abs() > mu {
+                return Err(Error::Unbounded { coordinate: j, slope: 2.0 * c[j].abs() });
+            }
+        }
+        Ok(Self { q, c, k, y_sq, mu })
+    }
+
+    /// The same problem with another penalty.
+    ///
+    /// # Errors
+    /// As [`GramLasso::new`].
+    pub fn with_penalty(&self, mu: f64) -> Result<Self> {
+        Self::new(self.q, self.c, self.y_sq, mu)
+    }
+
+    /// The penalty `μ_max = 2‖c‖∞`: for every `μ ≥ μ_max` the solution is exactly zero.
+    pub fn critical_penalty(&self) -> f64 {
+        2.0 * self.c.iter().fold(0.0f64, |m, v| m.max(v.abs()))
+    }
+
+    /// The penalty `μ`.
+    pub fn penalty(&self) -> f64 {
+        self.mu
+    }
+
+    /// Solves from `s = 0`.
+    ///
+    /// # Errors
+    /// [`Error::NegativeGap`] if the certificate reveals an indefinite `Q` or an inconsistent
+    /// `‖y‖²`. Hitting the iteration limit is not an error: it is reported in
+    /// [`Solution::status`] (use [`Solution::into_converged`] to make it one).
+    pub fn solve(&self, options: &Options) -> Result<Solution> {
+        self.run(vec![0.0; self.k], options)
+    }
+
+    /// Solves from the warm start `s₀`.
+    ///
+    /// # Errors
+    /// As [`GramLasso::solve`], and [`Error::DimensionMismatch`] / [`Error::NonFinite`] for a
+    /// bad warm start.
+    pub fn solve_warm(&self, warm_start: &[f64], options: &Options) -> Result<Solution> {
+        check_len("warm_start", warm_start.len(), self.k)?;
+        check_finite("warm_start", warm_start)?;
+        self.run(warm_start.to_vec(), options)
+    }
+
+    /// Solutions along `penalties` in the order given (decreasing is the efficient order), each
+    /// warm-started from the previous one.
+    ///
+    /// # Errors
+    /// As [`GramLasso::solve`], and [`Error::InvalidPenalty`] for a bad penalty.
+    pub fn path(&self, penalties: &[f64], options: &Options) -> Result<Vec<Solution>> {
+        let mut warm = vec![0.0; self.k];
+        let mut solutions = Vec::with_capacity(penalties.len());
+        for &mu in penalties {
+            let solution = self.with_penalty(mu)?.solve_warm(&warm, options)?;
+            warm.clone_from(&solution.coefficients);
+            solutions.push(solution);
+        }
+        Ok(solutions)
+    }
+
+    fn q(&self, i: usize, j: usize) -> f64 {
+        self.q[i + j * self.k]
+    }
+
+    fn run(&self, mut s: Vec<f64>, options: &Options) -> Result<Solution> {
+        let k = self.k;
+        let mut g: Vec<f64> = (0..k).map(|i| (0..k).map(|j| self.q(i, j) * s[j]).sum()).collect();
+        let mut iterations = 0;
+        loop {
+            let certificate = self.certificate(&s, &g)?;
+            let met = match certificate.gap {
+                Some(gap) => gap <= options.tolerance * self.y_sq.max(f64::MIN_POSITIVE),
+                None => certificate.kkt <= options.tolerance * self.y_sq.sqrt().max(1.0),
+            };
+            if met || iterations >= options.max_iterations {
+                let status = if met { Status::Converged } else { Status::MaxIterations };
+                return Ok(Solution {
+                    coefficients: s,
+                    objective: certificate.objective,
+                    duality_gap: certificate.gap,
+                    kkt_violation: certificate.kkt,
+                    iterations,
+                    status,
+                });
+            }
+            iterations += 1;
+            for j in 0..k {
+                let qjj = self.q(j, j);
+                let old = s[j];
+                // Without curvature the coordinate is zero (new() ruled out unboundedness).
+                let new = if qjj > 0.0 {
+                    soft_threshold(self.c[j] - g[j] + qjj * old, 0.5 * self.mu) / qjj
+                } else {
+                    0.0
+                };
+                if new != old {
+                    let delta = new - old;
+                    for (i, gi) in g.iter_mut().enumerate() {
+                        *gi += delta * self.q(i, j);
+                    }
+                    s[j] = new;
+                }
+            }
+        }
+    }
+
+    /// Objective, gap and KKT violation at `s` with `g = Qs`.
+    fn certificate(&self, s: &[f64], g: &[f64]) -> Result<Certificate> {
+        let (cs, sqs): (f64, f64) = (dot(self.c, s), dot(s, g));
+        let l1: f64 = s.iter().map(|v| v.abs()).sum();
+        // ‖y − Xs‖² cannot be negative for PSD Q and consistent ‖y‖²; if it is (beyond
+        // rounding), the objective is unbounded below and descent would run away.
+        let r_norm2 = self.y_sq - 2.0 * cs + sqs;
+        if r_norm2 < -1e-9 * self.y_sq.max(1.0) || !r_norm2.is_finite() {
+            return Err(Error::NegativeGap { gap: r_norm2 });
+        }
+        let r_norm2 = r_norm2.max(0.0);
+        let objective = r_norm2 + self.mu * l1;
+        let kkt = s
+            .iter()
+            .zip(g.iter().zip(self.c))
+            .map(|(&sj, (&gj, &cj))| {
+                let grad = 2.0 * (gj - cj);
+                kkt_violation(grad, sj, self.mu)
+            })
+            .fold(0.0f64, f64::max);
+        let gap = if self.mu > 0.0 {
+            let residual_corr: Vec<f64> = self.c.iter().zip(g).map(|(c, g)| c - g).collect();
+            let gap = 2.0 * elastic_net_gap(&residual_corr, r_norm2, self.y_sq - cs, s, 0.5 * self.mu, 0.0);
+            // Rounding leaves gaps of a few ulps of ‖y‖² either side of zero.
+            if gap < -1e-9 * self.y_sq.max(1.0) {
+                return Err(Error::NegativeGap { gap });
+            }
+            Some(gap.max(0.0))
+        } else {
+            None
+        };
+        Ok(Certificate { objective, gap, kkt })
+    }
+}
+
+struct Certificate {
+    objective: f64,
+    gap: Option<f64>,
+    kkt: f64,
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
