@@ -48,6 +48,23 @@ use crate::error::{Error, Result};
 /// bound by vector operations and runs about 4× slower per flop.
 pub const UPDATE_TO_FACTOR_COST: f64 = 5.3;
 
+/// Cost of one PCG iteration (two passes over `N²` entries: the product with `A` and the two
+/// triangular solves) in the same units as [`UPDATE_TO_FACTOR_COST`]: measured at 14 for
+/// `N = 512`, where everything sits in cache, and about 36 for `N = 2048`, where it streams
+/// from memory. A refactorization runs at matrix-multiply speed, so at the sizes of the paper's
+/// experiments the cost model usually prefers a refactor to a long PCG solve after a new task.
+pub const PCG_ITERATION_COST: f64 = 20.0;
+
+/// PCG iterations to reach [`SOLVE_TOL`] on a system of condition number `κ`, from the
+/// classical bound `2((√κ − 1)/(√κ + 1))^i`; one when `κ = 1` (the confirming residual).
+fn expected_pcg_iterations(kappa: f64) -> f64 {
+    if kappa <= 1.0 + 1e-12 {
+        return 1.0;
+    }
+    let rate = (kappa.sqrt() - 1.0) / (kappa.sqrt() + 1.0);
+    (SOLVE_TOL.ln() / rate.ln()).ceil().max(1.0)
+}
+
 /// The factor is refactored when the shift has moved by more than this ratio since it was
 /// built: PCG's condition number is bounded by the ratio.
 pub const MAX_SHIFT_RATIO: f64 = 2.0;
@@ -168,6 +185,8 @@ pub struct BasisSystem {
     /// Current number of blocks `m` (so `n = d/m`).
     m: usize,
     blocks: Vec<Block>,
+    /// Contributions (with sign) not yet added into the stored `A` and `b`.
+    terms: Vec<(Contribution, f64)>,
     /// Changes to the exact `A` not yet applied to the factors: additions first, removals after.
     pending_add: Vec<Pending>,
     pending_remove: Vec<Pending>,
@@ -198,6 +217,7 @@ impl BasisSystem {
             strategy: UpdateStrategy::CostModel,
             m: d,
             blocks: Vec::new(),
+            terms: Vec::new(),
             pending_add: Vec::new(),
             pending_remove: Vec::new(),
             stats: SolveStats::default(),
@@ -308,6 +328,7 @@ impl BasisSystem {
         if self.tasks == 0 {
             return Err(Error::NoTasks);
         }
+        self.flush_terms();
         let shift = self.lambda * self.tasks as f64;
         let n = self.d / self.m;
         let pending_add = std::mem::take(&mut self.pending_add);
@@ -325,7 +346,8 @@ impl BasisSystem {
     }
 
     /// The dense `dk × dk` matrix `A` in the natural `vec(L)` order (for inspection and tests).
-    pub fn a_dense(&self) -> Mat<f64> {
+    pub fn a_dense(&mut self) -> Mat<f64> {
+        self.flush_terms();
         let (d, k, n) = (self.d, self.k, self.d / self.m);
         let mut a = Mat::zeros(d * k, d * k);
         for (index, block) in self.blocks.iter().enumerate() {
@@ -347,7 +369,8 @@ impl BasisSystem {
     }
 
     /// The vector `b` in the natural `vec(L)` order.
-    pub fn b_dense(&self) -> faer::Col<f64> {
+    pub fn b_dense(&mut self) -> faer::Col<f64> {
+        self.flush_terms();
         let (d, k, n) = (self.d, self.k, self.d / self.m);
         let mut b = faer::Col::zeros(d * k);
         for (index, block) in self.blocks.iter().enumerate() {
@@ -362,6 +385,7 @@ impl BasisSystem {
 
     fn is_empty(&self) -> bool {
         self.blocks.iter().all(|b| b.a.norm_max() == 0.0 && b.b.norm_max() == 0.0)
+            && self.terms.is_empty()
             && self.pending_add.is_empty()
             && self.pending_remove.is_empty()
     }
@@ -409,50 +433,76 @@ impl BasisSystem {
         if m != self.m {
             self.coarsen(m);
         }
-        let size = n * self.k;
-        let mut column = vec![0.0; size];
-        for (index, block) in self.blocks.iter_mut().enumerate() {
-            let off = index * n;
-            // Column (j2, i2) of (s sᵀ) ⊗ Γ_a is s_j2 · (s ⊗ Γ_a[:, i2]).
-            for i2 in 0..n {
-                for &j1 in &live {
-                    for i1 in 0..n {
-                        column[j1 * n + i1] = c.s[j1] * c.gamma[(off + i1, off + i2)];
-                    }
-                }
-                for &j2 in &live {
-                    let w = sign * c.s[j2];
-                    let col = j2 * n + i2;
-                    let hi = block.a.col_as_slice_mut(col);
-                    let lo = block.a_lo.col_as_slice_mut(col);
-                    // The lower triangle: rows from `col` on.
-                    for &j1 in live.iter().filter(|&&j1| j1 >= j2) {
-                        let rows = (j1 * n).max(col)..(j1 + 1) * n;
-                        let entries =
-                            hi[rows.clone()].iter_mut().zip(&mut lo[rows.clone()]).zip(&column[rows]);
-                        for ((h, l), &x) in entries {
-                            two_sum_add(h, l, w * x);
-                        }
-                    }
-                }
-            }
-            for &j in &live {
-                for i in 0..n {
-                    let at = (j * n + i, 0);
-                    two_sum_add(
-                        &mut block.b[at],
-                        &mut block.b_lo[at],
-                        sign * c.s[j] * c.gamma_alpha[off + i],
-                    );
-                    block.b_eff[at] = block.b[at] + block.b_lo[at];
-                }
-            }
+        if !live.is_empty() {
+            self.terms.push((c.clone(), sign));
         }
         if !live.is_empty() {
             let pending = Pending { s: c.s.clone(), blocks: factors };
             if sign > 0.0 { self.pending_add.push(pending) } else { self.pending_remove.push(pending) }
         }
         Ok(())
+    }
+
+    /// Adds the pending contributions' terms to the stored `A` and `b`, in one pass over each
+    /// column of `A` for all of them (a revisit's removal and addition cost one pass, not two).
+    fn flush_terms(&mut self) {
+        if self.terms.is_empty() {
+            return;
+        }
+        let terms = std::mem::take(&mut self.terms);
+        let (k, n) = (self.k, self.d / self.m);
+        let size = n * k;
+        let live: Vec<Vec<usize>> =
+            terms.iter().map(|(c, _)| (0..k).filter(|&j| c.s[j] != 0.0).collect()).collect();
+        let mut columns = vec![0.0; size * terms.len()];
+        for (index, block) in self.blocks.iter_mut().enumerate() {
+            let off = index * n;
+            for i2 in 0..n {
+                // Column (j2, i2) of (s sᵀ) ⊗ Γ_a is s_j2 · (s ⊗ Γ_a[:, i2]).
+                for (t, (c, _)) in terms.iter().enumerate() {
+                    let column = &mut columns[t * size..(t + 1) * size];
+                    for &j1 in &live[t] {
+                        for i1 in 0..n {
+                            column[j1 * n + i1] = c.s[j1] * c.gamma[(off + i1, off + i2)];
+                        }
+                    }
+                }
+                for j2 in 0..k {
+                    let col = j2 * n + i2;
+                    let hi = block.a.col_as_slice_mut(col);
+                    let lo = block.a_lo.col_as_slice_mut(col);
+                    for (t, (c, sign)) in terms.iter().enumerate() {
+                        let w = sign * c.s[j2];
+                        if w == 0.0 {
+                            continue;
+                        }
+                        let column = &columns[t * size..(t + 1) * size];
+                        // The lower triangle: rows from `col` on.
+                        for &j1 in live[t].iter().filter(|&&j1| j1 >= j2) {
+                            let rows = (j1 * n).max(col)..(j1 + 1) * n;
+                            let entries =
+                                hi[rows.clone()].iter_mut().zip(&mut lo[rows.clone()]).zip(&column[rows]);
+                            for ((h, l), &x) in entries {
+                                two_sum_add(h, l, w * x);
+                            }
+                        }
+                    }
+                }
+            }
+            for (t, (c, sign)) in terms.iter().enumerate() {
+                for &j in &live[t] {
+                    for i in 0..n {
+                        let at = (j * n + i, 0);
+                        two_sum_add(
+                            &mut block.b[at],
+                            &mut block.b_lo[at],
+                            sign * c.s[j] * c.gamma_alpha[off + i],
+                        );
+                        block.b_eff[at] = block.b[at] + block.b_lo[at];
+                    }
+                }
+            }
+        }
     }
 
     /// The number of blocks the system must have to hold `c` exactly.
@@ -524,13 +574,19 @@ impl BasisSystem {
         let refactor = match &block.factor {
             None => true,
             Some(f) => {
-                let ratio = shift / f.shift;
-                let shift_moved = !(1.0 / MAX_SHIFT_RATIO..=MAX_SHIFT_RATIO).contains(&ratio);
-                shift_moved
+                // PCG on the stale factor has condition number at most κ.
+                let kappa = (shift / f.shift).max(f.shift / shift);
+                let changed = rank > 0 || kappa > 1.0;
+                kappa > MAX_SHIFT_RATIO
                     || match strategy {
-                        UpdateStrategy::AlwaysRefactor => rank > 0,
+                        UpdateStrategy::AlwaysRefactor => changed,
                         UpdateStrategy::AlwaysUpdate => false,
-                        UpdateStrategy::CostModel => UPDATE_TO_FACTOR_COST * rank as f64 > size as f64 / 3.0,
+                        UpdateStrategy::CostModel => {
+                            let update = UPDATE_TO_FACTOR_COST * rank as f64
+                                + PCG_ITERATION_COST * expected_pcg_iterations(kappa);
+                            let refactor = size as f64 / 3.0 + PCG_ITERATION_COST;
+                            changed && refactor < update
+                        }
                     }
             }
         };
@@ -622,29 +678,36 @@ fn factor_block(block: &mut Block, index: usize, shift: f64, stats: &mut SolveSt
     }
 }
 
-/// `y ← (A + shift·I) x` with `A = hi + lo` given by lower triangles.
-fn apply_operator(y: &mut Mat<f64>, block: &Block, x: &Mat<f64>, shift: f64) {
+/// `y ← (A + shift·I) x` with `A = hi + lo` given by lower triangles. Returns `‖hi‖_F²`,
+/// which costs nothing extra while the entries stream by.
+fn apply_operator(y: &mut Mat<f64>, block: &Block, x: &Mat<f64>, shift: f64) -> f64 {
     let (x, y) = (x.col_as_slice(0), y.col_as_slice_mut(0));
     for (yi, xi) in y.iter_mut().zip(x) {
         *yi = shift * xi;
     }
-    symv_lower_add(y, block.a.as_ref(), x);
+    let norm_sq = symv_lower_add(y, block.a.as_ref(), x);
     symv_lower_add(y, block.a_lo.as_ref(), x);
+    norm_sq
 }
 
-/// `y += A x` for symmetric `A` given by its lower triangle (column-major, as BLAS `symv`).
-fn symv_lower_add(y: &mut [f64], a: MatRef<'_, f64>, x: &[f64]) {
+/// `y += A x` for symmetric `A` given by its lower triangle (column-major, as BLAS `symv`);
+/// returns `‖A‖_F²`.
+fn symv_lower_add(y: &mut [f64], a: MatRef<'_, f64>, x: &[f64]) -> f64 {
     let size = x.len();
+    let mut norm_sq = 0.0;
     for j in 0..size {
         let column = &a.col(j).try_as_col_major().expect("owned matrices are column-major").as_slice()[j..];
-        let (xj, mut acc) = (x[j], 0.0);
+        let (xj, mut acc, mut sq) = (x[j], 0.0, 0.0);
         y[j] += column[0] * xj;
         for ((yi, &xi), &aij) in y[j + 1..].iter_mut().zip(&x[j + 1..]).zip(&column[1..]) {
             *yi += aij * xj;
             acc += aij * xi;
+            sq += aij * aij;
         }
         y[j] += acc;
+        norm_sq += column[0] * column[0] + 2.0 * sq;
     }
+    norm_sq
 }
 
 fn precondition(l: MatRef<'_, f64>, mut r: MatMut<'_, f64>) {
@@ -657,49 +720,63 @@ fn dot(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> f64 {
 }
 
 /// PCG on `(A + shift·I) x = b` preconditioned by the block's factor, started from the
-/// preconditioned right-hand side. Returns `(x, iterations, converged)`.
+/// preconditioned right-hand side (the direct solve when the factor is current). Returns
+/// `(x, iterations, converged)`.
 fn pcg(block: &Block, shift: f64) -> (Mat<f64>, usize, bool) {
     let l = block.factor.as_ref().expect("a factor exists before PCG").l.as_ref();
-    let (a, b) = (block.a.as_ref(), block.b_eff.as_ref());
-    let size = a.nrows();
-    // ‖A + shift·I‖_F from the lower triangle (`hi` alone: `lo` is far below its precision).
-    let diagonal: f64 = (0..size).map(|i| a[(i, i)]).sum();
-    let diagonal_sq: f64 = (0..size).map(|i| a[(i, i)] * a[(i, i)]).sum();
-    let op_norm =
-        (2.0 * a.squared_norm_l2() - diagonal_sq + 2.0 * shift * diagonal + shift * shift * size as f64)
-            .max(0.0)
-            .sqrt();
+    let b = block.b_eff.as_ref();
+    let size = b.nrows();
     let b_norm = b.norm_l2();
-    let tolerance = |x: &Mat<f64>| SOLVE_TOL * (op_norm * x.norm_l2() + b_norm);
 
     let mut x = b.to_owned();
     precondition(l, x.as_mut());
     let mut r = Mat::zeros(size, 1);
-    apply_operator(&mut r, block, &x, shift);
+    let a_norm_sq = apply_operator(&mut r, block, &x, shift);
     for i in 0..size {
         r[(i, 0)] = b[(i, 0)] - r[(i, 0)];
     }
-    let mut z = r.clone();
-    precondition(l, z.as_mut());
-    let mut p = z.clone();
+    // ‖A + shift·I‖_F, with `hi` standing for `A` (`lo` is below its last bit).
+    let trace: f64 = (0..size).map(|i| block.a[(i, i)]).sum();
+    let op_norm = (a_norm_sq + 2.0 * shift * trace + shift * shift * size as f64).max(0.0).sqrt();
+    let tolerance = |x: &Mat<f64>| SOLVE_TOL * (op_norm * x.norm_l2() + b_norm);
+
+    let mut r_is_true = true;
+    let mut z = Mat::zeros(size, 1);
+    let mut p = Mat::zeros(size, 1);
     let mut q = Mat::zeros(size, 1);
-    let mut rz = dot(r.as_ref(), z.as_ref());
-    for iteration in 0..MAX_PCG_ITERATIONS {
+    let mut rz = 0.0;
+    let mut restart = true;
+    for iteration in 0..=MAX_PCG_ITERATIONS {
         if r.norm_l2() <= tolerance(&x) {
-            // Confirm on the true residual: the recursive one drifts.
-            apply_operator(&mut q, block, &x, shift);
-            let true_residual = (0..size).map(|i| (b[(i, 0)] - q[(i, 0)]).powi(2)).sum::<f64>().sqrt();
-            if true_residual <= 4.0 * tolerance(&x) {
+            if r_is_true {
                 return (x, iteration, true);
             }
+            // Confirm on the true residual: the recursive one drifts.
+            apply_operator(&mut q, block, &x, shift);
             for i in 0..size {
                 r[(i, 0)] = b[(i, 0)] - q[(i, 0)];
             }
-            z.copy_from(&r);
-            precondition(l, z.as_mut());
-            p.copy_from(&z);
-            rz = dot(r.as_ref(), z.as_ref());
+            if r.norm_l2() <= tolerance(&x) {
+                return (x, iteration, true);
+            }
+            restart = true;
         }
+        if iteration == MAX_PCG_ITERATIONS {
+            break;
+        }
+        z.copy_from(&r);
+        precondition(l, z.as_mut());
+        let rz_next = dot(r.as_ref(), z.as_ref());
+        if restart {
+            p.copy_from(&z);
+            restart = false;
+        } else {
+            let beta = rz_next / rz;
+            for i in 0..size {
+                p[(i, 0)] = z[(i, 0)] + beta * p[(i, 0)];
+            }
+        }
+        rz = rz_next;
         apply_operator(&mut q, block, &p, shift);
         let pq = dot(p.as_ref(), q.as_ref());
         if pq <= 0.0 || !pq.is_finite() {
@@ -710,15 +787,7 @@ fn pcg(block: &Block, shift: f64) -> (Mat<f64>, usize, bool) {
             x[(i, 0)] += step * p[(i, 0)];
             r[(i, 0)] -= step * q[(i, 0)];
         }
-        z.copy_from(&r);
-        precondition(l, z.as_mut());
-        let rz_next = dot(r.as_ref(), z.as_ref());
-        let beta = rz_next / rz;
-        rz = rz_next;
-        for i in 0..size {
-            p[(i, 0)] = z[(i, 0)] + beta * p[(i, 0)];
-        }
+        r_is_true = false;
     }
-    let converged = r.norm_l2() <= tolerance(&x);
-    (x, MAX_PCG_ITERATIONS, converged)
+    (x, MAX_PCG_ITERATIONS, false)
 }
