@@ -3,10 +3,11 @@
 //! # What is stored
 //!
 //! The system is kept in the equivalent form `(A + λT·I) vec(L) = b`. For each action block
-//! `a` (see below) it stores the exact matrix `A_a` and vector `b_a`, updated in `O(k²n²)` per
-//! contribution, and a Cholesky factor of `A_a + c₀·I` for some shift `c₀` (the last shift the
-//! factor was built at). The factor is a cache: the solution is always computed against the
-//! exact `A + λT·I` by preconditioned conjugate gradients (PCG) with the factor as
+//! `a` (see below) it stores the lower triangle of the exact matrix `A_a` and the vector `b_a`,
+//! accumulated with compensated summation (`O(k²n²)` per contribution, all of a session's
+//! contributions in one pass), and a Cholesky factor of `A_a + c₀·I` for some shift `c₀` (the
+//! last shift the factor was built at). The factor is a cache: the solution is always computed
+//! against the exact `A + λT·I` by preconditioned conjugate gradients (PCG) with the factor as
 //! preconditioner, so a stale or drifted factor costs iterations, never accuracy.
 //!
 //! # The paths, and their cost (`N = n·k` per block, `r` the rank of the pending change)
@@ -16,21 +17,24 @@
 //!   (`faer::linalg::cholesky::llt::update::rank_r_update_clobber`), `O(r·N²) = O(k²n³)`.
 //!   Updates are applied before downdates so every intermediate matrix is positive definite.
 //!   If a downdate loses positive definiteness numerically, the block is refactored.
-//! * **New task**: `T` grows by one, so the shift `λT` changes — a full-rank change. The factor
-//!   keeps its shift `c₀`; for the current shift `c`, PCG on `A + c·I` preconditioned by
-//!   `(A + c₀I)⁻¹` has all eigenvalues in `[1, c/c₀]`, so with `c ≤ 2c₀` it converges to
-//!   machine precision in about 20 iterations of `O(N²)` each. When `c/c₀` leaves `[½, 2]` the
-//!   block is refactored at `c`. `T` doubles only `log₂ T` times, so the amortized cost of
-//!   these refactors vanishes and a session costs `O(k²n³ + k²n²)` whatever `T` is.
+//! * **New task**: `T` grows by one, so the shift `λT` changes — a full-rank change, handled
+//!   exactly in one of two ways. Either the block is refactored at the new shift
+//!   (`O(N³)`), or the factor keeps its shift `c₀` and PCG solves `A + c·I` with it as
+//!   preconditioner: the preconditioned eigenvalues lie in `[1, κ]` with `κ = c/c₀`, so PCG
+//!   reaches machine precision in `ln(ε)/ln((√κ−1)/(√κ+1))` iterations of `O(N²)` (8 for
+//!   `κ = 1.05`, 20 for `κ = 2`). A factor older than `κ = 2` ([`MAX_SHIFT_RATIO`]) is always
+//!   rebuilt; `T` doubles only `log₂ T` times, so on this path the amortized cost of a new
+//!   task is `O(k²n³ + k²n²)` whatever `T` is. Which way is cheaper is the cost model's call.
 //! * **Block structure**: `Γ` is block-diagonal across the `m` action dimensions (`m` blocks of
 //!   `n` features, `d = n·m`). After permuting `vec(L)` the `dk × dk` system splits into `m`
 //!   independent systems of size `nk`, which cuts factorization costs by `m²` and update costs
 //!   by `m` (a revisit touches `m` blocks of rank `2n` instead of one of rank `2d`).
-//! * **Cost model**: a rank-`r` update of an `N × N` factor costs about `c_u·r·N²`, a refactor
-//!   about `c_f·N³/3`. With `r = 2n` and `N = nk` the update wins when `k > 6·c_u/c_f`. The
-//!   blocked Cholesky runs near matrix-multiply speed while the rank update is bound by
-//!   memory traffic, so `c_u/c_f` is well above one; [`UPDATE_TO_FACTOR_COST`] holds the
-//!   measured ratio, and [`UpdateStrategy::CostModel`] picks the cheaper path per block.
+//! * **Cost model** ([`UpdateStrategy::CostModel`], per block and per solve): a rank-`r`
+//!   update costs about `c_u·r·N²`, a PCG iteration `c_p·N²`, a refactor `N³/3`, in one unit.
+//!   The constants [`UPDATE_TO_FACTOR_COST`] (`c_u`) and [`PCG_ITERATION_COST`] (`c_p`) are
+//!   measured: the blocked Cholesky runs at matrix-multiply speed while the rank update and
+//!   PCG are bound by vector operations and memory traffic, so both are well above one. For a
+//!   revisit (`r = 2n`, `N = nk`) the update wins when `k > 6·c_u ≈ 32`, for any `n`.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt;
@@ -41,19 +45,19 @@ use faer::{Mat, MatMut, MatRef, Par, Side, Spec};
 use crate::contribution::Contribution;
 use crate::error::{Error, Result};
 
-/// Cost of one column of a rank update relative to `1/3` of a column of a refactorization,
-/// per `N²`, as measured for a whole revisit session (benchmark `basis_update/crossover_*`:
-/// the two paths cost the same at `k ≈ 32` for both `d = 4` and `d = 16`, so
-/// `6 · c = 32`). The blocked Cholesky runs at matrix-multiply speed; faer's rank update is
-/// bound by vector operations and runs about 4× slower per flop.
+/// Cost of one column of a rank update, per `N²`, in units where a refactorization costs
+/// `N³/3`. Measured for whole revisit sessions (benchmark `basis_update/crossover_*`): the
+/// two paths cost the same at `k ≈ 32` for both `d = 4` and `d = 16`, so `6·c_u ≈ 32`. faer's
+/// rank update alone measures `c_u ≈ 4.3` at `N = 512` and `N = 2048`.
 pub const UPDATE_TO_FACTOR_COST: f64 = 5.3;
 
 /// Cost of one PCG iteration (two passes over `N²` entries: the product with `A` and the two
-/// triangular solves) in the same units as [`UPDATE_TO_FACTOR_COST`]: measured at 14 for
-/// `N = 512`, where everything sits in cache, and about 36 for `N = 2048`, where it streams
-/// from memory. A refactorization runs at matrix-multiply speed, so at the sizes of the paper's
-/// experiments the cost model usually prefers a refactor to a long PCG solve after a new task.
-pub const PCG_ITERATION_COST: f64 = 20.0;
+/// triangular solves) in the same units as [`UPDATE_TO_FACTOR_COST`]: about 14 at `N = 512`,
+/// where everything sits in cache, and about 45 at `N ≥ 1024`, where it streams from memory
+/// (benchmark `basis_update/new_task_*` against `basis_update/dense_refactor_*`). A
+/// refactorization runs at matrix-multiply speed, so at the sizes of the paper's experiments
+/// the cost model prefers a refactor to a long PCG solve after a new task.
+pub const PCG_ITERATION_COST: f64 = 40.0;
 
 /// PCG iterations to reach [`SOLVE_TOL`] on a system of condition number `κ`, from the
 /// classical bound `2((√κ − 1)/(√κ + 1))^i`; one when `κ = 1` (the confirming residual).
@@ -476,15 +480,18 @@ impl BasisSystem {
                         if w == 0.0 {
                             continue;
                         }
+                        // The lower triangle, rows from `col` to the end of the last live block
+                        // (rows of zero coefficients inside hold zeros and add exactly nothing).
+                        let last = live[t].last().map_or(0, |&j| (j + 1) * n);
+                        if last <= col {
+                            continue;
+                        }
+                        let rows = col..last;
                         let column = &columns[t * size..(t + 1) * size];
-                        // The lower triangle: rows from `col` on.
-                        for &j1 in live[t].iter().filter(|&&j1| j1 >= j2) {
-                            let rows = (j1 * n).max(col)..(j1 + 1) * n;
-                            let entries =
-                                hi[rows.clone()].iter_mut().zip(&mut lo[rows.clone()]).zip(&column[rows]);
-                            for ((h, l), &x) in entries {
-                                two_sum_add(h, l, w * x);
-                            }
+                        let entries =
+                            hi[rows.clone()].iter_mut().zip(&mut lo[rows.clone()]).zip(&column[rows]);
+                        for ((h, l), &x) in entries {
+                            two_sum_add(h, l, w * x);
                         }
                     }
                 }
