@@ -1,5 +1,8 @@
 //! Project chores, run as `cargo xtask <command>`; see `cargo xtask --help`.
 
+mod io;
+mod simulate;
+
 use clap::{Parser, Subcommand};
 
 /// Chores of the PG-ELLA workspace: run `cargo xtask <command> --help` for each.
@@ -12,25 +15,13 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Print the workspace's crates and what each is for.
-    Crates,
+    /// Simulate one task of a system and write the trajectory (CSV) and its description (JSON).
+    Simulate(simulate::SimulateArgs),
 }
 
-fn main() {
+fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        Command::Crates => {
-            for (name, what) in CRATES {
-                println!("{name:<16} {what}");
-            }
-        }
+        Command::Simulate(args) => simulate::run(&args),
     }
 }
-
-const CRATES: &[(&str, &str)] = &[
-    ("linalg-kron", "Kronecker/vec utilities and the exact incremental solve of the basis system"),
-    ("lasso", "coordinate-descent Lasso (Gram and design-matrix forms) with duality-gap certificates"),
-    ("policy-gradient", "linear-Gaussian policies, parallel rollouts, REINFORCE and eNAC"),
-    ("dynamics", "the paper's four systems, RK4, task samplers and LQR"),
-    ("pgella", "Algorithm 1: the online multi-task learner"),
-];

@@ -1,1 +1,20 @@
 #![doc = include_str!("../README.md")]
+
+pub mod cart_pole;
+mod domain;
+mod linalg;
+pub mod linear;
+pub mod lqr;
+pub mod mass_spring;
+pub mod quadrotor;
+mod system;
+mod task;
+pub mod three_link;
+
+pub use domain::{AnyTask, Domain};
+pub use linalg::{discretize, expm};
+pub use system::{Rk4, System};
+pub use task::{Environment, StepOutcome, Task, Termination};
+
+/// Standard gravity, m/s² (SPEC.md §4).
+pub const GRAVITY: f64 = 9.81;

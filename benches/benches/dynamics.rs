@@ -1,0 +1,51 @@
+//! Simulation speed of each system: one environment step (reward, RK4 with zero-order hold,
+//! bounds check) with a fixed small action, in steps per second on one core. This is the
+//! innermost loop of every rollout; the 3CP step includes its 10 RK4 substeps.
+
+use std::time::Duration;
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use dynamics::{Domain, Environment, Rk4};
+
+const STEPS: u64 = 1000;
+
+fn bench_steps(c: &mut Criterion) {
+    let mut group = c.benchmark_group("dynamics/step");
+    group.throughput(Throughput::Elements(STEPS));
+    for domain in [Domain::MassSpring, Domain::CartPole, Domain::ThreeLink, Domain::Quadrotor] {
+        let task = domain.sample(1);
+        let (p, m) = (task.state_dim(), task.action_dim());
+        let mut rk4 = Rk4::new(p);
+        let mut x = vec![0.0; p];
+        let action = vec![0.01; m];
+        group.bench_function(BenchmarkId::from_parameter(domain.name()), |b| {
+            b.iter(|| {
+                task.reset(&vec![0.0; p], &mut x);
+                let mut total = 0.0;
+                for _ in 0..STEPS {
+                    let out = task.step(&mut x, &action, &mut rk4);
+                    total += out.reward;
+                    if out.terminated.is_some() {
+                        task.reset(&vec![0.0; p], &mut x);
+                    }
+                }
+                std::hint::black_box(total)
+            });
+        });
+    }
+    group.finish();
+}
+
+fn config() -> Criterion {
+    Criterion::default()
+        .sample_size(20)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1))
+}
+
+criterion_group! {
+    name = benches;
+    config = config();
+    targets = bench_steps
+}
+criterion_main!(benches);

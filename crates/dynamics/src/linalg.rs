@@ -1,0 +1,108 @@
+//! Small dense helpers: a stack-allocated SPD solve for the mass matrices, and the matrix
+//! exponential for exact discretizations.
+
+use faer::Mat;
+
+/// Solves `M z = rhs` in place for a symmetric positive definite `N × N` matrix `M` given as
+/// row-major nested arrays, by Cholesky. Allocates nothing. Returns `false` if `M` is not
+/// numerically positive definite.
+pub(crate) fn solve_spd<const N: usize>(m: &[[f64; N]; N], rhs: &mut [f64; N]) -> bool {
+    let mut l = [[0.0; N]; N];
+    for j in 0..N {
+        let mut diag = m[j][j];
+        for k in 0..j {
+            diag -= l[j][k] * l[j][k];
+        }
+        if diag.is_nan() || diag <= 0.0 {
+            return false;
+        }
+        let ljj = diag.sqrt();
+        l[j][j] = ljj;
+        for i in j + 1..N {
+            let mut v = m[i][j];
+            for k in 0..j {
+                v -= l[i][k] * l[j][k];
+            }
+            l[i][j] = v / ljj;
+        }
+    }
+    for i in 0..N {
+        let mut v = rhs[i];
+        for k in 0..i {
+            v -= l[i][k] * rhs[k];
+        }
+        rhs[i] = v / l[i][i];
+    }
+    for i in (0..N).rev() {
+        let mut v = rhs[i];
+        for k in i + 1..N {
+            v -= l[k][i] * rhs[k];
+        }
+        rhs[i] = v / l[i][i];
+    }
+    true
+}
+
+/// The matrix exponential `exp(A)` by scaling and squaring with a degree-18 Taylor series
+/// (accurate to a few ulps for the small, moderately scaled matrices of this crate).
+pub fn expm(a: &Mat<f64>) -> Mat<f64> {
+    let n = a.nrows();
+    assert!(a.ncols() == n, "expm needs a square matrix");
+    let norm = (0..n).map(|i| (0..n).map(|j| a[(i, j)].abs()).sum::<f64>()).fold(0.0, f64::max);
+    let squarings = if norm > 0.5 { (norm / 0.5).log2().ceil() as u32 } else { 0 };
+    let scaled = a * faer::Scale(0.5f64.powi(squarings.cast_signed()));
+    let mut result = Mat::<f64>::identity(n, n);
+    let mut term = Mat::<f64>::identity(n, n);
+    for k in 1..=18 {
+        term = &term * &scaled * faer::Scale(1.0 / f64::from(k));
+        result += &term;
+    }
+    for _ in 0..squarings {
+        result = &result * &result;
+    }
+    result
+}
+
+/// Exact zero-order-hold discretization of `ẋ = Ax + Bu` with step `dt`:
+/// `A_d = exp(A dt)`, `B_d = ∫₀^dt exp(A s) ds B`, from the exponential of the augmented
+/// matrix `[[A, B], [0, 0]] dt`.
+pub fn discretize(a: &Mat<f64>, b: &Mat<f64>, dt: f64) -> (Mat<f64>, Mat<f64>) {
+    let (n, m) = (a.nrows(), b.ncols());
+    let aug = Mat::from_fn(n + m, n + m, |i, j| {
+        if i < n && j < n {
+            a[(i, j)] * dt
+        } else if i < n {
+            b[(i, j - n)] * dt
+        } else {
+            0.0
+        }
+    });
+    let e = expm(&aug);
+    (Mat::from_fn(n, n, |i, j| e[(i, j)]), Mat::from_fn(n, m, |i, j| e[(i, n + j)]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spd_solve_matches_faer() {
+        let m = [[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 2.0]];
+        let mut z = [1.0, 2.0, 3.0];
+        assert!(solve_spd(&m, &mut z));
+        let mm = Mat::from_fn(3, 3, |i, j| m[i][j]);
+        let back = &mm * Mat::from_fn(3, 1, |i, _| z[i]);
+        for (i, want) in [1.0, 2.0, 3.0].iter().enumerate() {
+            assert!((back[(i, 0)] - want).abs() < 1e-14);
+        }
+        assert!(!solve_spd(&[[1.0, 2.0], [2.0, 1.0]], &mut [1.0, 1.0]));
+    }
+
+    #[test]
+    fn expm_of_a_rotation_generator() {
+        let t = 2.5f64;
+        let a = faer::mat![[0.0, -t], [t, 0.0]];
+        let e = expm(&a);
+        assert!((e[(0, 0)] - t.cos()).abs() < 1e-13 && (e[(1, 0)] - t.sin()).abs() < 1e-13);
+    }
+}

@@ -1,0 +1,75 @@
+//! A linear system `ẋ = Ax + Bu`: the ground truth for estimator tests, whose flow is known
+//! exactly (`exp(At)`).
+
+use faer::Mat;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::system::System;
+use crate::task::Task;
+
+/// `ẋ = Ax + Bu`, with `a` and `b` stored by rows (SPEC.md §4 names).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LinearSystem {
+    /// `A`, `p × p`, by rows.
+    pub a: Vec<Vec<f64>>,
+    /// `B`, `p × m`, by rows.
+    pub b: Vec<Vec<f64>>,
+}
+
+impl LinearSystem {
+    /// `A` and `B` from faer matrices.
+    pub fn from_matrices(a: &Mat<f64>, b: &Mat<f64>) -> Self {
+        assert!(a.nrows() == a.ncols() && b.nrows() == a.nrows(), "A must be p × p and B p × m");
+        let rows =
+            |m: &Mat<f64>| (0..m.nrows()).map(|i| (0..m.ncols()).map(|j| m[(i, j)]).collect()).collect();
+        Self { a: rows(a), b: rows(b) }
+    }
+
+    /// `A` as a matrix.
+    pub fn a_matrix(&self) -> Mat<f64> {
+        Mat::from_fn(self.a.len(), self.a.len(), |i, j| self.a[i][j])
+    }
+
+    /// `B` as a matrix.
+    pub fn b_matrix(&self) -> Mat<f64> {
+        Mat::from_fn(self.b.len(), self.b.first().map_or(0, Vec::len), |i, j| self.b[i][j])
+    }
+
+    /// A damped oscillator `p̈ = −ω² p − 2ζω ṗ + u`, task `seed`: `ω ~ U[0.5, 2]` rad/s,
+    /// `ζ ~ U[0.05, 0.5]`, starting near `(1, 0)`, goal the origin, `dt = 0.05` s.
+    pub fn sample_oscillator(seed: u64) -> Task<Self> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let w = rng.random_range(0.5..=2.0);
+        let zeta = rng.random_range(0.05..=0.5);
+        Task {
+            system: Self {
+                a: vec![vec![0.0, 1.0], vec![-w * w, -2.0 * zeta * w]],
+                b: vec![vec![0.0], vec![1.0]],
+            },
+            dt: 0.05,
+            substeps: 1,
+            goal: vec![0.0, 0.0],
+            initial_mean: vec![1.0, 0.0],
+            initial_std: vec![0.1, 0.1],
+            bounds: vec![100.0, 100.0],
+        }
+    }
+}
+
+impl System for LinearSystem {
+    fn state_dim(&self) -> usize {
+        self.a.len()
+    }
+    fn action_dim(&self) -> usize {
+        self.b.first().map_or(0, Vec::len)
+    }
+    fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
+        for (i, out) in dx.iter_mut().enumerate() {
+            let ax: f64 = self.a[i].iter().zip(x).map(|(a, x)| a * x).sum();
+            let bu: f64 = self.b[i].iter().zip(u).map(|(b, u)| b * u).sum();
+            *out = ax + bu;
+        }
+    }
+}

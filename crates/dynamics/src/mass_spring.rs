@@ -1,0 +1,88 @@
+//! SM: the mass-spring-damper `m p̈ = F − k p − d ṗ`, driven to a goal `⟨i, 0⟩`.
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::system::{System, names};
+use crate::task::Task;
+
+/// Parameters (SPEC.md §4 names): spring `k` (N/m), damping `d` (N s/m), mass `m` (kg), and the
+/// task's `goal = ⟨i, 0⟩`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MassSpringDamper {
+    /// Spring constant, N/m.
+    pub k: f64,
+    /// Damping constant, N s/m.
+    pub d: f64,
+    /// Mass, kg.
+    pub m: f64,
+    /// Goal state `(p, ṗ)`.
+    pub goal: [f64; 2],
+}
+
+impl System for MassSpringDamper {
+    fn state_dim(&self) -> usize {
+        2
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
+        dx[0] = x[1];
+        dx[1] = (u[0] - self.k * x[0] - self.d * x[1]) / self.m;
+    }
+    fn state_names(&self) -> Vec<String> {
+        names(&["p", "p_dot"])
+    }
+    fn action_names(&self) -> Vec<String> {
+        names(&["F"])
+    }
+}
+
+/// Parameter ranges (paper Table 1) and the choices the paper leaves open.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MassSpringRanges {
+    /// `k ∈ [1, 10]`.
+    pub k: [f64; 2],
+    /// `d ∈ [0.01, 0.2]`.
+    pub d: [f64; 2],
+    /// `m ∈ [0.5, 5]`.
+    pub m: [f64; 2],
+    /// Goal positions `i ∈ {0, …, max_goal}` (paper: 5).
+    pub max_goal: u32,
+    /// Time step (choice: 0.05 s, so 150 steps span 7.5 s, a few periods of the slowest task).
+    pub dt: f64,
+}
+
+impl Default for MassSpringRanges {
+    fn default() -> Self {
+        Self { k: [1.0, 10.0], d: [0.01, 0.2], m: [0.5, 5.0], max_goal: 5, dt: 0.05 }
+    }
+}
+
+impl MassSpringRanges {
+    /// Draws a task from the ranges, deterministically from `seed`.
+    ///
+    /// Choices where the paper is silent: the mass starts near rest at a task-specific
+    /// position, `μ_0 = (p₀, 0)` with `p₀ ~ U[−1, 1]`, `σ_0 = (0.1, 0.1)`; the episode ends if
+    /// `|p − i| > 20` m or `|ṗ| > 50` m/s.
+    pub fn sample(&self, seed: u64) -> Task<MassSpringDamper> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let k = rng.random_range(self.k[0]..=self.k[1]);
+        let d = rng.random_range(self.d[0]..=self.d[1]);
+        let m = rng.random_range(self.m[0]..=self.m[1]);
+        let goal = [f64::from(rng.random_range(0..=self.max_goal)), 0.0];
+        let p0 = rng.random_range(-1.0..=1.0);
+        Task {
+            system: MassSpringDamper { k, d, m, goal },
+            dt: self.dt,
+            substeps: 1,
+            goal: goal.to_vec(),
+            initial_mean: vec![p0, 0.0],
+            initial_std: vec![0.1, 0.1],
+            bounds: vec![20.0, 50.0],
+        }
+    }
+}

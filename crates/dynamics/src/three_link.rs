@@ -1,0 +1,191 @@
+//! 3CP: a three-link inverted pendulum on a cart, from its Lagrangian (SPEC.md §4).
+//!
+//! `q = (x, φ₁, φ₂, φ₃)` with absolute link angles from upright. Link `i` has length `l_i`,
+//! mass `m_i`, centre of mass `a_i` from its lower joint and inertia `I_i` about it; with
+//! `h_i = m_i a_i + l_i Σ_{j>i} m_j` the equations are `M(q) q̈ + C(q, q̇) q̇ + G(q) = Bu − Dq̇`:
+//!
+//! ```text
+//! M₀₀ = m_c + Σ m_i,  M₀ᵢ = h_i cos φ_i,  Mᵢᵢ = I_i + m_i a_i² + l_i² Σ_{j>i} m_j,
+//! Mᵢⱼ = l_i h_j cos(φ_i − φ_j) (i < j),
+//! cart row:  −Σ_i h_i sin φ_i φ̇_i²,   link rows:  Σ_{j≠i} l_min(i,j) h_max(i,j) sin(φ_i − φ_j) φ̇_j²,
+//! gravity:   −g h_i sin φ_i,
+//! damping:   cart −d_c ẋ;  τ₁ = −d₁φ̇₁ + d₂(φ̇₂ − φ̇₁),  τ₂ = −d₂(φ̇₂ − φ̇₁) + d₃(φ̇₃ − φ̇₂),  τ₃ = −d₃(φ̇₃ − φ̇₂).
+//! ```
+//!
+//! `M q̈ = rhs` is solved by a stack-allocated Cholesky at each RK4 stage.
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::GRAVITY;
+use crate::linalg::solve_spd;
+use crate::system::{System, names};
+use crate::task::Task;
+
+/// Parameters (SPEC.md §4 names).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ThreeLinkCartPole {
+    /// Cart mass, kg.
+    pub mc: f64,
+    /// Cart damping, N s/m.
+    pub dc: f64,
+    /// Link masses, kg.
+    pub m: [f64; 3],
+    /// Link lengths, m.
+    pub l: [f64; 3],
+    /// Centre of mass of each link from its lower joint, m.
+    pub a: [f64; 3],
+    /// Link inertias about their centres of mass, kg m².
+    pub i: [f64; 3],
+    /// Joint damping, N m s.
+    pub d: [f64; 3],
+}
+
+impl ThreeLinkCartPole {
+    fn h(&self) -> [f64; 3] {
+        let m = self.m;
+        [m[0] * self.a[0] + self.l[0] * (m[1] + m[2]), m[1] * self.a[1] + self.l[1] * m[2], m[2] * self.a[2]]
+    }
+
+    /// The mass matrix `M(q)` for `q = (x, φ₁, φ₂, φ₃)`.
+    pub fn mass_matrix(&self, q: &[f64]) -> [[f64; 4]; 4] {
+        let h = self.h();
+        let mut mm = [[0.0; 4]; 4];
+        mm[0][0] = self.mc + self.m.iter().sum::<f64>();
+        for i in 0..3 {
+            let beyond: f64 = self.m[i + 1..].iter().sum();
+            mm[0][i + 1] = h[i] * q[i + 1].cos();
+            mm[i + 1][0] = mm[0][i + 1];
+            mm[i + 1][i + 1] = self.i[i] + self.m[i] * self.a[i] * self.a[i] + self.l[i] * self.l[i] * beyond;
+            for j in i + 1..3 {
+                let v = self.l[i] * h[j] * (q[i + 1] - q[j + 1]).cos();
+                mm[i + 1][j + 1] = v;
+                mm[j + 1][i + 1] = v;
+            }
+        }
+        mm
+    }
+
+    /// Kinetic plus potential energy, `½ q̇ᵀ M q̇ + g Σ h_i cos φ_i`.
+    pub fn energy(&self, x: &[f64]) -> f64 {
+        let mm = self.mass_matrix(&x[..4]);
+        let qd = &x[4..8];
+        let kinetic: f64 =
+            (0..4).map(|i| (0..4).map(|j| qd[i] * mm[i][j] * qd[j]).sum::<f64>()).sum::<f64>() * 0.5;
+        let h = self.h();
+        kinetic + GRAVITY * (0..3).map(|i| h[i] * x[i + 1].cos()).sum::<f64>()
+    }
+}
+
+impl System for ThreeLinkCartPole {
+    fn state_dim(&self) -> usize {
+        8
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
+        let (q, qd) = (&x[..4], &x[4..8]);
+        let h = self.h();
+        let mm = self.mass_matrix(q);
+        let phi = [q[1], q[2], q[3]];
+        let rate = [qd[1], qd[2], qd[3]];
+        let torque = [
+            -self.d[0] * rate[0] + self.d[1] * (rate[1] - rate[0]),
+            -self.d[1] * (rate[1] - rate[0]) + self.d[2] * (rate[2] - rate[1]),
+            -self.d[2] * (rate[2] - rate[1]),
+        ];
+        let mut rhs = [0.0; 4];
+        rhs[0] =
+            u[0] - self.dc * qd[0] + (0..3).map(|i| h[i] * phi[i].sin() * rate[i] * rate[i]).sum::<f64>();
+        for i in 0..3 {
+            let mut v = torque[i] + GRAVITY * h[i] * phi[i].sin();
+            for j in (0..3).filter(|&j| j != i) {
+                let (lo, hi) = (i.min(j), i.max(j));
+                v -= self.l[lo] * h[hi] * (phi[i] - phi[j]).sin() * rate[j] * rate[j];
+            }
+            rhs[i + 1] = v;
+        }
+        if !solve_spd(&mm, &mut rhs) {
+            // Only non-finite states make M lose definiteness; propagate that as NaN so the
+            // episode layer reports it.
+            rhs = [f64::NAN; 4];
+        }
+        dx[..4].copy_from_slice(qd);
+        dx[4..8].copy_from_slice(&rhs);
+    }
+    fn state_names(&self) -> Vec<String> {
+        names(&["x", "phi1", "phi2", "phi3", "x_dot", "phi1_dot", "phi2_dot", "phi3_dot"])
+    }
+    fn action_names(&self) -> Vec<String> {
+        names(&["F"])
+    }
+}
+
+/// Parameter ranges (paper Table 1) and the choices the paper leaves open.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThreeLinkRanges {
+    /// `m_c ∈ [0.5, 1.5]`.
+    pub mc: [f64; 2],
+    /// `l₁ ∈ [0.3, 0.5]`, `l₂ ∈ [0.2, 0.4]`, `l₃ ∈ [0.1, 0.3]`.
+    pub l: [[f64; 2]; 3],
+    /// `d₁ ∈ [0.1, 0.2]`, `d₂ ∈ [0.01, 0.02]`, `d₃ ∈ [0.1, 0.2]`.
+    pub d: [[f64; 2]; 3],
+    /// `I_i ∈ [1e−6, 1e−4]`.
+    pub i: [f64; 2],
+    /// Link masses (choice, the paper gives none: 0.2, 0.15 and 0.1 kg, lighter towards the tip).
+    pub m: [f64; 3],
+    /// Cart damping (choice: 0.05 N s/m, the middle of the cart-pole's range).
+    pub dc: f64,
+    /// Control period (choice: 0.01 s; the links fall in a few tenths of a second).
+    pub dt: f64,
+    /// RK4 steps per control period (choice: 10, an integration step of 1 ms). The paper's
+    /// joint damping on links of inertia ~3e−4 kg m² relaxes in ~2 ms, so the system is stiff:
+    /// one RK4 step of 10 ms is unstable.
+    pub substeps: usize,
+}
+
+impl Default for ThreeLinkRanges {
+    fn default() -> Self {
+        Self {
+            mc: [0.5, 1.5],
+            l: [[0.3, 0.5], [0.2, 0.4], [0.1, 0.3]],
+            d: [[0.1, 0.2], [0.01, 0.02], [0.1, 0.2]],
+            i: [1e-6, 1e-4],
+            m: [0.2, 0.15, 0.1],
+            dc: 0.05,
+            dt: 0.01,
+            substeps: 10,
+        }
+    }
+}
+
+impl ThreeLinkRanges {
+    /// Draws a task, deterministically from `seed`.
+    ///
+    /// Choices where the paper is silent: uniform links, `a_i = l_i/2`; the goal is the upright
+    /// equilibrium at the origin; `μ_0 = (x₀, φ₀₁, φ₀₂, φ₀₃, 0, 0, 0, 0)` with `x₀ ~ U[−0.2, 0.2]`
+    /// m and `φ₀ᵢ ~ U[−0.05, 0.05]` rad, `σ_0 = 0.01` for every component; the episode ends when
+    /// a link passes horizontal, the cart leaves `|x| ≤ 5` m, or a speed exceeds 30.
+    pub fn sample(&self, seed: u64) -> Task<ThreeLinkCartPole> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mc = rng.random_range(self.mc[0]..=self.mc[1]);
+        let l = self.l.map(|r| rng.random_range(r[0]..=r[1]));
+        let d = self.d.map(|r| rng.random_range(r[0]..=r[1]));
+        let i = [(); 3].map(|()| rng.random_range(self.i[0]..=self.i[1]));
+        let x0 = rng.random_range(-0.2..=0.2);
+        let phi0 = [(); 3].map(|()| rng.random_range(-0.05..=0.05));
+        let half = std::f64::consts::FRAC_PI_2;
+        Task {
+            system: ThreeLinkCartPole { mc, dc: self.dc, m: self.m, l, a: l.map(|v| v / 2.0), i, d },
+            dt: self.dt,
+            substeps: self.substeps,
+            goal: vec![0.0; 8],
+            initial_mean: vec![x0, phi0[0], phi0[1], phi0[2], 0.0, 0.0, 0.0, 0.0],
+            initial_std: vec![0.01; 8],
+            bounds: vec![5.0, half, half, half, 30.0, 30.0, 30.0, 30.0],
+        }
+    }
+}
