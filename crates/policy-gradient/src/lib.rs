@@ -1,1 +1,15 @@
 #![doc = include_str!("../README.md")]
+
+mod error;
+mod estimator;
+mod learner;
+mod policy;
+mod rollout;
+mod step;
+
+pub use error::{Error, Result};
+pub use estimator::{Enac, Estimate, Estimator, HessianForm, Reinforce, hessian};
+pub use learner::{Iteration, LineSearch, PolicyGradient, evaluate, line_search};
+pub use policy::{Features, LinearGaussianPolicy};
+pub use rollout::{Batch, Stream, TrajectorySummary, rollout};
+pub use step::StepRule;

@@ -1,0 +1,51 @@
+//! The crate's error type.
+
+/// What can be wrong with a batch or a request to an estimator.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum Error {
+    /// A trajectory summary holds a NaN or an infinity.
+    #[error("trajectory {trajectory} of the batch has a non-finite {what}")]
+    NonFinite {
+        /// Index of the trajectory.
+        trajectory: usize,
+        /// Which quantity (`"return"`, `"score"`, `"features"`).
+        what: &'static str,
+    },
+    /// The eNAC regression has `d + 1` unknowns and needs at least as many trajectories, unless
+    /// a ridge is set.
+    #[error("eNAC needs at least {needed} trajectories for {needed} unknowns without a ridge, got {got}")]
+    TooFewTrajectories {
+        /// Trajectories in the batch.
+        got: usize,
+        /// `d + 1`.
+        needed: usize,
+    },
+    /// The return-weighted Hessian needs non-positive returns (paper Sec. 4.2.1).
+    #[error("the return-weighted Hessian needs R(τ) ≤ 0, but trajectory {trajectory} has R = {value}")]
+    PositiveReturn {
+        /// Index of the trajectory.
+        trajectory: usize,
+        /// Its average reward `R(τ)`.
+        value: f64,
+    },
+    /// The batch is empty.
+    #[error("the batch holds no trajectories")]
+    EmptyBatch,
+    /// A policy parameter is not finite, or a standard deviation not positive.
+    #[error("invalid policy: {what}")]
+    InvalidPolicy {
+        /// What is wrong.
+        what: &'static str,
+    },
+    /// A step size or trust region is not finite and positive.
+    #[error("invalid step {what} = {value}")]
+    InvalidStep {
+        /// Which parameter.
+        what: &'static str,
+        /// Its value.
+        value: f64,
+    },
+}
+
+/// `Result` with this crate's [`Error`].
+pub type Result<T, E = Error> = core::result::Result<T, E>;

@@ -1,0 +1,134 @@
+//! The linear-Gaussian policy `a = Θᵀφ(x) + ε`, `ε ~ N(0, diag(σ²))` (SPEC.md §1).
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// The policy features `φ(x)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Features {
+    /// `φ(x) = [x − g, 1]`: goal-relative state plus a bias (the default; without the bias a
+    /// linear policy cannot hold a mass-spring at a goal `⟨i, 0⟩ ≠ 0`).
+    GoalRelativeWithBias,
+    /// `φ(x) = x − g`.
+    GoalRelative,
+}
+
+impl Features {
+    /// `n`, the number of features for a state of dimension `p`.
+    pub fn dim(self, p: usize) -> usize {
+        match self {
+            Self::GoalRelativeWithBias => p + 1,
+            Self::GoalRelative => p,
+        }
+    }
+
+    /// Writes `φ(x)` into `out`.
+    pub fn write(self, x: &[f64], goal: &[f64], out: &mut [f64]) {
+        for ((o, xi), gi) in out.iter_mut().zip(x).zip(goal) {
+            *o = xi - gi;
+        }
+        if self == Self::GoalRelativeWithBias {
+            out[x.len()] = 1.0;
+        }
+    }
+}
+
+/// A linear-Gaussian policy over `n` features and `m` action dimensions with parameters
+/// `θ = vec(Θ) ∈ R^{n·m}`, column-major: column `j` of `Θ` (the weights of action `j`) is
+/// `θ[j·n .. (j+1)·n]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LinearGaussianPolicy {
+    /// The features.
+    pub features: Features,
+    /// `n`.
+    pub n: usize,
+    /// `m`.
+    pub m: usize,
+    /// `θ = vec(Θ)`, length `n·m`.
+    pub theta: Vec<f64>,
+    /// Standard deviation of each action dimension, length `m`.
+    pub sigma: Vec<f64>,
+}
+
+impl LinearGaussianPolicy {
+    /// The zero policy for states of dimension `p` and `m` actions, with standard deviations
+    /// `sigma`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidPolicy`] if a standard deviation is not finite and positive.
+    pub fn zeros(features: Features, p: usize, sigma: Vec<f64>) -> Result<Self> {
+        let n = features.dim(p);
+        let m = sigma.len();
+        let policy = Self { features, n, m, theta: vec![0.0; n * m], sigma };
+        policy.check()?;
+        Ok(policy)
+    }
+
+    /// `d = n·m`.
+    pub fn dim(&self) -> usize {
+        self.n * self.m
+    }
+
+    /// Checks that `θ` is finite with the right length and every `σ_j` finite and positive.
+    ///
+    /// # Errors
+    /// [`Error::InvalidPolicy`].
+    pub fn check(&self) -> Result<()> {
+        if self.theta.len() != self.n * self.m || self.sigma.len() != self.m {
+            return Err(Error::InvalidPolicy { what: "θ must have n·m entries and σ m" });
+        }
+        if self.theta.iter().any(|v| !v.is_finite()) {
+            return Err(Error::InvalidPolicy { what: "θ has a non-finite entry" });
+        }
+        if self.sigma.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(Error::InvalidPolicy { what: "σ must be finite and positive" });
+        }
+        Ok(())
+    }
+
+    /// The mean action `μ = Θᵀφ` into `out` (length `m`).
+    pub fn mean(&self, phi: &[f64], out: &mut [f64]) {
+        for (j, o) in out.iter_mut().enumerate() {
+            *o = self.theta[j * self.n..(j + 1) * self.n].iter().zip(phi).map(|(t, f)| t * f).sum();
+        }
+    }
+
+    /// `log π(a | x)` given `φ(x)`.
+    pub fn log_density(&self, phi: &[f64], a: &[f64]) -> f64 {
+        let mut mu = vec![0.0; self.m];
+        self.mean(phi, &mut mu);
+        (0..self.m)
+            .map(|j| {
+                let z = (a[j] - mu[j]) / self.sigma[j];
+                -0.5 * z * z - self.sigma[j].ln() - 0.5 * (2.0 * std::f64::consts::PI).ln()
+            })
+            .sum()
+    }
+
+    /// The score `∇_θ log π(a | x) = vec(φ (a − Θᵀφ)ᵀ diag(σ⁻²))` into `out` (length `d`).
+    pub fn score(&self, phi: &[f64], a: &[f64], out: &mut [f64]) {
+        for j in 0..self.m {
+            let mu: f64 = self.theta[j * self.n..(j + 1) * self.n].iter().zip(phi).map(|(t, f)| t * f).sum();
+            let w = (a[j] - mu) / (self.sigma[j] * self.sigma[j]);
+            for (o, f) in out[j * self.n..(j + 1) * self.n].iter_mut().zip(phi) {
+                *o = f * w;
+            }
+        }
+    }
+
+    /// The Hessian `∇²_θ log π = −blockdiag_j(φφᵀ/σ_j²)`, `d × d` column-major.
+    pub fn hessian(&self, phi: &[f64]) -> Vec<f64> {
+        let d = self.dim();
+        let mut h = vec![0.0; d * d];
+        for j in 0..self.m {
+            let s2 = self.sigma[j] * self.sigma[j];
+            for c in 0..self.n {
+                for r in 0..self.n {
+                    h[(j * self.n + r) + (j * self.n + c) * d] = -phi[r] * phi[c] / s2;
+                }
+            }
+        }
+        h
+    }
+}

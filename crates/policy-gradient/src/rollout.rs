@@ -1,0 +1,210 @@
+//! Deterministic parallel rollouts into a reusable batch.
+//!
+//! Trajectory `i` of iteration `k` on task `t` under base seed `s` draws all its randomness
+//! (initial state and exploration noise) from its own ChaCha8 stream, seeded by a SplitMix64
+//! mix of `(s, t, k, i)`. Trajectories are simulated in parallel with rayon but each writes only
+//! its own summary, and every sum over trajectories runs in index order afterwards, so a batch
+//! is bit-identical on one thread or many.
+
+use dynamics::{Environment, Rk4};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+
+use crate::policy::LinearGaussianPolicy;
+
+/// Where a batch's randomness comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Stream {
+    /// The base seed of the run.
+    pub seed: u64,
+    /// The task's index or key.
+    pub task: u64,
+    /// The iteration (or session) number.
+    pub iteration: u64,
+}
+
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl Stream {
+    /// The generator of trajectory `index`.
+    pub fn trajectory_rng(&self, index: u64) -> ChaCha8Rng {
+        let mut h = splitmix(self.seed);
+        for v in [self.task, self.iteration, index] {
+            h = splitmix(h ^ v);
+        }
+        ChaCha8Rng::seed_from_u64(h)
+    }
+}
+
+/// What an estimator needs of one trajectory, accumulated during the rollout.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrajectorySummary {
+    /// `Σ_h ψ_h`, `ψ_h = ∇_θ log π(a_h | x_h)` (length `d`).
+    pub score_sum: Vec<f64>,
+    /// `Σ_h γ^h ψ_h` (length `d`).
+    pub discounted_score_sum: Vec<f64>,
+    /// `Σ_h φ_h φ_hᵀ` (`n × n`, column-major).
+    pub feature_outer: Vec<f64>,
+    /// The discounted return `Σ_h γ^h r_{h+1}` over the full horizon.
+    pub discounted_return: f64,
+    /// The paper's performance measure, the average reward `R(τ) = (1/H) Σ_h r_{h+1}` (Eq. 1).
+    pub average_reward: f64,
+    /// Actions taken (`H` unless the trajectory left the domain).
+    pub steps: usize,
+}
+
+impl TrajectorySummary {
+    fn new(d: usize, n: usize) -> Self {
+        Self {
+            score_sum: vec![0.0; d],
+            discounted_score_sum: vec![0.0; d],
+            feature_outer: vec![0.0; n * n],
+            discounted_return: 0.0,
+            average_reward: 0.0,
+            steps: 0,
+        }
+    }
+}
+
+/// `N` trajectory summaries of horizon `H`, reused from iteration to iteration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Batch {
+    /// One summary per trajectory.
+    pub trajectories: Vec<TrajectorySummary>,
+    /// The horizon `H`.
+    pub horizon: usize,
+    /// The discount `γ` of the returns and discounted scores.
+    pub gamma: f64,
+}
+
+impl Batch {
+    /// An empty batch for `count` trajectories of `horizon` steps.
+    pub fn new(count: usize, horizon: usize, gamma: f64) -> Self {
+        Self { trajectories: Vec::with_capacity(count), horizon, gamma }
+    }
+
+    /// Number of trajectories.
+    pub fn len(&self) -> usize {
+        self.trajectories.len()
+    }
+
+    /// Whether the batch is empty.
+    pub fn is_empty(&self) -> bool {
+        self.trajectories.is_empty()
+    }
+
+    /// The mean of the trajectories' average rewards, the paper's performance.
+    pub fn mean_average_reward(&self) -> f64 {
+        self.trajectories.iter().map(|t| t.average_reward).sum::<f64>() / self.len() as f64
+    }
+}
+
+/// Per-thread scratch of a rollout: the state, features, action and integrator buffers.
+struct Scratch {
+    x: Vec<f64>,
+    phi: Vec<f64>,
+    a: Vec<f64>,
+    noise: Vec<f64>,
+    rk4: Rk4,
+}
+
+/// Simulates `count` trajectories of `policy` on `env` into `batch` (reusing its buffers), in
+/// parallel on the current rayon pool. A trajectory that leaves the domain stops acting and
+/// holds its last state: each remaining step earns that state's reward, so leaving early is
+/// never cheaper than staying.
+///
+/// # Panics
+/// If the policy's dimensions do not fit the environment.
+#[track_caller]
+pub fn rollout<E: Environment + ?Sized>(
+    env: &E,
+    policy: &LinearGaussianPolicy,
+    stream: Stream,
+    count: usize,
+    batch: &mut Batch,
+) {
+    let (p, m) = (env.state_dim(), env.action_dim());
+    let (n, d) = (policy.n, policy.dim());
+    assert!(policy.features.dim(p) == n && policy.m == m, "the policy does not fit the environment");
+    batch.trajectories.resize_with(count, || TrajectorySummary::new(d, n));
+    let (horizon, gamma) = (batch.horizon, batch.gamma);
+    batch.trajectories.par_iter_mut().enumerate().for_each_init(
+        || Scratch {
+            x: vec![0.0; p],
+            phi: vec![0.0; n],
+            a: vec![0.0; m],
+            noise: vec![0.0; p.max(m)],
+            rk4: Rk4::new(p),
+        },
+        |s, (index, summary)| {
+            let mut rng = stream.trajectory_rng(index as u64);
+            run_trajectory(env, policy, &mut rng, horizon, gamma, s, summary);
+        },
+    );
+}
+
+fn run_trajectory<E: Environment + ?Sized>(
+    env: &E,
+    policy: &LinearGaussianPolicy,
+    rng: &mut ChaCha8Rng,
+    horizon: usize,
+    gamma: f64,
+    s: &mut Scratch,
+    out: &mut TrajectorySummary,
+) {
+    let (n, m) = (policy.n, policy.m);
+    out.score_sum.fill(0.0);
+    out.discounted_score_sum.fill(0.0);
+    out.feature_outer.fill(0.0);
+    let p = s.x.len();
+    for v in &mut s.noise[..p] {
+        *v = StandardNormal.sample(rng);
+    }
+    env.reset(&s.noise[..p], &mut s.x);
+    let (mut ret, mut total, mut discount) = (0.0, 0.0, 1.0);
+    let mut steps = 0;
+    for h in 0..horizon {
+        policy.features.write(&s.x, env.goal(), &mut s.phi);
+        for j in 0..m {
+            let eps: f64 = StandardNormal.sample(rng);
+            let theta = &policy.theta[j * n..(j + 1) * n];
+            let mean: f64 = theta.iter().zip(&s.phi).map(|(t, f)| t * f).sum();
+            s.a[j] = mean + policy.sigma[j] * eps;
+            // ψ for action j: φ (a_j − μ_j)/σ_j² = φ ε_j/σ_j.
+            let w = eps / policy.sigma[j];
+            for (i, &f) in s.phi.iter().enumerate() {
+                out.score_sum[j * n + i] += f * w;
+                out.discounted_score_sum[j * n + i] += discount * f * w;
+            }
+        }
+        for c in 0..n {
+            for r in 0..n {
+                out.feature_outer[r + c * n] += s.phi[r] * s.phi[c];
+            }
+        }
+        let outcome = env.step(&mut s.x, &s.a, &mut s.rk4);
+        ret += discount * outcome.reward;
+        total += outcome.reward;
+        discount *= gamma;
+        steps += 1;
+        if outcome.terminated.is_some() {
+            // The state stays where it left the domain and keeps earning that reward.
+            for _ in h + 1..horizon {
+                ret += discount * outcome.reward;
+                total += outcome.reward;
+                discount *= gamma;
+            }
+            break;
+        }
+    }
+    out.discounted_return = ret;
+    out.average_reward = total / horizon as f64;
+    out.steps = steps;
+}

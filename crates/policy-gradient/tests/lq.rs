@@ -1,0 +1,476 @@
+//! The estimators against the closed forms of a linear-quadratic system (SPEC.md §2).
+//!
+//! `x⁺ = Ax + Ba`, `r = −(xᵀQx + aᵀRa)`, `a = Kx + ε` with `K = Θᵀ` (features `φ = x`),
+//! `x₀ ~ N(μ₀, S₀)`. With `A_K = A + BK`, `Q_K = Q + KᵀRK`, `X₀ = S₀ + μ₀μ₀ᵀ`,
+//! `X_{t+1} = A_K X_t A_Kᵀ + BΣBᵀ`, `P_H = 0`, `P_t = Q_K + γA_KᵀP_{t+1}A_K`:
+//! `J = −Σ_t γ^t [tr(Q_K X_t) + tr(RΣ)]`,
+//! `∇_K J = −2 Σ_t γ^t [(R + γBᵀP_{t+1}B)K + γBᵀP_{t+1}A] X_t`, and the Fisher of the
+//! trajectory is `blockdiag_j(Σ_t X_t / σ_j²)`.
+//!
+//! Monte Carlo comparisons are z-tests on the per-component standard error with a Bonferroni
+//! correction: each test's false-failure rate is at most 1e-3 (the seeds are fixed, so a run
+//! either always passes or always fails; these passed and were seen to fail on deliberately
+//! wrong estimators).
+
+use dynamics::lqr::dlqr;
+use dynamics::{Environment, Rk4, StepOutcome};
+use faer::linalg::solvers::Solve;
+use faer::{Mat, Side};
+use policy_gradient::{
+    Batch, Enac, Error, Estimator, Features, HessianForm, LinearGaussianPolicy, Reinforce, Stream, hessian,
+    rollout,
+};
+use proptest::prelude::*;
+
+struct Lq {
+    a: Mat<f64>,
+    b: Mat<f64>,
+    q: Mat<f64>,
+    r: Mat<f64>,
+    mu0: Vec<f64>,
+    std0: Vec<f64>,
+    goal: Vec<f64>,
+}
+
+impl Environment for Lq {
+    fn state_dim(&self) -> usize {
+        self.a.nrows()
+    }
+    fn action_dim(&self) -> usize {
+        self.b.ncols()
+    }
+    fn goal(&self) -> &[f64] {
+        &self.goal
+    }
+    fn reset(&self, xi: &[f64], x: &mut [f64]) {
+        for i in 0..x.len() {
+            x[i] = self.mu0[i] + self.std0[i] * xi[i];
+        }
+    }
+    fn step(&self, x: &mut [f64], a: &[f64], _: &mut Rk4) -> StepOutcome {
+        let (p, m) = (self.state_dim(), self.action_dim());
+        let xq: f64 = (0..p).map(|i| (0..p).map(|j| x[i] * self.q[(i, j)] * x[j]).sum::<f64>()).sum();
+        let ar: f64 = (0..m).map(|i| (0..m).map(|j| a[i] * self.r[(i, j)] * a[j]).sum::<f64>()).sum();
+        let next: Vec<f64> = (0..p)
+            .map(|i| {
+                (0..p).map(|j| self.a[(i, j)] * x[j]).sum::<f64>()
+                    + (0..m).map(|j| self.b[(i, j)] * a[j]).sum::<f64>()
+            })
+            .collect();
+        x.copy_from_slice(&next);
+        StepOutcome { reward: -(xq + ar), terminated: None }
+    }
+}
+
+fn scalar_system() -> Lq {
+    Lq {
+        a: faer::mat![[1.0, 0.1], [-0.2, 0.9]],
+        b: faer::mat![[0.0], [0.5]],
+        q: faer::mat![[1.0, 0.0], [0.0, 0.5]],
+        r: faer::mat![[0.1]],
+        mu0: vec![1.0, -0.5],
+        std0: vec![0.3, 0.2],
+        goal: vec![0.0, 0.0],
+    }
+}
+
+fn vector_system() -> Lq {
+    Lq {
+        a: faer::mat![[0.95, 0.2], [0.0, 0.9]],
+        b: faer::mat![[0.3, 0.0], [0.1, 0.4]],
+        q: faer::mat![[1.0, 0.2], [0.2, 0.6]],
+        r: faer::mat![[0.2, 0.0], [0.0, 0.1]],
+        mu0: vec![0.8, 0.6],
+        std0: vec![0.2, 0.3],
+        goal: vec![0.0, 0.0],
+    }
+}
+
+fn policy(env: &Lq, k: &Mat<f64>, sigma: Vec<f64>) -> LinearGaussianPolicy {
+    // θ = vec(Θ) with Θ = Kᵀ (p × m): column j of Θ is row j of K.
+    let (p, m) = (env.state_dim(), env.action_dim());
+    let mut pol = LinearGaussianPolicy::zeros(Features::GoalRelative, p, sigma).unwrap();
+    for j in 0..m {
+        for i in 0..p {
+            pol.theta[j * p + i] = k[(j, i)];
+        }
+    }
+    pol
+}
+
+/// `(J, ∇_θ J, Σ_t X_t, Σ_t γ^{2t}... )` by the closed forms: returns J, ∇_θ J (vec of Kᵀ),
+/// and `Σ_{t<H} X_t`.
+fn closed_form(
+    env: &Lq,
+    k: &Mat<f64>,
+    sigma: &[f64],
+    gamma: f64,
+    horizon: usize,
+) -> (f64, Vec<f64>, Mat<f64>) {
+    let (p, m) = (env.state_dim(), env.action_dim());
+    let cov = Mat::from_fn(m, m, |i, j| if i == j { sigma[i] * sigma[i] } else { 0.0 });
+    let ak = &env.a + &env.b * k;
+    let qk = &env.q + k.transpose() * &env.r * k;
+    let mut xs = Vec::with_capacity(horizon);
+    let mut x = Mat::from_fn(p, p, |i, j| {
+        env.mu0[i] * env.mu0[j] + if i == j { env.std0[i] * env.std0[i] } else { 0.0 }
+    });
+    for _ in 0..horizon {
+        xs.push(x.clone());
+        x = &ak * &x * ak.transpose() + &env.b * &cov * env.b.transpose();
+    }
+    let mut ps = vec![Mat::<f64>::zeros(p, p); horizon + 1];
+    for t in (0..horizon).rev() {
+        ps[t] = &qk + (ak.transpose() * &ps[t + 1] * &ak) * faer::Scale(gamma);
+    }
+    let trace = |m: &Mat<f64>| (0..m.nrows()).map(|i| m[(i, i)]).sum::<f64>();
+    let mut j = 0.0;
+    let mut g = 1.0;
+    let mut grad_k = Mat::<f64>::zeros(m, p);
+    let mut sum_x = Mat::<f64>::zeros(p, p);
+    for t in 0..horizon {
+        j -= g * (trace(&(&qk * &xs[t])) + trace(&(&env.r * &cov)));
+        let pn = &ps[t + 1];
+        let term = ((&env.r + (env.b.transpose() * pn * &env.b) * faer::Scale(gamma)) * k
+            + (env.b.transpose() * pn * &env.a) * faer::Scale(gamma))
+            * &xs[t];
+        grad_k -= term * faer::Scale(2.0 * g);
+        sum_x += &xs[t];
+        g *= gamma;
+    }
+    let mut grad = vec![0.0; p * m];
+    for jj in 0..m {
+        for i in 0..p {
+            grad[jj * p + i] = grad_k[(jj, i)];
+        }
+    }
+    (j, grad, sum_x)
+}
+
+/// Two-sided z critical value for a family of `count` tests at total false-failure rate 1e-3
+/// (Bonferroni), from the inverse normal CDF by bisection on erfc.
+fn z_critical(count: usize) -> f64 {
+    let alpha = 1e-3 / count as f64;
+    let (mut lo, mut hi) = (0.0f64, 10.0f64);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        // P(|Z| > mid) = erfc(mid/√2).
+        if erfc(mid / std::f64::consts::SQRT_2) > alpha { lo = mid } else { hi = mid }
+    }
+    hi
+}
+
+/// Complementary error function (Numerical Recipes' Chebyshev fit, relative error < 1.2e-7).
+fn erfc(x: f64) -> f64 {
+    let z = x.abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let r = t
+        * (-z * z - 1.265_512_23
+            + t * (1.000_023_68
+                + t * (0.374_091_96
+                    + t * (0.096_784_18
+                        + t * (-0.186_288_06
+                            + t * (0.278_868_07
+                                + t * (-1.135_203_98
+                                    + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
+            .exp();
+    if x >= 0.0 { r } else { 2.0 - r }
+}
+
+fn sample(
+    env: &Lq,
+    pol: &LinearGaussianPolicy,
+    count: usize,
+    horizon: usize,
+    gamma: f64,
+    seed: u64,
+) -> Batch {
+    let mut batch = Batch::new(count, horizon, gamma);
+    rollout(env, pol, Stream { seed, task: 0, iteration: 0 }, count, &mut batch);
+    batch
+}
+
+/// z-test of REINFORCE's gradient against the closed form.
+fn reinforce_z(env: &Lq, k: &Mat<f64>, sigma: &[f64], gamma: f64, seed: u64) -> (f64, f64) {
+    let horizon = 15;
+    let pol = policy(env, k, sigma.to_vec());
+    let batch = sample(env, &pol, 20_000, horizon, gamma, seed);
+    let est = Reinforce.estimate(&batch, &pol).unwrap();
+    let (_, grad, _) = closed_form(env, k, sigma, gamma, horizon);
+    let n = batch.len() as f64;
+    let mut worst = 0.0f64;
+    for j in 0..grad.len() {
+        let samples: Vec<f64> = batch
+            .trajectories
+            .iter()
+            .map(|t| t.score_sum[j] * (t.discounted_return - est.baseline[j]))
+            .collect();
+        let mean = samples.iter().sum::<f64>() / n;
+        let var = samples.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+        worst = worst.max(((est.direction[j] - grad[j]) / (var / n).sqrt()).abs());
+    }
+    (worst, z_critical(grad.len()))
+}
+
+#[test]
+fn closed_form_gradient_matches_finite_differences_of_the_closed_form() {
+    for (env, k) in
+        [(scalar_system(), faer::mat![[-0.3, -0.5]]), (vector_system(), faer::mat![[-0.2, 0.1], [0.0, -0.4]])]
+    {
+        let m = env.action_dim();
+        let sigma = vec![0.3; m];
+        for gamma in [1.0, 0.9] {
+            let (_, grad, _) = closed_form(&env, &k, &sigma, gamma, 15);
+            let p = env.state_dim();
+            for j in 0..m {
+                for i in 0..p {
+                    let h = 1e-6;
+                    let mut kp = k.clone();
+                    kp[(j, i)] += h;
+                    let mut km = k.clone();
+                    km[(j, i)] -= h;
+                    let fd = (closed_form(&env, &kp, &sigma, gamma, 15).0
+                        - closed_form(&env, &km, &sigma, gamma, 15).0)
+                        / (2.0 * h);
+                    assert!(
+                        (fd - grad[j * p + i]).abs() < 1e-5 * (1.0 + fd.abs()),
+                        "{fd} vs {}",
+                        grad[j * p + i]
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn reinforce_is_unbiased_scalar_and_vector_with_and_without_discount() {
+    let cases = [
+        (scalar_system(), faer::mat![[-0.3, -0.5]], vec![0.3]),
+        (vector_system(), faer::mat![[-0.2, 0.1], [0.0, -0.4]], vec![0.3, 0.2]),
+    ];
+    for (index, (env, k, sigma)) in cases.into_iter().enumerate() {
+        for (g, gamma) in [1.0, 0.9].into_iter().enumerate() {
+            let (z, critical) = reinforce_z(&env, &k, &sigma, gamma, 100 + (index * 2 + g) as u64);
+            assert!(z < critical, "case {index}, γ = {gamma}: |z| = {z} ≥ {critical}");
+        }
+    }
+}
+
+#[test]
+fn enac_points_along_the_exact_natural_gradient() {
+    for (env, k, sigma) in [
+        (scalar_system(), faer::mat![[-0.3, -0.5]], vec![0.3]),
+        (vector_system(), faer::mat![[-0.2, 0.1], [0.0, -0.4]], vec![0.3, 0.2]),
+    ] {
+        let horizon = 15;
+        let pol = policy(&env, &k, sigma.clone());
+        let batch = sample(&env, &pol, 20_000, horizon, 1.0, 7);
+        let w = Enac::default().estimate(&batch, &pol).unwrap().direction;
+        let (_, grad, sum_x) = closed_form(&env, &k, &sigma, 1.0, horizon);
+        let (p, m) = (env.state_dim(), env.action_dim());
+        // Exact natural gradient F⁻¹∇J with F = blockdiag_j(Σ_t X_t/σ_j²).
+        let mut natural = vec![0.0; p * m];
+        let llt = sum_x.llt(Side::Lower).unwrap();
+        for j in 0..m {
+            let g = Mat::from_fn(p, 1, |i, _| grad[j * p + i] * sigma[j] * sigma[j]);
+            let v = llt.solve(&g);
+            for i in 0..p {
+                natural[j * p + i] = v[(i, 0)];
+            }
+        }
+        let dot: f64 = w.iter().zip(&natural).map(|(a, b)| a * b).sum();
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let angle = (dot / (norm(&w) * norm(&natural))).clamp(-1.0, 1.0).acos().to_degrees();
+        // 20,000 episodes put the estimate within a couple of degrees; 5° leaves room.
+        assert!(angle < 5.0, "angle {angle}° between eNAC {w:?} and F⁻¹∇J {natural:?}");
+    }
+}
+
+#[test]
+fn fisher_and_hessian_estimates_match_sum_of_state_second_moments() {
+    let env = vector_system();
+    let k = faer::mat![[-0.2, 0.1], [0.0, -0.4]];
+    let sigma = vec![0.3, 0.2];
+    let horizon = 15;
+    let pol = policy(&env, &k, sigma.clone());
+    let batch = sample(&env, &pol, 20_000, horizon, 1.0, 11);
+    let (_, _, sum_x) = closed_form(&env, &k, &sigma, 1.0, horizon);
+    let (p, m) = (2, 2);
+    let n = batch.len() as f64;
+    let gamma_hat = hessian(&batch, &pol, HessianForm::Fisher, 0.0).unwrap();
+    let fisher_hat = Enac::default().estimate(&batch, &pol).unwrap().fisher;
+    let critical = z_critical(2 * p * p * m + 1);
+    for j in 0..m {
+        let s2 = sigma[j] * sigma[j];
+        for r in 0..p {
+            for c in 0..p {
+                let want = sum_x[(r, c)] / s2;
+                // Γ·H estimates Σ_t X_t/σ²: per-trajectory samples of Σ_h φφᵀ/σ².
+                let samples: Vec<f64> =
+                    batch.trajectories.iter().map(|t| t.feature_outer[r + c * p] / s2).collect();
+                let mean = samples.iter().sum::<f64>() / n;
+                let se = (samples.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt();
+                let got = gamma_hat[(j * p + r, j * p + c)] * horizon as f64;
+                assert!(((got - want) / se).abs() < critical, "Γ[{j}]({r},{c}): {got} vs {want} (se {se})");
+                // The trajectory Fisher E[ΨΨᵀ] has the same expectation; its samples are ΨᵢΨᵢᵀ.
+                let samples: Vec<f64> = batch
+                    .trajectories
+                    .iter()
+                    .map(|t| t.discounted_score_sum[j * p + r] * t.discounted_score_sum[j * p + c])
+                    .collect();
+                let mean = samples.iter().sum::<f64>() / n;
+                let se = (samples.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt();
+                let got = fisher_hat[(j * p + r, j * p + c)];
+                assert!(((got - want) / se).abs() < critical, "F[{j}]({r},{c}): {got} vs {want} (se {se})");
+            }
+        }
+        // Off-diagonal action blocks of Γ are exactly zero.
+        for r in 0..p {
+            for c in 0..p {
+                assert_eq!(gamma_hat[(r, p + c)], 0.0);
+            }
+        }
+    }
+    assert!(gamma_hat.self_adjoint_eigenvalues(Side::Lower).unwrap()[0] >= 0.0);
+}
+
+#[test]
+fn the_gradient_vanishes_at_the_lqr_optimum() {
+    // Discounted so the horizon is effectively infinite (0.8^200 ≈ 4e-20): the optimal static
+    // gain is the discounted LQR gain, i.e. the LQR of (√γA, √γB).
+    let env = scalar_system();
+    let gamma: f64 = 0.8;
+    let horizon = 200;
+    let lqr =
+        dlqr(&(&env.a * faer::Scale(gamma.sqrt())), &(&env.b * faer::Scale(gamma.sqrt())), &env.q, &env.r)
+            .unwrap();
+    let k = -&lqr.gain;
+    let sigma = vec![0.3];
+    let (_, grad, _) = closed_form(&env, &k, &sigma, gamma, horizon);
+    assert!(grad.iter().all(|g| g.abs() < 1e-9), "closed-form gradient at the optimum: {grad:?}");
+    let pol = policy(&env, &k, sigma);
+    let batch = sample(&env, &pol, 20_000, 40, gamma, 3);
+    let est = Reinforce.estimate(&batch, &pol).unwrap();
+    // Over 40 steps the truncation changes J by 0.8^40 ≈ 1e-4 relative: well inside the noise.
+    let n = batch.len() as f64;
+    for j in 0..2 {
+        let samples: Vec<f64> = batch
+            .trajectories
+            .iter()
+            .map(|t| t.score_sum[j] * (t.discounted_return - est.baseline[j]))
+            .collect();
+        let mean = samples.iter().sum::<f64>() / n;
+        let se = (samples.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt();
+        assert!(
+            (est.direction[j] / se).abs() < z_critical(2),
+            "component {j}: {} (se {se})",
+            est.direction[j]
+        );
+    }
+}
+
+#[test]
+fn enac_least_squares_equals_the_closed_form_of_peters_and_schaal() {
+    let env = vector_system();
+    let pol = policy(&env, &faer::mat![[-0.2, 0.1], [0.0, -0.4]], vec![0.3, 0.2]);
+    let batch = sample(&env, &pol, 200, 15, 0.95, 5);
+    let w = Enac::default().estimate(&batch, &pol).unwrap().direction;
+    // Table 4: F = ΣΨΨᵀ, g = ΣΨR, ψ̄ = ΣΨ, R̄ = ΣR, b = (R̄ − ψ̄ᵀF⁻¹g)/(N − ψ̄ᵀF⁻¹ψ̄), w = F⁻¹(g − ψ̄b).
+    let d = pol.dim();
+    let mut f = Mat::<f64>::zeros(d, d);
+    let mut g = Mat::<f64>::zeros(d, 1);
+    let mut psi_bar = Mat::<f64>::zeros(d, 1);
+    let mut r_bar = 0.0;
+    for t in &batch.trajectories {
+        let psi = &t.discounted_score_sum;
+        for r in 0..d {
+            for c in 0..d {
+                f[(r, c)] += psi[r] * psi[c];
+            }
+            g[(r, 0)] += psi[r] * t.discounted_return;
+            psi_bar[(r, 0)] += psi[r];
+        }
+        r_bar += t.discounted_return;
+    }
+    let llt = f.llt(Side::Lower).unwrap();
+    let (fg, fpsi) = (llt.solve(&g), llt.solve(&psi_bar));
+    let dot = |a: &Mat<f64>, b: &Mat<f64>| (0..d).map(|i| a[(i, 0)] * b[(i, 0)]).sum::<f64>();
+    let b = (r_bar - dot(&psi_bar, &fg)) / (batch.len() as f64 - dot(&psi_bar, &fpsi));
+    let want = llt.solve(&(&g - &psi_bar * faer::Scale(b)));
+    for i in 0..d {
+        assert!((w[i] - want[(i, 0)]).abs() < 1e-8 * (1.0 + want[(i, 0)].abs()), "{w:?} vs {want:?}");
+    }
+}
+
+proptest! {
+    #[test]
+    fn score_matches_finite_differences(theta in proptest::collection::vec(-2.0f64..2.0, 6), x in proptest::collection::vec(-2.0f64..2.0, 2), a in proptest::collection::vec(-2.0f64..2.0, 2)) {
+        // n = 3 features (with bias), m = 2 actions, so k-dependent layout bugs show.
+        let mut pol = LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, 2, vec![0.5, 1.3]).unwrap();
+        pol.theta = theta;
+        let mut phi = vec![0.0; 3];
+        pol.features.write(&x, &[0.2, -0.1], &mut phi);
+        let mut score = vec![0.0; 6];
+        pol.score(&phi, &a, &mut score);
+        let hessian = pol.hessian(&phi);
+        for i in 0..6 {
+            let h = 1e-6;
+            let mut up = pol.clone();
+            up.theta[i] += h;
+            let mut down = pol.clone();
+            down.theta[i] -= h;
+            let fd = (up.log_density(&phi, &a) - down.log_density(&phi, &a)) / (2.0 * h);
+            prop_assert!((fd - score[i]).abs() < 1e-6 * (1.0 + fd.abs()));
+            // And the Hessian column against differences of the score.
+            let (mut su, mut sd) = (vec![0.0; 6], vec![0.0; 6]);
+            up.score(&phi, &a, &mut su);
+            down.score(&phi, &a, &mut sd);
+            for r in 0..6 {
+                prop_assert!(((su[r] - sd[r]) / (2.0 * h) - hessian[r + i * 6]).abs() < 1e-6);
+            }
+        }
+    }
+}
+
+#[test]
+fn rollouts_are_bit_identical_on_one_thread_or_many() {
+    let env = vector_system();
+    let pol = policy(&env, &faer::mat![[-0.2, 0.1], [0.0, -0.4]], vec![0.3, 0.2]);
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| sample(&env, &pol, 257, 30, 0.9, 42))
+    };
+    assert_eq!(run(1), run(4));
+    assert_ne!(run(1), sample(&env, &pol, 257, 30, 0.9, 43));
+}
+
+#[test]
+fn bad_input_is_a_typed_error() {
+    let env = vector_system();
+    let pol = policy(&env, &faer::mat![[-0.2, 0.1], [0.0, -0.4]], vec![0.3, 0.2]);
+    let batch = sample(&env, &pol, 4, 10, 1.0, 1);
+    assert_eq!(
+        Enac::default().estimate(&batch, &pol).unwrap_err(),
+        Error::TooFewTrajectories { got: 4, needed: 5 }
+    );
+    assert!(Enac { ridge: 1e-3 }.estimate(&batch, &pol).is_ok());
+    let mut broken = batch.clone();
+    broken.trajectories[2].discounted_return = f64::NAN;
+    assert_eq!(
+        Reinforce.estimate(&broken, &pol).unwrap_err(),
+        Error::NonFinite { trajectory: 2, what: "return" }
+    );
+    let mut positive = batch.clone();
+    positive.trajectories[1].average_reward = 0.5;
+    assert!(matches!(
+        hessian(&positive, &pol, HessianForm::ReturnWeighted, 0.0),
+        Err(Error::PositiveReturn { trajectory: 1, .. })
+    ));
+    assert!(hessian(&batch, &pol, HessianForm::ReturnWeighted, 0.0).is_ok());
+    assert_eq!(Reinforce.estimate(&Batch::new(0, 10, 1.0), &pol).unwrap_err(), Error::EmptyBatch);
+    assert!(LinearGaussianPolicy::zeros(Features::GoalRelative, 2, vec![0.0]).is_err());
+}
