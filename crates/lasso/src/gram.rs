@@ -145,6 +145,7 @@ impl<'a> GramLasso<'a> {
         let k = self.k;
         let mut g: Vec<f64> = (0..k).map(|i| (0..k).map(|j| self.q(i, j) * s[j]).sum()).collect();
         let mut iterations = 0;
+        let mut last_signs: Vec<i8> = Vec::new();
         loop {
             let certificate = self.certificate(&s, &g)?;
             let met = match certificate.gap {
@@ -180,7 +181,59 @@ impl<'a> GramLasso<'a> {
                     s[j] = new;
                 }
             }
+            // Once a sweep leaves the sign pattern unchanged, the active set is probably found:
+            // solve for it exactly. Coordinate descent alone converges only linearly, slowly
+            // when columns of L are nearly collinear in the Γ metric.
+            let signs: Vec<i8> = s
+                .iter()
+                .map(|v| {
+                    if *v > 0.0 {
+                        1
+                    } else if *v < 0.0 {
+                        -1
+                    } else {
+                        0
+                    }
+                })
+                .collect();
+            if signs == last_signs
+                && let Some(polished) = self.polish(&s, &signs)
+            {
+                s = polished;
+                g = (0..k).map(|i| (0..k).map(|j| self.q(i, j) * s[j]).sum()).collect();
+            }
+            last_signs = signs;
         }
+    }
+
+    /// The exact minimizer on the sign pattern `signs`: `Q_AA s_A = c_A − (μ/2) σ_A`, if it keeps
+    /// those signs and does not increase the objective.
+    fn polish(&self, s: &[f64], signs: &[i8]) -> Option<Vec<f64>> {
+        let active: Vec<usize> = (0..self.k).filter(|&j| signs[j] != 0).collect();
+        if active.is_empty() {
+            return None;
+        }
+        let a = active.len();
+        let mut m: Vec<f64> = (0..a * a).map(|idx| self.q(active[idx % a], active[idx / a])).collect();
+        let mut rhs: Vec<f64> =
+            active.iter().map(|&j| self.c[j] - 0.5 * self.mu * f64::from(signs[j])).collect();
+        if !cholesky_solve(&mut m, a, &mut rhs) {
+            return None;
+        }
+        let mut out = vec![0.0; self.k];
+        for (&j, &v) in active.iter().zip(&rhs) {
+            if f64::from(signs[j]) * v <= 0.0 || !v.is_finite() {
+                return None;
+            }
+            out[j] = v;
+        }
+        (self.objective_at(&out) <= self.objective_at(s)).then_some(out)
+    }
+
+    fn objective_at(&self, s: &[f64]) -> f64 {
+        let k = self.k;
+        let quad: f64 = (0..k).map(|i| s[i] * (0..k).map(|j| self.q(i, j) * s[j]).sum::<f64>()).sum();
+        quad - 2.0 * dot(self.c, s) + self.mu * s.iter().map(|v| v.abs()).sum::<f64>()
     }
 
     /// Objective, gap and KKT violation at `s` with `g = Qs`.
@@ -222,6 +275,44 @@ struct Certificate {
     objective: f64,
     gap: Option<f64>,
     kkt: f64,
+}
+
+/// Solves `M x = b` in place for symmetric positive definite `M` (`n × n`, column-major,
+/// overwritten by its factor). Returns `false` if `M` is not numerically positive definite.
+fn cholesky_solve(m: &mut [f64], n: usize, b: &mut [f64]) -> bool {
+    for j in 0..n {
+        let mut diag = m[j + j * n];
+        for p in 0..j {
+            diag -= m[j + p * n] * m[j + p * n];
+        }
+        if diag.is_nan() || diag <= 1e-14 * m[j + j * n].abs().max(f64::MIN_POSITIVE) {
+            return false;
+        }
+        let ljj = diag.sqrt();
+        m[j + j * n] = ljj;
+        for i in j + 1..n {
+            let mut v = m[i + j * n];
+            for p in 0..j {
+                v -= m[i + p * n] * m[j + p * n];
+            }
+            m[i + j * n] = v / ljj;
+        }
+    }
+    for i in 0..n {
+        let mut v = b[i];
+        for p in 0..i {
+            v -= m[i + p * n] * b[p];
+        }
+        b[i] = v / m[i + i * n];
+    }
+    for i in (0..n).rev() {
+        let mut v = b[i];
+        for p in i + 1..n {
+            v -= m[p + i * n] * b[p];
+        }
+        b[i] = v / m[i + i * n];
+    }
+    true
 }
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {

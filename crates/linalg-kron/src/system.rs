@@ -80,7 +80,7 @@ pub const SOLVE_TOL: f64 = 1e-15;
 const MAX_PCG_ITERATIONS: usize = 60;
 
 /// How the system exploits the block structure of `Γ`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Structure {
     /// Detect it: start from the finest split and coarsen (exactly, by reassembling the
     /// blocks) whenever a `Γ` arrives that does not fit. The default.
@@ -93,7 +93,7 @@ pub enum Structure {
 }
 
 /// Which exact path [`BasisSystem::solve`] takes to bring a block's factor up to date.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum UpdateStrategy {
     /// Per block, the cheaper of rank update and refactor by the cost model. The default.
     CostModel,
@@ -104,7 +104,7 @@ pub enum UpdateStrategy {
 }
 
 /// Counters of what the solves did, for benchmarks and diagnostics.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct SolveStats {
     /// Full block factorizations.
     pub refactors: usize,
@@ -797,4 +797,122 @@ fn pcg(block: &Block, shift: f64) -> (Mat<f64>, usize, bool) {
         r_is_true = false;
     }
     (x, MAX_PCG_ITERATIONS, false)
+}
+
+/// The complete state of a [`BasisSystem`] with no pending work, as plain data: serialize it
+/// (it derives serde's traits) and [`BasisSystem::restore`] it to continue bit-identically.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Snapshot {
+    d: usize,
+    k: usize,
+    lambda: f64,
+    tasks: usize,
+    structure: Structure,
+    strategy: UpdateStrategy,
+    m: usize,
+    blocks: Vec<BlockSnapshot>,
+    stats: SolveStats,
+}
+
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+struct BlockSnapshot {
+    a: Vec<f64>,
+    a_lo: Vec<f64>,
+    b: Vec<f64>,
+    b_lo: Vec<f64>,
+    b_eff: Vec<f64>,
+    factor: Option<(Vec<f64>, f64)>,
+}
+
+fn mat_to_vec(m: &Mat<f64>) -> Vec<f64> {
+    (0..m.ncols()).flat_map(|j| (0..m.nrows()).map(move |i| m[(i, j)])).collect()
+}
+
+fn vec_to_mat(v: &[f64], rows: usize, cols: usize) -> Option<Mat<f64>> {
+    (v.len() == rows * cols && v.iter().all(|x| x.is_finite()))
+        .then(|| Mat::from_fn(rows, cols, |i, j| v[i + j * rows]))
+}
+
+impl BasisSystem {
+    /// The system's state as plain data, after applying any pending contributions' terms to
+    /// `A` and `b`.
+    ///
+    /// # Panics
+    /// If factor updates are pending: take snapshots after [`BasisSystem::solve`].
+    pub fn snapshot(&mut self) -> Snapshot {
+        self.flush_terms();
+        assert!(
+            self.pending_add.is_empty() && self.pending_remove.is_empty(),
+            "snapshot() needs a solved system: call solve() first"
+        );
+        Snapshot {
+            d: self.d,
+            k: self.k,
+            lambda: self.lambda,
+            tasks: self.tasks,
+            structure: self.structure,
+            strategy: self.strategy,
+            m: self.m,
+            blocks: self
+                .blocks
+                .iter()
+                .map(|b| BlockSnapshot {
+                    a: mat_to_vec(&b.a),
+                    a_lo: mat_to_vec(&b.a_lo),
+                    b: mat_to_vec(&b.b),
+                    b_lo: mat_to_vec(&b.b_lo),
+                    b_eff: mat_to_vec(&b.b_eff),
+                    factor: b.factor.as_ref().map(|f| (mat_to_vec(&f.l), f.shift)),
+                })
+                .collect(),
+            stats: self.stats,
+        }
+    }
+
+    /// The system a [`Snapshot`] describes, or `None` if the snapshot is inconsistent
+    /// (wrong sizes, non-finite entries, a block count that does not divide `d`).
+    pub fn restore(snapshot: &Snapshot) -> Option<Self> {
+        let Snapshot { d, k, lambda, tasks, structure, strategy, m, ref blocks, stats } = *snapshot;
+        if d == 0
+            || k == 0
+            || m == 0
+            || !d.is_multiple_of(m)
+            || blocks.len() != m
+            || !(lambda.is_finite() && lambda > 0.0)
+        {
+            return None;
+        }
+        let size = d / m * k;
+        let blocks = blocks
+            .iter()
+            .map(|b| {
+                let factor = match &b.factor {
+                    None => None,
+                    Some((l, shift)) => Some(Factor { l: vec_to_mat(l, size, size)?, shift: *shift }),
+                };
+                Some(Block {
+                    a: vec_to_mat(&b.a, size, size)?,
+                    a_lo: vec_to_mat(&b.a_lo, size, size)?,
+                    b: vec_to_mat(&b.b, size, 1)?,
+                    b_lo: vec_to_mat(&b.b_lo, size, 1)?,
+                    b_eff: vec_to_mat(&b.b_eff, size, 1)?,
+                    factor,
+                })
+            })
+            .collect::<Option<Vec<_>>>()?;
+        Some(Self {
+            d,
+            k,
+            lambda,
+            tasks,
+            structure,
+            strategy,
+            m,
+            blocks,
+            terms: Vec::new(),
+            pending_add: Vec::new(),
+            pending_remove: Vec::new(),
+            stats,
+        })
+    }
 }

@@ -369,3 +369,31 @@ fn removing_what_was_never_added_is_reported() {
     system.remove(&Contribution::new(&[1.0], big.as_ref(), &[0.0, 0.0]).unwrap()).unwrap();
     assert!(matches!(system.solve(), Err(Error::NotPositiveDefinite { .. })));
 }
+
+#[test]
+fn a_restored_snapshot_continues_bit_identically() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let (n, m, k) = (3, 2, 4);
+    let mut system = BasisSystem::new(n * m, k, 0.05).unwrap();
+    let mut tasks: Vec<Contribution> =
+        (0..4).map(|_| contribution(&random_task(&mut rng, n, m, k, false))).collect();
+    for c in &tasks {
+        system.add(c).unwrap();
+    }
+    system.set_task_count(4);
+    system.solve().unwrap();
+    let snapshot = system.snapshot();
+    let mut restored = BasisSystem::restore(&snapshot).unwrap();
+    for step in 0..50 {
+        let i = step % tasks.len();
+        let next = contribution(&random_task(&mut rng, n, m, k, false));
+        for s in [&mut system, &mut restored] {
+            s.remove(&tasks[i]).unwrap();
+            s.add(&next).unwrap();
+        }
+        tasks[i] = next;
+        let (a, b) = (system.solve().unwrap(), restored.solve().unwrap());
+        assert_eq!(a, b, "step {step}");
+    }
+    assert_eq!(system.snapshot(), restored.snapshot());
+}

@@ -1,0 +1,151 @@
+//! Checkpoint and resume: the learner's whole state in a versioned file with an integrity
+//! check, written atomically.
+//!
+//! Format: one header line `pgella-checkpoint v<version> fnv1a64=<16 hex digits> bytes=<n>`,
+//! then `n` bytes of JSON. The hash covers the JSON; floats are written so that they read back
+//! bit for bit, so a resumed run continues exactly as one that never stopped.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::Path;
+
+use faer::Mat;
+use linalg_kron::{BasisSystem, Snapshot};
+use serde::{Deserialize, Serialize};
+
+use crate::config::ValidConfig;
+use crate::error::{Error, Result};
+use crate::learner::{Learner, TaskState};
+
+const MAGIC: &str = "pgella-checkpoint";
+/// The checkpoint format version this build writes and the newest it reads.
+pub const FORMAT_VERSION: u32 = 1;
+
+#[derive(Serialize, Deserialize)]
+struct Payload {
+    config: ValidConfig,
+    d: usize,
+    basis: Vec<f64>,
+    tasks: BTreeMap<String, TaskState>,
+    system: Snapshot,
+    sessions: u64,
+}
+
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+}
+
+impl Learner {
+    /// The checkpoint file's bytes.
+    pub fn to_checkpoint_bytes(&mut self) -> Vec<u8> {
+        let k = self.basis.ncols();
+        let payload = Payload {
+            config: self.config,
+            d: self.d,
+            basis: (0..self.d * k).map(|i| self.basis[(i % self.d, i / self.d)]).collect(),
+            tasks: self.tasks.clone(),
+            system: self.system.snapshot(),
+            sessions: self.sessions,
+        };
+        let json = serde_json::to_vec(&payload).expect("the learner's state serializes");
+        let mut out =
+            format!("{MAGIC} v{FORMAT_VERSION} fnv1a64={:016x} bytes={}\n", fnv1a(&json), json.len())
+                .into_bytes();
+        out.extend_from_slice(&json);
+        out
+    }
+
+    /// Writes a checkpoint to `path` atomically: a temporary file beside it, flushed to disk,
+    /// renamed over it, and the directory synced, so `path` always holds a whole checkpoint.
+    ///
+    /// # Errors
+    /// [`Error::Io`].
+    pub fn checkpoint(&mut self, path: &Path) -> Result<()> {
+        let bytes = self.to_checkpoint_bytes();
+        let io = |source| Error::Io { path: path.to_path_buf(), source };
+        let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        std::fs::create_dir_all(dir).map_err(io)?;
+        let tmp = dir
+            .join(format!(".{}.tmp", path.file_name().map_or("checkpoint".into(), |n| n.to_string_lossy())));
+        let mut file = std::fs::File::create(&tmp).map_err(io)?;
+        file.write_all(&bytes).map_err(io)?;
+        file.sync_all().map_err(io)?;
+        drop(file);
+        std::fs::rename(&tmp, path).map_err(io)?;
+        if let Ok(d) = std::fs::File::open(dir) {
+            // Persist the rename; not every platform can sync a directory.
+            let _ = d.sync_all();
+        }
+        Ok(())
+    }
+
+    /// Reads a checkpoint written by [`Learner::checkpoint`].
+    ///
+    /// # Errors
+    /// [`Error::Io`] if it cannot be read; [`Error::Checkpoint`] if it is not a checkpoint, was
+    /// written by a newer version, is truncated, fails its integrity check, or is inconsistent.
+    pub fn restore(path: &Path) -> Result<Self> {
+        let bytes = std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
+        Self::from_checkpoint_bytes(&bytes)
+            .map_err(|reason| Error::Checkpoint { path: path.to_path_buf(), reason })
+    }
+
+    /// Parses checkpoint bytes; the error says what is wrong.
+    ///
+    /// # Errors
+    /// A description of the problem.
+    pub fn from_checkpoint_bytes(bytes: &[u8]) -> Result<Self, String> {
+        let newline = bytes.iter().position(|&b| b == b'\n').ok_or("truncated: no header line")?;
+        let header =
+            std::str::from_utf8(&bytes[..newline]).map_err(|_| "not a PG-ELLA checkpoint (binary header)")?;
+        let body = &bytes[newline + 1..];
+        let fields: Vec<&str> = header.split(' ').collect();
+        if fields.first() != Some(&MAGIC) || fields.len() != 4 {
+            return Err(format!("not a PG-ELLA checkpoint (header `{header}`)"));
+        }
+        let version: u32 = fields[1]
+            .strip_prefix('v')
+            .and_then(|v| v.parse().ok())
+            .ok_or(format!("bad version field `{}`", fields[1]))?;
+        if version > FORMAT_VERSION {
+            return Err(format!(
+                "written by a newer version (format v{version}); this build reads up to v{FORMAT_VERSION}"
+            ));
+        }
+        let hash = fields[2]
+            .strip_prefix("fnv1a64=")
+            .and_then(|h| u64::from_str_radix(h, 16).ok())
+            .ok_or("bad checksum field")?;
+        let len: usize =
+            fields[3].strip_prefix("bytes=").and_then(|n| n.parse().ok()).ok_or("bad length field")?;
+        if body.len() < len {
+            return Err(format!("truncated: {} of {len} bytes", body.len()));
+        }
+        if body.len() > len {
+            return Err(format!("corrupted: {} bytes where the header says {len}", body.len()));
+        }
+        if fnv1a(body) != hash {
+            return Err("corrupted: the checksum does not match".into());
+        }
+        let payload: Payload = serde_json::from_slice(body).map_err(|e| format!("corrupted: {e}"))?;
+        let k = payload.config.get().k;
+        if payload.basis.len() != payload.d * k || payload.basis.iter().any(|v| !v.is_finite()) {
+            return Err("inconsistent: the basis does not have d × k finite entries".into());
+        }
+        let system =
+            BasisSystem::restore(&payload.system).ok_or("inconsistent: the basis system does not restore")?;
+        if system.dim() != payload.d || system.latent_dim() != k || system.task_count() != payload.tasks.len()
+        {
+            return Err("inconsistent: the basis system does not match the learner".into());
+        }
+        let d = payload.d;
+        Ok(Learner {
+            config: payload.config,
+            d,
+            basis: Mat::from_fn(d, k, |i, j| payload.basis[i + j * d]),
+            tasks: payload.tasks,
+            system,
+            sessions: payload.sessions,
+        })
+    }
+}

@@ -1,0 +1,108 @@
+//! Options of the learner, validated into a [`ValidConfig`] before use.
+
+use policy_gradient::HessianForm;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// The policy that samples a task's first session (the paper's `getRandomTrajectories`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, rename_all = "snake_case")]
+pub enum FirstVisit {
+    /// `θ ~ N(0, scale²)` per component, seeded by the run seed and the task.
+    Random {
+        /// Standard deviation of the random parameters.
+        scale: f64,
+    },
+    /// The caller's initial policy for the task (for instance the LQR gain of the quadrotor),
+    /// passed to [`crate::Learner::session`].
+    Initial,
+}
+
+/// PG-ELLA's options (paper Algorithm 1 and Sec. 7; SPEC.md §3).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// `k`, the number of latent policy components (columns of `L`).
+    pub k: usize,
+    /// `μ`, the sparsity penalty on the task coefficients `s(t)`.
+    pub mu: f64,
+    /// `λ`, the ridge on the basis `L`.
+    pub lambda: f64,
+    /// Which Hessian estimate `Γ(t)` to use.
+    pub hessian: HessianForm,
+    /// Ridge `ε_Γ` added to `Γ(t)` so it is positive definite.
+    pub hessian_ridge: f64,
+    /// Base-learner steps per session (the paper: one).
+    pub inner_steps: usize,
+    /// How a task's first session is sampled.
+    pub first_visit: FirstVisit,
+    /// A column of `L` whose squared norm is below this is reinitialized at random.
+    pub reinit_tolerance: f64,
+    /// Seed of every random choice the learner makes.
+    pub seed: u64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            k: 2,
+            mu: 1e-3,
+            lambda: 1e-5,
+            hessian: HessianForm::Fisher,
+            hessian_ridge: 1e-6,
+            inner_steps: 1,
+            first_visit: FirstVisit::Random { scale: 0.1 },
+            reinit_tolerance: 1e-12,
+            seed: 0,
+        }
+    }
+}
+
+/// A [`Config`] that passed [`Config::check`]; only this reaches the learner.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ValidConfig(Config);
+
+impl ValidConfig {
+    /// The options.
+    pub fn get(&self) -> &Config {
+        &self.0
+    }
+}
+
+fn bad(field: &'static str, value: impl std::fmt::Display, reason: &'static str) -> Error {
+    Error::Config { field, value: value.to_string(), reason }
+}
+
+impl Config {
+    /// Validates every field.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the first bad field, its value and what it must be.
+    pub fn check(self) -> Result<ValidConfig> {
+        if self.k == 0 {
+            return Err(bad("k", self.k, "must be at least 1"));
+        }
+        if !(self.mu.is_finite() && self.mu >= 0.0) {
+            return Err(bad("mu", self.mu, "must be finite and ≥ 0"));
+        }
+        if !(self.lambda.is_finite() && self.lambda > 0.0) {
+            return Err(bad("lambda", self.lambda, "must be finite and > 0"));
+        }
+        if !(self.hessian_ridge.is_finite() && self.hessian_ridge >= 0.0) {
+            return Err(bad("hessian_ridge", self.hessian_ridge, "must be finite and ≥ 0"));
+        }
+        if self.inner_steps == 0 {
+            return Err(bad("inner_steps", self.inner_steps, "must be at least 1"));
+        }
+        if let FirstVisit::Random { scale } = self.first_visit
+            && !(scale.is_finite() && scale >= 0.0)
+        {
+            return Err(bad("first_visit.scale", scale, "must be finite and ≥ 0"));
+        }
+        if !(self.reinit_tolerance.is_finite() && self.reinit_tolerance >= 0.0) {
+            return Err(bad("reinit_tolerance", self.reinit_tolerance, "must be finite and ≥ 0"));
+        }
+        Ok(ValidConfig(self))
+    }
+}
