@@ -1,6 +1,7 @@
 //! Project chores, run as `cargo xtask <command>`; see `cargo xtask --help`.
 
 mod io;
+mod reproduce;
 mod simulate;
 
 use clap::{Parser, Subcommand};
@@ -15,6 +16,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run a paper experiment (sm, cp, 3cp, quad or all) and write curves, a figure and a report.
+    Reproduce(reproduce::ReproduceArgs),
     /// Simulate one task of a system and write the trajectory (CSV) and its description (JSON).
     Simulate(simulate::SimulateArgs),
 }
@@ -22,6 +25,7 @@ enum Command {
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
+        Command::Reproduce(args) => reproduce::run(&args),
         Command::Simulate(args) => simulate::run(&args),
     }
 }

@@ -1,0 +1,319 @@
+//! One experiment of the paper, as read from `experiments/<domain>.toml` and validated.
+
+use std::path::Path;
+
+use anyhow::{Context, bail};
+use dynamics::cart_pole::CartPoleRanges;
+use dynamics::mass_spring::MassSpringRanges;
+use dynamics::quadrotor::QuadrotorRanges;
+use dynamics::three_link::ThreeLinkRanges;
+use dynamics::{AnyTask, Domain};
+use policy_gradient::{HessianForm, StepRule};
+use serde::{Deserialize, Serialize};
+
+/// The whole protocol of one domain (SPEC.md §5). Every key is required; unknown keys are
+/// errors.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Experiment {
+    /// `sm`, `cp`, `3cp` or `quad`.
+    pub domain: Domain,
+    /// Tasks drawn per seed (paper: 30, 15 for the quadrotor).
+    pub tasks: usize,
+    /// Independent repetitions (each with its own tasks and randomness).
+    pub seeds: usize,
+    /// Base seed: task draws and all other randomness derive from it.
+    pub seed: u64,
+    /// The policy.
+    pub policy: PolicySection,
+    /// The base learner (eNAC) used in learning sessions and in the evaluation.
+    pub base: BaseSection,
+    /// PG-ELLA's learning phase.
+    pub learning: LearningSection,
+    /// The evaluation after the learning phase.
+    pub evaluation: EvaluationSection,
+    /// The parameter ranges tasks are drawn from, and the domain's fixed choices.
+    pub ranges: toml::Table,
+}
+
+/// The policy's exploration and initialization.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicySection {
+    /// Exploration standard deviation `σ`, one per action dimension.
+    pub sigma: Vec<f64>,
+    /// The default initial policy: `zero`, or `lqr` (the quadrotor's hover LQR).
+    pub initial: InitialPolicy,
+    /// LQR state weights (diagonal of `Q`), when `initial = "lqr"`.
+    pub lqr_q: Vec<f64>,
+    /// LQR action weight (`R = r I`), when `initial = "lqr"`.
+    pub lqr_r: f64,
+}
+
+/// The default initial policy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitialPolicy {
+    /// `θ = 0`.
+    Zero,
+    /// The discrete LQR on the hover linearization (quadrotor).
+    Lqr,
+}
+
+/// eNAC's settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaseSection {
+    /// Discount `γ` of the returns.
+    pub gamma: f64,
+    /// Ridge of the eNAC regression.
+    pub ridge: f64,
+    /// `kl` (KL-bounded natural step) or `fixed`.
+    pub step: StepKind,
+    /// The trust region `ε` (`kl`) or step size `α` (`fixed`).
+    pub step_size: f64,
+}
+
+/// Step rule kinds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StepKind {
+    /// KL-bounded natural step.
+    Kl,
+    /// Fixed step.
+    Fixed,
+}
+
+/// PG-ELLA's learning phase.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LearningSection {
+    /// Trajectories per session `N` (paper: 50; 20 for 3CP).
+    pub trajectories: usize,
+    /// Horizon `H` (paper: 150).
+    pub horizon: usize,
+    /// Latent components `k`.
+    pub k: usize,
+    /// Sparsity `μ`.
+    pub mu: f64,
+    /// Basis ridge `λ`.
+    pub lambda: f64,
+    /// `fisher` or `return_weighted`.
+    pub hessian: HessianKind,
+    /// Ridge added to `Γ`.
+    pub hessian_ridge: f64,
+    /// Base-learner steps per session.
+    pub inner_steps: usize,
+    /// First-visit sampling policy: `random` (scale `first_visit_scale`) or `initial` (the
+    /// domain's default initial policy).
+    pub first_visit: FirstVisitKind,
+    /// Standard deviation of random first-visit parameters.
+    pub first_visit_scale: f64,
+}
+
+/// `Γ` forms.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HessianKind {
+    /// Fisher form.
+    Fisher,
+    /// Return-weighted form.
+    ReturnWeighted,
+}
+
+/// First-visit policies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FirstVisitKind {
+    /// Random parameters.
+    Random,
+    /// The default initial policy.
+    Initial,
+}
+
+/// The evaluation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvaluationSection {
+    /// eNAC iterations per task (paper: ~700 SM, 1500 CP, 5000 3CP and quadrotor).
+    pub iterations: usize,
+    /// Trajectories per eNAC iteration.
+    pub trajectories: usize,
+    /// Horizon of eNAC's trajectories and of the evaluation episodes.
+    pub horizon: usize,
+    /// Episodes per performance measurement (paper: 50).
+    pub episodes: usize,
+    /// Measure performance every this many iterations.
+    pub every: usize,
+    /// Fractions of the tasks observed when the bases are taken (paper: 0.1, 0.3, 0.5, 1).
+    pub fractions: Vec<f64>,
+}
+
+/// A domain's ranges, typed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Ranges {
+    /// SM.
+    MassSpring(MassSpringRanges),
+    /// CP.
+    CartPole(CartPoleRanges),
+    /// 3CP.
+    ThreeLink(ThreeLinkRanges),
+    /// Quadrotor.
+    Quadrotor(QuadrotorRanges),
+}
+
+impl Ranges {
+    /// A task drawn from the ranges with `seed`.
+    pub fn sample(&self, seed: u64) -> AnyTask {
+        match self {
+            Self::MassSpring(r) => AnyTask::MassSpring(r.sample(seed)),
+            Self::CartPole(r) => AnyTask::CartPole(r.sample(seed)),
+            Self::ThreeLink(r) => AnyTask::ThreeLink(r.sample(seed)),
+            Self::Quadrotor(r) => AnyTask::Quadrotor(r.sample(seed)),
+        }
+    }
+}
+
+impl Experiment {
+    /// Reads and validates `path`; errors name the file, the key and the value.
+    pub fn load(path: &Path) -> anyhow::Result<(Self, Ranges)> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        Self::parse(&text).with_context(|| format!("in {}", path.display()))
+    }
+
+    /// Parses and validates a TOML text.
+    pub fn parse(text: &str) -> anyhow::Result<(Self, Ranges)> {
+        let experiment: Self = toml::from_str(text)?;
+        let ranges = experiment.check()?;
+        Ok((experiment, ranges))
+    }
+
+    fn check(&self) -> anyhow::Result<Ranges> {
+        let positive = |key: &str, v: f64| -> anyhow::Result<()> {
+            if v.is_finite() && v > 0.0 { Ok(()) } else { bail!("key `{key}` = {v}: must be finite and > 0") }
+        };
+        let non_negative = |key: &str, v: f64| -> anyhow::Result<()> {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                bail!("key `{key}` = {v}: must be finite and ≥ 0")
+            }
+        };
+        let at_least = |key: &str, v: usize, min: usize| -> anyhow::Result<()> {
+            if v >= min { Ok(()) } else { bail!("key `{key}` = {v}: must be at least {min}") }
+        };
+        at_least("tasks", self.tasks, 1)?;
+        at_least("seeds", self.seeds, 1)?;
+        if self.policy.sigma.is_empty() {
+            bail!("key `policy.sigma` = []: needs one standard deviation per action");
+        }
+        for (i, &s) in self.policy.sigma.iter().enumerate() {
+            positive(&format!("policy.sigma[{i}]"), s)?;
+        }
+        for (i, &q) in self.policy.lqr_q.iter().enumerate() {
+            non_negative(&format!("policy.lqr_q[{i}]"), q)?;
+        }
+        positive("policy.lqr_r", self.policy.lqr_r)?;
+        if !(self.base.gamma > 0.0 && self.base.gamma <= 1.0) {
+            bail!("key `base.gamma` = {}: must lie in (0, 1]", self.base.gamma);
+        }
+        non_negative("base.ridge", self.base.ridge)?;
+        positive("base.step_size", self.base.step_size)?;
+        at_least("learning.trajectories", self.learning.trajectories, 1)?;
+        at_least("learning.horizon", self.learning.horizon, 1)?;
+        at_least("learning.k", self.learning.k, 1)?;
+        non_negative("learning.mu", self.learning.mu)?;
+        positive("learning.lambda", self.learning.lambda)?;
+        non_negative("learning.hessian_ridge", self.learning.hessian_ridge)?;
+        at_least("learning.inner_steps", self.learning.inner_steps, 1)?;
+        non_negative("learning.first_visit_scale", self.learning.first_visit_scale)?;
+        at_least("evaluation.iterations", self.evaluation.iterations, 1)?;
+        at_least("evaluation.trajectories", self.evaluation.trajectories, 1)?;
+        at_least("evaluation.horizon", self.evaluation.horizon, 1)?;
+        at_least("evaluation.episodes", self.evaluation.episodes, 1)?;
+        at_least("evaluation.every", self.evaluation.every, 1)?;
+        if self.evaluation.fractions.is_empty() {
+            bail!("key `evaluation.fractions` = []: needs at least one fraction");
+        }
+        for (i, &f) in self.evaluation.fractions.iter().enumerate() {
+            if !(f > 0.0 && f <= 1.0) {
+                bail!("key `evaluation.fractions[{i}]` = {f}: must lie in (0, 1]");
+            }
+        }
+        if self.base.ridge == 0.0 && self.evaluation.trajectories < self.dim() + 1 {
+            bail!(
+                "key `evaluation.trajectories` = {}: eNAC without a ridge needs at least d + 1 = {}",
+                self.evaluation.trajectories,
+                self.dim() + 1
+            );
+        }
+        let table = toml::Value::Table(self.ranges.clone());
+        let ranges = match self.domain {
+            Domain::MassSpring => Ranges::MassSpring(table.try_into().context("in table `ranges`")?),
+            Domain::CartPole => Ranges::CartPole(table.try_into().context("in table `ranges`")?),
+            Domain::ThreeLink => Ranges::ThreeLink(table.try_into().context("in table `ranges`")?),
+            Domain::Quadrotor => Ranges::Quadrotor(table.try_into().context("in table `ranges`")?),
+            Domain::Linear => bail!("key `domain` = \"linear\": the experiments are sm, cp, 3cp and quad"),
+        };
+        let sample = ranges.sample(0);
+        if self.policy.sigma.len() != dynamics::Environment::action_dim(&sample) {
+            bail!(
+                "key `policy.sigma` has {} entries: the domain has {} action dimensions",
+                self.policy.sigma.len(),
+                dynamics::Environment::action_dim(&sample)
+            );
+        }
+        if self.policy.initial == InitialPolicy::Lqr {
+            if self.domain != Domain::Quadrotor {
+                bail!("key `policy.initial` = \"lqr\": only the quadrotor has an LQR initial policy");
+            }
+            if self.policy.lqr_q.len() != 6 {
+                bail!(
+                    "key `policy.lqr_q` has {} entries: the quadrotor has 6 states",
+                    self.policy.lqr_q.len()
+                );
+            }
+        }
+        Ok(ranges)
+    }
+
+    /// `d = n·m` of the domain's policy.
+    pub fn dim(&self) -> usize {
+        let (p, m) = match self.domain {
+            Domain::MassSpring | Domain::Linear => (2, 1),
+            Domain::CartPole => (4, 1),
+            Domain::ThreeLink => (8, 1),
+            Domain::Quadrotor => (6, 4),
+        };
+        (p + 1) * m
+    }
+
+    /// The step rule.
+    pub fn step_rule(&self) -> StepRule {
+        match self.base.step {
+            StepKind::Kl => StepRule::KlBounded { epsilon: self.base.step_size },
+            StepKind::Fixed => StepRule::Fixed { size: self.base.step_size },
+        }
+    }
+
+    /// The `Γ` form.
+    pub fn hessian_form(&self) -> HessianForm {
+        match self.learning.hessian {
+            HessianKind::Fisher => HessianForm::Fisher,
+            HessianKind::ReturnWeighted => HessianForm::ReturnWeighted,
+        }
+    }
+
+    /// The scaled-down protocol of `--quick`: few tasks, seeds, iterations and episodes.
+    pub fn quick(&self) -> Self {
+        let mut q = self.clone();
+        q.tasks = q.tasks.min(6);
+        q.seeds = q.seeds.min(2);
+        q.learning.trajectories = q.learning.trajectories.min(20);
+        q.evaluation.iterations = q.evaluation.iterations.min(20);
+        q.evaluation.every = q.evaluation.every.min(5);
+        q.evaluation.episodes = q.evaluation.episodes.min(10);
+        q.evaluation.trajectories = q.evaluation.trajectories.min(20).max(self.dim() + 1);
+        q
+    }
+}

@@ -1,0 +1,127 @@
+//! `cargo xtask reproduce`: the paper's experiments, with figures and a summary.
+
+mod config;
+mod outputs;
+mod progress;
+mod protocol;
+mod stats;
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use dynamics::Domain;
+
+pub use config::Experiment;
+
+/// Which experiment to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Target {
+    /// Mass-spring-damper.
+    Sm,
+    /// Cart-pole.
+    Cp,
+    /// Three-link inverted pendulum on a cart.
+    #[value(name = "3cp")]
+    ThreeCp,
+    /// Quadrotor.
+    Quad,
+    /// All four.
+    All,
+}
+
+/// Arguments of `reproduce`.
+#[derive(Debug, clap::Args)]
+pub struct ReproduceArgs {
+    /// The domain, or `all`.
+    #[arg(value_enum)]
+    target: Target,
+    /// A scaled-down protocol that finishes in under a minute per domain (a smoke test).
+    #[arg(long)]
+    quick: bool,
+    /// Number of seeds (default: the experiment file's).
+    #[arg(long)]
+    seeds: Option<usize>,
+    /// Base seed from which the task draws and all other randomness derive (default: the
+    /// experiment file's).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Worker threads (default: all cores). The results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Output directory (default: `results/<domain>/`, or `results/<domain>-quick/`).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue an interrupted run from the state saved in the output directory.
+    #[arg(long)]
+    resume: bool,
+    /// Read the experiment from this file instead of `experiments/<domain>.toml` (one domain).
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
+    if let Some(threads) = args.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build_global()
+            .context("configuring the thread pool")?;
+    }
+    let domains: Vec<Domain> = match args.target {
+        Target::Sm => vec![Domain::MassSpring],
+        Target::Cp => vec![Domain::CartPole],
+        Target::ThreeCp => vec![Domain::ThreeLink],
+        Target::Quad => vec![Domain::Quadrotor],
+        Target::All => vec![Domain::MassSpring, Domain::CartPole, Domain::ThreeLink, Domain::Quadrotor],
+    };
+    if args.config.is_some() && domains.len() > 1 {
+        anyhow::bail!("--config needs a single domain");
+    }
+    for domain in domains {
+        let path = args.config.clone().unwrap_or_else(|| protocol::experiment_path(domain));
+        let (mut experiment, ranges) = Experiment::load(&path)?;
+        if experiment.domain != domain {
+            anyhow::bail!(
+                "{}: key `domain` = \"{}\", expected \"{}\"",
+                path.display(),
+                experiment.domain,
+                domain
+            );
+        }
+        if args.quick {
+            experiment = experiment.quick();
+        }
+        if let Some(seeds) = args.seeds {
+            anyhow::ensure!(seeds >= 1, "--seeds must be at least 1");
+            experiment.seeds = seeds;
+        }
+        if let Some(seed) = args.seed {
+            experiment.seed = seed;
+        }
+        let default_dir = format!("results/{}{}", domain.name(), if args.quick { "-quick" } else { "" });
+        let out = args.out.clone().map_or_else(
+            || PathBuf::from(default_dir),
+            |o| if args.target == Target::All { o.join(domain.name()) } else { o },
+        );
+        let progress = progress::Progress::new();
+        progress.log(&format!(
+            "{}: {} tasks × {} seeds → {}",
+            domain,
+            experiment.tasks,
+            experiment.seeds,
+            out.display()
+        ));
+        let start = Instant::now();
+        let curves = protocol::run(&experiment, &ranges, &out, args.resume, &progress)?;
+        let wall = start.elapsed().as_secs_f64();
+        progress.finish();
+        let summaries = outputs::summarize(&experiment, &curves);
+        outputs::write_curves(&out, &curves)?;
+        outputs::write_summary(&out, &experiment, &summaries, wall, args.quick)?;
+        outputs::write_figure(&out, &experiment, &curves)?;
+        outputs::write_report(&out, &experiment, &summaries, wall, args.quick)?;
+        println!("{}", outputs::report(&experiment, &summaries, wall, args.quick));
+        eprintln!("wrote {}/{{curves.csv, summary.json, figure.svg, report.md}}", out.display());
+    }
+    Ok(())
+}
