@@ -3,6 +3,7 @@
 mod io;
 mod reproduce;
 mod simulate;
+mod tune;
 
 use clap::{Parser, Subcommand};
 
@@ -18,6 +19,8 @@ struct Cli {
 enum Command {
     /// Run a paper experiment (sm, cp, 3cp, quad or all) and write curves, a figure and a report.
     Reproduce(reproduce::ReproduceArgs),
+    /// Choose the step size (line search) and k (cross-validation) for a domain.
+    Tune(tune::TuneArgs),
     /// Simulate one task of a system and write the trajectory (CSV) and its description (JSON).
     Simulate(simulate::SimulateArgs),
 }
@@ -27,5 +30,6 @@ fn main() -> anyhow::Result<()> {
     match cli.command {
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Simulate(args) => simulate::run(&args),
+        Command::Tune(args) => tune::run(&args),
     }
 }

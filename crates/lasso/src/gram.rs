@@ -206,26 +206,51 @@ impl<'a> GramLasso<'a> {
         }
     }
 
-    /// The exact minimizer on the sign pattern `signs`: `Q_AA s_A = c_A − (μ/2) σ_A`, if it keeps
-    /// those signs and does not increase the objective.
+    /// An active-set step on the sign pattern `signs`: the exact minimizer of the objective on
+    /// that orthant face, `Q_AA s_A = c_A − (μ/2) σ_A`, or, if it leaves the face, the point
+    /// where the segment towards it first crosses zero (that coordinate set to zero). Either
+    /// way the objective does not increase, which is checked.
     fn polish(&self, s: &[f64], signs: &[i8]) -> Option<Vec<f64>> {
         let active: Vec<usize> = (0..self.k).filter(|&j| signs[j] != 0).collect();
         if active.is_empty() {
             return None;
         }
         let a = active.len();
-        let mut m: Vec<f64> = (0..a * a).map(|idx| self.q(active[idx % a], active[idx / a])).collect();
-        let mut rhs: Vec<f64> =
-            active.iter().map(|&j| self.c[j] - 0.5 * self.mu * f64::from(signs[j])).collect();
-        if !cholesky_solve(&mut m, a, &mut rhs) {
+        let scale = active.iter().map(|&j| self.q(j, j)).sum::<f64>() / a as f64;
+        // A singular Q_AA (dependent columns of L) has no minimizer on the face: a tiny ridge
+        // puts the target far along the flat direction, and the step below stops where the
+        // segment leaves the face, which is where the minimizer lies.
+        let rhs = [0.0, 1e-12, 1e-9, 1e-6, 1e-3].iter().find_map(|&ridge| {
+            let mut m: Vec<f64> = (0..a * a)
+                .map(|idx| {
+                    let v = self.q(active[idx % a], active[idx / a]);
+                    if idx % a == idx / a { v + ridge * scale } else { v }
+                })
+                .collect();
+            let mut rhs: Vec<f64> =
+                active.iter().map(|&j| self.c[j] - 0.5 * self.mu * f64::from(signs[j])).collect();
+            cholesky_solve(&mut m, a, &mut rhs).then_some(rhs)
+        })?;
+        if rhs.iter().any(|v| !v.is_finite()) {
             return None;
         }
-        let mut out = vec![0.0; self.k];
-        for (&j, &v) in active.iter().zip(&rhs) {
-            if f64::from(signs[j]) * v <= 0.0 || !v.is_finite() {
-                return None;
+        // The largest step along the segment s → target that keeps every sign.
+        let (mut step, mut blocking) = (1.0f64, None);
+        for (&j, &target) in active.iter().zip(&rhs) {
+            if f64::from(signs[j]) * target <= 0.0 {
+                let t = s[j] / (s[j] - target);
+                if t < step {
+                    step = t;
+                    blocking = Some(j);
+                }
             }
-            out[j] = v;
+        }
+        let mut out = vec![0.0; self.k];
+        for (&j, &target) in active.iter().zip(&rhs) {
+            out[j] = s[j] + step * (target - s[j]);
+        }
+        if let Some(j) = blocking {
+            out[j] = 0.0;
         }
         (self.objective_at(&out) <= self.objective_at(s)).then_some(out)
     }

@@ -363,3 +363,20 @@ fn bad_input_is_a_typed_error() {
         Err(Error::DimensionMismatch { what: "warm_start", .. })
     ));
 }
+
+#[test]
+fn nearly_collinear_columns_converge_by_active_set_steps() {
+    // Two columns equal up to 1e-6: coordinate descent alone zig-zags for ~1e12 sweeps.
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    let (n, p) = (30, 4);
+    let mut x: Vec<f64> = (0..n * p).map(|_| rng.random_range(-1.0..1.0)).collect();
+    for i in 0..n {
+        x[n + i] = x[i] + 1e-6 * rng.random_range(-1.0..1.0);
+    }
+    let y: Vec<f64> = (0..n).map(|i| x[i] + 0.5 * x[2 * n + i] + 0.1 * rng.random_range(-1.0..1.0)).collect();
+    let (q, c, y_sq) = gram_of(&x, &y, n, p);
+    let problem = GramLasso::new(&q, &c, y_sq, 1e-3).unwrap();
+    let solution = problem.solve(&Options { tolerance: 1e-12, max_iterations: 1000 }).unwrap();
+    assert!(solution.converged(), "{solution:?}");
+    assert!(kkt_violation(&q, &c, 1e-3, &solution.coefficients) <= 1e-6);
+}

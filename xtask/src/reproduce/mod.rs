@@ -13,6 +13,7 @@ use anyhow::Context;
 use dynamics::Domain;
 
 pub use config::Experiment;
+pub use protocol::{experiment_path, initial_policy, mix};
 
 /// Which experiment to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

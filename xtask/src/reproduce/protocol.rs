@@ -63,7 +63,7 @@ fn template(experiment: &Experiment, task: &AnyTask) -> anyhow::Result<LinearGau
 
 /// The default initial policy of a task: zero, or the hover LQR `a = −K(x − g)` for the
 /// quadrotor, on the exact zero-order-hold discretization of its analytic linearization.
-fn initial_policy(experiment: &Experiment, task: &AnyTask) -> anyhow::Result<Vec<f64>> {
+pub fn initial_policy(experiment: &Experiment, task: &AnyTask) -> anyhow::Result<Vec<f64>> {
     let n = task.state_dim() + 1;
     let m = task.action_dim();
     let mut theta = vec![0.0; n * m];
