@@ -1,5 +1,6 @@
 //! Project chores, run as `cargo xtask <command>`; see `cargo xtask --help`.
 
+mod bench_report;
 mod io;
 mod reproduce;
 mod simulate;
@@ -17,6 +18,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the criterion benchmarks and condense them into target/bench-report.json.
+    BenchReport(bench_report::BenchReportArgs),
     /// Run a paper experiment (sm, cp, 3cp, quad or all) and write curves, a figure and a report.
     Reproduce(reproduce::ReproduceArgs),
     /// Choose the step size (line search) and k (cross-validation) for a domain.
@@ -28,6 +31,7 @@ enum Command {
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
+        Command::BenchReport(args) => bench_report::run(&args),
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Tune(args) => tune::run(&args),

@@ -7,7 +7,9 @@ use std::path::PathBuf;
 use anyhow::Context;
 use dynamics::Domain;
 use pgella::{Config, FirstVisit, Learner};
-use policy_gradient::{Enac, Features, LinearGaussianPolicy, PolicyGradient, StepRule, Stream, evaluate, line_search};
+use policy_gradient::{
+    Enac, Features, LinearGaussianPolicy, PolicyGradient, StepRule, Stream, evaluate, line_search,
+};
 use rayon::prelude::*;
 
 use crate::reproduce::{Experiment, experiment_path, mix};
@@ -27,7 +29,9 @@ pub struct TuneArgs {
 }
 
 fn parse_domain(name: &str) -> Result<Domain, String> {
-    Domain::from_name(name).filter(|d| *d != Domain::Linear).ok_or_else(|| format!("unknown domain '{name}': expected sm, cp, 3cp or quad"))
+    Domain::from_name(name)
+        .filter(|d| *d != Domain::Linear)
+        .ok_or_else(|| format!("unknown domain '{name}': expected sm, cp, 3cp or quad"))
 }
 
 pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
@@ -36,12 +40,23 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     let seed = mix(experiment.seed, 0x7475_6e65, 0);
     let tasks: Vec<_> = (0..10).map(|i| ranges.sample(mix(seed, 1, i))).collect();
     let p = dynamics::Environment::state_dim(&tasks[0]);
-    let template = LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, p, experiment.policy.sigma.clone())?;
-    let initial: Vec<Vec<f64>> = tasks.iter().map(|t| crate::reproduce::initial_policy(&experiment, t)).collect::<anyhow::Result<_>>()?;
+    let template =
+        LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, p, experiment.policy.sigma.clone())?;
+    let initial: Vec<Vec<f64>> = tasks
+        .iter()
+        .map(|t| crate::reproduce::initial_policy(&experiment, t))
+        .collect::<anyhow::Result<_>>()?;
 
     // Step size: the paper's line search on 10 trajectories of 150 steps, on three tasks.
-    let candidates: Vec<StepRule> = [0.01, 0.03, 0.1, 0.3, 1.0, 3.0].iter().map(|&epsilon| StepRule::KlBounded { epsilon }).collect();
-    let learner = PolicyGradient { estimator: Enac { ridge: experiment.base.ridge.max(1e-6) }, step: candidates[0], trajectories: 10, horizon: 150, gamma: experiment.base.gamma };
+    let candidates: Vec<StepRule> =
+        [0.01, 0.03, 0.1, 0.3, 1.0, 3.0].iter().map(|&epsilon| StepRule::KlBounded { epsilon }).collect();
+    let learner = PolicyGradient {
+        estimator: Enac { ridge: experiment.base.ridge.max(1e-6) },
+        step: candidates[0],
+        trajectories: 10,
+        horizon: 150,
+        gamma: experiment.base.gamma,
+    };
     let searches: Vec<_> = (0..3)
         .into_par_iter()
         .map(|t| {
@@ -50,7 +65,10 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
             line_search(&learner, &tasks[t], &start, &candidates, args.iterations, 20, mix(seed, 2, t as u64))
         })
         .collect();
-    println!("step size (KL trust region ε), mean final performance over 3 tasks after {} iterations:", args.iterations);
+    println!(
+        "step size (KL trust region ε), mean final performance over 3 tasks after {} iterations:",
+        args.iterations
+    );
     let mut best = (f64::NEG_INFINITY, 0.0);
     for (i, rule) in candidates.iter().enumerate() {
         let score = searches.iter().map(|s| s.scores[i].1).sum::<f64>() / searches.len() as f64;
@@ -91,7 +109,9 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
                 let held = [2 * fold, 2 * fold + 1];
                 for round in 0..3 {
                     for t in (0..10).filter(|t| !held.contains(t)) {
-                        learner.session(&format!("t{t}"), &tasks[t], &base, &template, Some(&initial[t])).with_context(|| format!("round {round}"))?;
+                        learner
+                            .session(&format!("t{t}"), &tasks[t], &base, &template, Some(&initial[t]))
+                            .with_context(|| format!("round {round}"))?;
                     }
                 }
                 let mut score = 0.0;
@@ -99,7 +119,13 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
                     learner.session(&format!("t{t}"), &tasks[t], &base, &template, Some(&initial[t]))?;
                     let mut policy = template.clone();
                     policy.theta = learner.policy(&format!("t{t}"));
-                    score += evaluate(&tasks[t], &policy, Stream { seed, task: t as u64, iteration: u64::MAX }, 20, 150) / 2.0;
+                    score += evaluate(
+                        &tasks[t],
+                        &policy,
+                        Stream { seed, task: t as u64, iteration: u64::MAX },
+                        20,
+                        150,
+                    ) / 2.0;
                 }
                 Ok(score)
             })
@@ -117,6 +143,11 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
             best_k = (score, k);
         }
     }
-    println!("\nput in {}:\n[base]\nstep = \"kl\"\nstep_size = {}\n[learning]\nk = {}", path.display(), best.1, best_k.1);
+    println!(
+        "\nput in {}:\n[base]\nstep = \"kl\"\nstep_size = {}\n[learning]\nk = {}",
+        path.display(),
+        best.1,
+        best_k.1
+    );
     Ok(())
 }

@@ -1,0 +1,168 @@
+//! `cargo xtask bench-report`: runs the criterion benchmarks (or reads existing results) and
+//! condenses them into `target/bench-report.json` and a Markdown table: the basis update's
+//! log-log exponents in `k` and `d`, its speedups over the dense refactor, and simulation speed.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+
+use crate::io::write_atomic;
+
+/// Arguments of `bench-report`.
+#[derive(Debug, clap::Args)]
+pub struct BenchReportArgs {
+    /// Run only the benchmarks the report needs, with short measurements.
+    #[arg(long)]
+    quick: bool,
+    /// Do not run benchmarks; read the results criterion left in `target/criterion`.
+    #[arg(long)]
+    no_run: bool,
+}
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// Mean time in nanoseconds of every benchmark, by its full id.
+fn read_results(dir: &Path) -> anyhow::Result<BTreeMap<String, f64>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&d) else { continue };
+        for entry in entries.flatten() {
+            let path = entry.path();
+            if path.is_dir() {
+                if path.file_name().is_some_and(|n| n == "new") {
+                    let bench: serde_json::Value =
+                        serde_json::from_str(&std::fs::read_to_string(path.join("benchmark.json"))?)?;
+                    let est: serde_json::Value =
+                        serde_json::from_str(&std::fs::read_to_string(path.join("estimates.json"))?)?;
+                    if let (Some(id), Some(mean)) =
+                        (bench["full_id"].as_str(), est["mean"]["point_estimate"].as_f64())
+                    {
+                        out.insert(id.to_string(), mean);
+                    }
+                } else {
+                    stack.push(path);
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn slope(points: &[(f64, f64)]) -> Option<f64> {
+    if points.len() < 2 {
+        return None;
+    }
+    let lx: Vec<f64> = points.iter().map(|p| p.0.ln()).collect();
+    let ly: Vec<f64> = points.iter().map(|p| p.1.ln()).collect();
+    let n = lx.len() as f64;
+    let (mx, my) = (lx.iter().sum::<f64>() / n, ly.iter().sum::<f64>() / n);
+    Some(
+        lx.iter().zip(&ly).map(|(a, b)| (a - mx) * (b - my)).sum::<f64>()
+            / lx.iter().map(|a| (a - mx).powi(2)).sum::<f64>(),
+    )
+}
+
+pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
+    let root = workspace();
+    if !args.no_run {
+        let mut cmd = std::process::Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+        cmd.current_dir(&root).args(["bench", "-p", "benches"]);
+        if args.quick {
+            // The cells the report's figures use, with criterion's shortest settings.
+            cmd.args(["--", "--warm-up-time", "0.1", "--measurement-time", "0.3", "basis_update/(revisit|dense_refactor)/m./d(4|8|16|32)_k(8|16|32|64)$|basis_update/tasks|dynamics|lasso|pgella"]);
+        }
+        let status = cmd.status().context("running cargo bench")?;
+        anyhow::ensure!(status.success(), "cargo bench failed");
+    }
+    let results = read_results(&root.join("target").join("criterion"))?;
+    anyhow::ensure!(!results.is_empty(), "no criterion results in target/criterion: run without --no-run");
+    let get = |id: &str| results.get(id).copied();
+
+    // The revisit update's exponents (the O(k²d³) path: m = 1, the update path chosen by the
+    // cost model from k ≥ 32 on; also reported for the always-update crossover group).
+    let k_points: Vec<(f64, f64)> = [8, 16, 32, 64]
+        .iter()
+        .filter_map(|&k| get(&format!("basis_update/revisit/m1/d16_k{k}")).map(|t| (f64::from(k), t)))
+        .collect();
+    let d_points: Vec<(f64, f64)> = [4, 8, 16, 32]
+        .iter()
+        .filter_map(|&d| get(&format!("basis_update/revisit/m1/d{d}_k32")).map(|t| (f64::from(d), t)))
+        .collect();
+    let mut speedups = Vec::new();
+    for m in [1, 4] {
+        for d in [4, 8, 16, 32, 64] {
+            for k in [2, 4, 8, 16, 32, 64] {
+                if let (Some(fast), Some(dense)) = (
+                    get(&format!("basis_update/revisit/m{m}/d{d}_k{k}")),
+                    get(&format!("basis_update/dense_refactor/m{m}/d{d}_k{k}")),
+                ) {
+                    speedups.push(serde_json::json!({ "d": d, "k": k, "m": m, "revisit_ns": fast, "dense_ns": dense, "speedup": dense / fast }));
+                }
+            }
+        }
+    }
+    let mut steps = serde_json::Map::new();
+    for system in ["sm", "cp", "3cp", "quad"] {
+        if let Some(t) = get(&format!("dynamics/step/{system}")) {
+            // Each iteration of the benchmark runs 1000 environment steps.
+            steps.insert(system.into(), serde_json::json!(1000.0 / (t * 1e-9)));
+        }
+    }
+    let tasks: BTreeMap<String, f64> = results
+        .iter()
+        .filter(|(k, _)| k.starts_with("basis_update/tasks/") || k.starts_with("pgella/session/"))
+        .map(|(k, v)| (k.clone(), *v))
+        .collect();
+    let report = serde_json::json!({
+        "update": {
+            "exponent_k": slope(&k_points),
+            "exponent_k_cells": "basis_update/revisit/m1/d16_k{8,16,32,64}",
+            "exponent_d": slope(&d_points),
+            "exponent_d_cells": "basis_update/revisit/m1/d{4,8,16,32}_k32",
+            "speedup_vs_dense": speedups,
+        },
+        "rollout": { "steps_per_sec": steps, "parallel_speedup": null },
+        "cost_vs_tasks_ns": tasks,
+    });
+    let out = root.join("target").join("bench-report.json");
+    write_atomic(&out, serde_json::to_string_pretty(&report)?.as_bytes())?;
+
+    let mut md = String::new();
+    writeln!(md, "| d | k | m | revisit | dense refactor | speedup |\n| --- | --- | --- | --- | --- | --- |")
+        .unwrap();
+    for s in &speedups {
+        writeln!(
+            md,
+            "| {} | {} | {} | {:.1} µs | {:.1} µs | {:.2}× |",
+            s["d"],
+            s["k"],
+            s["m"],
+            s["revisit_ns"].as_f64().unwrap_or(0.0) / 1e3,
+            s["dense_ns"].as_f64().unwrap_or(0.0) / 1e3,
+            s["speedup"].as_f64().unwrap_or(0.0)
+        )
+        .unwrap();
+    }
+    let fmt = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{v:.2}"));
+    writeln!(
+        md,
+        "\nrevisit exponent in k (d = 16, k ≥ 8): {}; in d (k = 32): {}",
+        fmt(slope(&k_points)),
+        fmt(slope(&d_points))
+    )
+    .unwrap();
+    for (system, v) in &steps {
+        writeln!(md, "steps per second, {system}: {:.2e}", v.as_f64().unwrap_or(0.0)).unwrap();
+    }
+    for (id, v) in &tasks {
+        writeln!(md, "{id}: {:.1} µs", v / 1e3).unwrap();
+    }
+    println!("{md}");
+    eprintln!("wrote {}", out.display());
+    Ok(())
+}
