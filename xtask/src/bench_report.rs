@@ -74,7 +74,7 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         cmd.current_dir(&root).args(["bench", "-p", "benches"]);
         if args.quick {
             // The cells the report's figures use, with criterion's shortest settings.
-            cmd.args(["--", "--warm-up-time", "0.1", "--measurement-time", "0.3", "basis_update/(revisit|dense_refactor)/m./d(4|8|16|32)_k(8|16|32|64)$|basis_update/tasks|dynamics|lasso|pgella"]);
+            cmd.args(["--", "--warm-up-time", "0.1", "--measurement-time", "0.3", "basis_update/(revisit|dense_refactor)/m./d(4|8|16|32)_k(8|16|32|64)$|basis_update/tasks|dynamics|lasso|pgella|rollouts|estimator"]);
         }
         let status = cmd.status().context("running cargo bench")?;
         anyhow::ensure!(status.success(), "cargo bench failed");
@@ -106,11 +106,25 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
             }
         }
     }
-    let mut steps = serde_json::Map::new();
+    // Rollout throughput: 50 trajectories of 150 steps per benchmark iteration.
+    let per_batch = 50.0 * 150.0;
+    let (mut steps, mut parallel, mut speedup, mut env_steps) =
+        (serde_json::Map::new(), serde_json::Map::new(), serde_json::Map::new(), serde_json::Map::new());
     for system in ["sm", "cp", "3cp", "quad"] {
+        let single = get(&format!("rollouts/single/{system}"));
+        let par = get(&format!("rollouts/parallel/{system}"));
+        if let Some(t) = single {
+            steps.insert(system.into(), serde_json::json!(per_batch / (t * 1e-9)));
+        }
+        if let Some(t) = par {
+            parallel.insert(system.into(), serde_json::json!(per_batch / (t * 1e-9)));
+        }
+        if let (Some(a), Some(b)) = (single, par) {
+            speedup.insert(system.into(), serde_json::json!(a / b));
+        }
         if let Some(t) = get(&format!("dynamics/step/{system}")) {
-            // Each iteration of the benchmark runs 1000 environment steps.
-            steps.insert(system.into(), serde_json::json!(1000.0 / (t * 1e-9)));
+            // Each iteration of that benchmark runs 1000 bare environment steps.
+            env_steps.insert(system.into(), serde_json::json!(1000.0 / (t * 1e-9)));
         }
     }
     let tasks: BTreeMap<String, f64> = results
@@ -126,7 +140,13 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
             "exponent_d_cells": "basis_update/revisit/m1/d{4,8,16,32}_k32",
             "speedup_vs_dense": speedups,
         },
-        "rollout": { "steps_per_sec": steps, "parallel_speedup": null },
+        "rollout": {
+            "steps_per_sec": steps,
+            "steps_per_sec_all_cores": parallel,
+            "parallel_speedup": speedup,
+            "threads": rayon::current_num_threads(),
+            "environment_steps_per_sec": env_steps,
+        },
         "cost_vs_tasks_ns": tasks,
     });
     let out = root.join("target").join("bench-report.json");
@@ -156,8 +176,15 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         fmt(slope(&d_points))
     )
     .unwrap();
-    for (system, v) in &steps {
-        writeln!(md, "steps per second, {system}: {:.2e}", v.as_f64().unwrap_or(0.0)).unwrap();
+    writeln!(md, "\n| system | rollout steps/s, 1 thread | all cores | parallel speedup | bare environment steps/s |\n| --- | --- | --- | --- | --- |").unwrap();
+    for system in ["sm", "cp", "3cp", "quad"] {
+        let f = |m: &serde_json::Map<String, serde_json::Value>| {
+            m.get(system).and_then(serde_json::Value::as_f64)
+        };
+        let e = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{:.2}M", v / 1e6));
+        let sp = f(&speedup).map_or("n/a".to_string(), |v| format!("{v:.2}×"));
+        writeln!(md, "| {system} | {} | {} | {sp} | {} |", e(f(&steps)), e(f(&parallel)), e(f(&env_steps)))
+            .unwrap();
     }
     for (id, v) in &tasks {
         writeln!(md, "{id}: {:.1} µs", v / 1e3).unwrap();

@@ -1,0 +1,87 @@
+//! Policy-gradient throughput on each system:
+//!
+//! * `rollouts/single/<system>` and `rollouts/parallel/<system>`: 50 trajectories of 150 steps
+//!   of a linear-Gaussian policy (features, Gaussian noise, RK4 step, reward and score
+//!   accumulation included) into a reused batch, on one thread and on all cores; the throughput
+//!   is environment steps per second, and their ratio is the parallel speedup.
+//! * `estimator/enac/<system>` and `estimator/reinforce/<system>`: one estimate from such a
+//!   batch (eNAC: the column-scaled QR least squares).
+
+use std::time::Duration;
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use dynamics::{Domain, Environment};
+use policy_gradient::{Batch, Enac, Estimator, Features, LinearGaussianPolicy, Reinforce, Stream, rollout};
+
+const TRAJECTORIES: usize = 50;
+const HORIZON: usize = 150;
+
+fn setup(domain: Domain) -> (dynamics::AnyTask, LinearGaussianPolicy) {
+    let task = domain.sample(1);
+    let policy = LinearGaussianPolicy::zeros(
+        Features::GoalRelativeWithBias,
+        task.state_dim(),
+        vec![0.5; task.action_dim()],
+    )
+    .unwrap();
+    (task, policy)
+}
+
+const DOMAINS: [Domain; 4] = [Domain::MassSpring, Domain::CartPole, Domain::ThreeLink, Domain::Quadrotor];
+
+fn bench_rollouts(c: &mut Criterion) {
+    let single = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    for (name, pool) in [("single", Some(&single)), ("parallel", None)] {
+        let mut group = c.benchmark_group(format!("rollouts/{name}"));
+        group.throughput(Throughput::Elements((TRAJECTORIES * HORIZON) as u64));
+        for domain in DOMAINS {
+            let (task, policy) = setup(domain);
+            let mut batch = Batch::new(TRAJECTORIES, HORIZON, 0.99);
+            let mut iteration = 0u64;
+            group.bench_function(BenchmarkId::from_parameter(domain.name()), |b| {
+                b.iter(|| {
+                    iteration += 1;
+                    let stream = Stream { seed: 1, task: 0, iteration };
+                    match pool {
+                        Some(pool) => {
+                            pool.install(|| rollout(&task, &policy, stream, TRAJECTORIES, &mut batch))
+                        }
+                        None => rollout(&task, &policy, stream, TRAJECTORIES, &mut batch),
+                    }
+                    std::hint::black_box(batch.mean_average_reward())
+                });
+            });
+        }
+        group.finish();
+    }
+}
+
+fn bench_estimators(c: &mut Criterion) {
+    let mut group = c.benchmark_group("estimator");
+    for domain in DOMAINS {
+        let (task, policy) = setup(domain);
+        let mut batch = Batch::new(TRAJECTORIES, HORIZON, 0.99);
+        rollout(&task, &policy, Stream { seed: 1, task: 0, iteration: 0 }, TRAJECTORIES, &mut batch);
+        group.bench_function(BenchmarkId::new("enac", domain.name()), |b| {
+            b.iter(|| std::hint::black_box(Enac { ridge: 1e-6 }.estimate(&batch, &policy).unwrap()));
+        });
+        group.bench_function(BenchmarkId::new("reinforce", domain.name()), |b| {
+            b.iter(|| std::hint::black_box(Reinforce.estimate(&batch, &policy).unwrap()));
+        });
+    }
+    group.finish();
+}
+
+fn config() -> Criterion {
+    Criterion::default()
+        .sample_size(20)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1))
+}
+
+criterion_group! {
+    name = benches;
+    config = config();
+    targets = bench_rollouts, bench_estimators
+}
+criterion_main!(benches);
