@@ -42,11 +42,10 @@ fn bench_rollouts(c: &mut Criterion) {
                 b.iter(|| {
                     iteration += 1;
                     let stream = Stream { seed: 1, task: 0, iteration };
-                    match pool {
-                        Some(pool) => {
-                            pool.install(|| rollout(&task, &policy, stream, TRAJECTORIES, &mut batch))
-                        }
-                        None => rollout(&task, &policy, stream, TRAJECTORIES, &mut batch),
+                    if let Some(pool) = pool {
+                        pool.install(|| rollout(&task, &policy, stream, TRAJECTORIES, &mut batch));
+                    } else {
+                        rollout(&task, &policy, stream, TRAJECTORIES, &mut batch);
                     }
                     std::hint::black_box(batch.mean_average_reward())
                 });
