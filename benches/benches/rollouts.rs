@@ -16,8 +16,17 @@ use policy_gradient::{Batch, Enac, Estimator, Features, LinearGaussianPolicy, Re
 const TRAJECTORIES: usize = 50;
 const HORIZON: usize = 150;
 
+/// A task whose bounds are lifted, so that every trajectory simulates all `H` steps (a
+/// trajectory that leaves the domain would stop simulating and inflate the step count).
 fn setup(domain: Domain) -> (dynamics::AnyTask, LinearGaussianPolicy) {
-    let task = domain.sample(1);
+    let mut task = domain.sample(1);
+    match &mut task {
+        dynamics::AnyTask::MassSpring(t) => t.bounds.fill(f64::INFINITY),
+        dynamics::AnyTask::CartPole(t) => t.bounds.fill(f64::INFINITY),
+        dynamics::AnyTask::ThreeLink(t) => t.bounds.fill(f64::INFINITY),
+        dynamics::AnyTask::Quadrotor(t) => t.bounds.fill(f64::INFINITY),
+        dynamics::AnyTask::Linear(t) => t.bounds.fill(f64::INFINITY),
+    }
     let policy = LinearGaussianPolicy::zeros(
         Features::GoalRelativeWithBias,
         task.state_dim(),
@@ -47,6 +56,7 @@ fn bench_rollouts(c: &mut Criterion) {
                     } else {
                         rollout(&task, &policy, stream, TRAJECTORIES, &mut batch);
                     }
+                    debug_assert!(batch.trajectories.iter().all(|t| t.steps == HORIZON));
                     std::hint::black_box(batch.mean_average_reward())
                 });
             });
