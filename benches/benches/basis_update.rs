@@ -13,9 +13,7 @@
 //! Grid: `d ∈ {4, 8, 16, 32, 64}`, `k ∈ {2, 4, 8, 16, 32, 64}` with `dk ≤ 2048`, and
 //! `m ∈ {1, 4}` action blocks (`m = 4` splits the system into four of size `dk/4`).
 
-use std::time::Duration;
-
-use benches::{rng, task};
+use benches::{criterion_config, rng, task};
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use linalg_kron::{BasisSystem, Contribution, Structure, UpdateStrategy};
 
@@ -146,16 +144,9 @@ fn bench_tasks(c: &mut Criterion) {
     group.finish();
 }
 
-fn config() -> Criterion {
-    Criterion::default()
-        .sample_size(10)
-        .warm_up_time(Duration::from_millis(300))
-        .measurement_time(Duration::from_secs(1))
-}
-
 criterion_group! {
     name = benches;
-    config = config();
+    config = criterion_config(10);
     targets = bench_revisit, bench_crossover, bench_dense_refactor, bench_new_task, bench_tasks
 }
 criterion_main!(benches);

@@ -2,8 +2,7 @@
 //! bounds check) with a fixed small action, in steps per second on one core. This is the
 //! innermost loop of every rollout; the 3CP step includes its 10 RK4 substeps.
 
-use std::time::Duration;
-
+use benches::criterion_config;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use dynamics::{Domain, Environment, Rk4};
 
@@ -36,16 +35,9 @@ fn bench_steps(c: &mut Criterion) {
     group.finish();
 }
 
-fn config() -> Criterion {
-    Criterion::default()
-        .sample_size(20)
-        .warm_up_time(Duration::from_millis(300))
-        .measurement_time(Duration::from_secs(1))
-}
-
 criterion_group! {
     name = benches;
-    config = config();
+    config = criterion_config(20);
     targets = bench_steps
 }
 criterion_main!(benches);

@@ -3,9 +3,7 @@
 //! penalty of a tenth of the critical one (a typical sparse solution), solved cold to the
 //! default tolerance. This is the per-session cost the lasso adds to the basis update.
 
-use std::time::Duration;
-
-use benches::{block_hessian, rng};
+use benches::{block_hessian, criterion_config, rng};
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use faer::Mat;
 use lasso::{GramLasso, Options};
@@ -35,16 +33,9 @@ fn bench_gram(c: &mut Criterion) {
     group.finish();
 }
 
-fn config() -> Criterion {
-    Criterion::default()
-        .sample_size(20)
-        .warm_up_time(Duration::from_millis(300))
-        .measurement_time(Duration::from_secs(1))
-}
-
 criterion_group! {
     name = benches;
-    config = config();
+    config = criterion_config(20);
     targets = bench_gram
 }
 criterion_main!(benches);

@@ -2,9 +2,7 @@
 //! `T` = 10, 100, 1000 and 10,000 tasks already observed, at `d = 8` (two action blocks of
 //! four features) and `k = 4`: the paper's claim is that this cost does not depend on `T`.
 
-use std::time::Duration;
-
-use benches::{block_hessian, rng};
+use benches::{block_hessian, criterion_config, rng};
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use pgella::{Config, Learner};
 use rand::RngExt;
@@ -36,16 +34,9 @@ fn bench_session(c: &mut Criterion) {
     group.finish();
 }
 
-fn config() -> Criterion {
-    Criterion::default()
-        .sample_size(20)
-        .warm_up_time(Duration::from_millis(300))
-        .measurement_time(Duration::from_secs(1))
-}
-
 criterion_group! {
     name = benches;
-    config = config();
+    config = criterion_config(20);
     targets = bench_session
 }
 criterion_main!(benches);

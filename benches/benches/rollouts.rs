@@ -7,8 +7,7 @@
 //! * `estimator/enac/<system>` and `estimator/reinforce/<system>`: one estimate from such a
 //!   batch (eNAC: the column-scaled QR least squares).
 
-use std::time::Duration;
-
+use benches::criterion_config;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use dynamics::{Domain, Environment};
 use policy_gradient::{Batch, Enac, Estimator, Features, LinearGaussianPolicy, Reinforce, Stream, rollout};
@@ -81,16 +80,9 @@ fn bench_estimators(c: &mut Criterion) {
     group.finish();
 }
 
-fn config() -> Criterion {
-    Criterion::default()
-        .sample_size(20)
-        .warm_up_time(Duration::from_millis(300))
-        .measurement_time(Duration::from_secs(1))
-}
-
 criterion_group! {
     name = benches;
-    config = config();
+    config = criterion_config(20);
     targets = bench_rollouts, bench_estimators
 }
 criterion_main!(benches);

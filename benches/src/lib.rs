@@ -1,6 +1,9 @@
 //! Criterion benchmarks of the workspace (in `benches/`), and the random problem generators
 //! they share. Run them with `cargo bench -p benches`.
 
+use std::time::Duration;
+
+use criterion::Criterion;
 use faer::Mat;
 use linalg_kron::Contribution;
 use rand::{RngExt, SeedableRng};
@@ -30,4 +33,13 @@ pub fn task(rng: &mut ChaCha8Rng, d: usize, k: usize, m: usize) -> Contribution 
     let alpha: Vec<f64> = (0..d).map(|_| rng.random_range(-1.0..1.0)).collect();
     let gamma = block_hessian(rng, d, m);
     Contribution::new(&s, gamma.as_ref(), &alpha).expect("generated tasks are valid")
+}
+
+/// The measurement settings of every benchmark here: short warm-up and measurement, so the
+/// whole suite runs in minutes on a laptop; `samples` per benchmark.
+pub fn criterion_config(samples: usize) -> Criterion {
+    Criterion::default()
+        .sample_size(samples)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1))
 }

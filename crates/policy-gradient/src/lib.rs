@@ -11,5 +11,5 @@ pub use error::{Error, Result};
 pub use estimator::{Enac, Estimate, Estimator, HessianForm, Reinforce, hessian};
 pub use learner::{Iteration, LineSearch, PolicyGradient, evaluate, line_search};
 pub use policy::{Features, LinearGaussianPolicy};
-pub use rollout::{Batch, Stream, TrajectorySummary, rollout};
+pub use rollout::{Batch, Stream, TrajectorySummary, derive_seed, rollout};
 pub use step::StepRule;
