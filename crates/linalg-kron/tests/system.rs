@@ -130,19 +130,6 @@ fn run_sequence(
             let live: Vec<&Task> = tasks.iter().map(|(t, _)| t).collect();
             let want = dense_reference(&live, d, k, lambda, system.task_count());
             worst = worst.max(rel_err(got.as_ref(), want.as_ref()));
-            if std::env::var("KRON_DEBUG").is_ok() {
-                let a = system.a_dense();
-                let t = system.task_count() as f64;
-                let lhs =
-                    Mat::from_fn(d * k, d * k, |i, j| a[(i, j)] / t + if i == j { lambda } else { 0.0 });
-                let ev = lhs.self_adjoint_eigenvalues(Side::Lower).unwrap();
-                eprintln!(
-                    "err {:e} cond {:e} stats {:?}",
-                    rel_err(got.as_ref(), want.as_ref()),
-                    ev[d * k - 1] / ev[0],
-                    system.stats()
-                );
-            }
         }
     }
     worst
