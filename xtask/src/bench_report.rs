@@ -71,7 +71,7 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
     let root = workspace();
     if !args.no_run {
         let mut cmd = std::process::Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-        cmd.current_dir(&root).args(["bench", "-p", "benches"]);
+        cmd.current_dir(&root).args(["bench", "-p", "benches", "--benches"]);
         if args.quick {
             // The cells the report's figures use, with criterion's shortest settings.
             cmd.args(["--", "--warm-up-time", "0.1", "--measurement-time", "0.3", "basis_update/(revisit|dense_refactor)/m./d(4|8|16|32)_k(8|16|32|64)$|basis_update/tasks|dynamics|lasso|pgella|rollouts|estimator"]);
