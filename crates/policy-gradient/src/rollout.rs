@@ -191,9 +191,11 @@ fn run_trajectory<E: Environment + ?Sized>(
                 out.discounted_score_sum[j * n + i] += discount * f * w;
             }
         }
+        // The upper triangle only; mirrored once the trajectory ends.
         for c in 0..n {
-            for r in 0..n {
-                out.feature_outer[r + c * n] += s.phi[r] * s.phi[c];
+            let fc = s.phi[c];
+            for (o, &fr) in out.feature_outer[c * n..c * n + c + 1].iter_mut().zip(&s.phi[..=c]) {
+                *o += fr * fc;
             }
         }
         let outcome = env.step(&mut s.x, &s.a, &mut s.rk4);
@@ -209,6 +211,11 @@ fn run_trajectory<E: Environment + ?Sized>(
                 discount *= gamma;
             }
             break;
+        }
+    }
+    for c in 0..n {
+        for r in c + 1..n {
+            out.feature_outer[r + c * n] = out.feature_outer[c + r * n];
         }
     }
     out.discounted_return = ret;
