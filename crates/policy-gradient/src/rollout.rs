@@ -194,7 +194,7 @@ fn run_trajectory<E: Environment + ?Sized>(
         // The upper triangle only; mirrored once the trajectory ends.
         for c in 0..n {
             let fc = s.phi[c];
-            for (o, &fr) in out.feature_outer[c * n..c * n + c + 1].iter_mut().zip(&s.phi[..=c]) {
+            for (o, &fr) in out.feature_outer[c * n..=c * n + c].iter_mut().zip(&s.phi[..=c]) {
                 *o += fr * fc;
             }
         }
