@@ -177,6 +177,13 @@ fn erfc(x: f64) -> f64 {
     if x >= 0.0 { r } else { 2.0 - r }
 }
 
+/// The standard error of the mean of `samples`.
+fn standard_error(samples: &[f64]) -> f64 {
+    let n = samples.len() as f64;
+    let mean = samples.iter().sum::<f64>() / n;
+    (samples.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt()
+}
+
 fn sample(
     env: &Lq,
     pol: &LinearGaussianPolicy,
@@ -197,7 +204,6 @@ fn reinforce_z(env: &Lq, k: &Mat<f64>, sigma: &[f64], gamma: f64, seed: u64) -> 
     let batch = sample(env, &pol, 20_000, horizon, gamma, seed);
     let est = Reinforce.estimate(&batch, &pol).unwrap();
     let (_, grad, _) = closed_form(env, k, sigma, gamma, horizon);
-    let n = batch.len() as f64;
     let mut worst = 0.0f64;
     for j in 0..grad.len() {
         let samples: Vec<f64> = batch
@@ -205,9 +211,7 @@ fn reinforce_z(env: &Lq, k: &Mat<f64>, sigma: &[f64], gamma: f64, seed: u64) -> 
             .iter()
             .map(|t| t.score_sum[j] * (t.discounted_return - est.baseline[j]))
             .collect();
-        let mean = samples.iter().sum::<f64>() / n;
-        let var = samples.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
-        worst = worst.max(((est.direction[j] - grad[j]) / (var / n).sqrt()).abs());
+        worst = worst.max(((est.direction[j] - grad[j]) / standard_error(&samples)).abs());
     }
     (worst, z_critical(grad.len()))
 }
@@ -297,7 +301,6 @@ fn fisher_and_hessian_estimates_match_sum_of_state_second_moments() {
     let batch = sample(&env, &pol, 20_000, horizon, 1.0, 11);
     let (_, _, sum_x) = closed_form(&env, &k, &sigma, 1.0, horizon);
     let (p, m) = (2, 2);
-    let n = batch.len() as f64;
     let gamma_hat = hessian(&batch, &pol, HessianForm::Fisher, 0.0).unwrap();
     let fisher_hat = Enac::default().estimate(&batch, &pol).unwrap().fisher;
     let critical = z_critical(2 * p * p * m + 1);
@@ -309,8 +312,7 @@ fn fisher_and_hessian_estimates_match_sum_of_state_second_moments() {
                 // Γ·H estimates Σ_t X_t/σ²: per-trajectory samples of Σ_h φφᵀ/σ².
                 let samples: Vec<f64> =
                     batch.trajectories.iter().map(|t| t.feature_outer[r + c * p] / s2).collect();
-                let mean = samples.iter().sum::<f64>() / n;
-                let se = (samples.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt();
+                let se = standard_error(&samples);
                 let got = gamma_hat[(j * p + r, j * p + c)] * horizon as f64;
                 assert!(((got - want) / se).abs() < critical, "Γ[{j}]({r},{c}): {got} vs {want} (se {se})");
                 // The trajectory Fisher E[ΨΨᵀ] has the same expectation; its samples are ΨᵢΨᵢᵀ.
@@ -319,8 +321,7 @@ fn fisher_and_hessian_estimates_match_sum_of_state_second_moments() {
                     .iter()
                     .map(|t| t.discounted_score_sum[j * p + r] * t.discounted_score_sum[j * p + c])
                     .collect();
-                let mean = samples.iter().sum::<f64>() / n;
-                let se = (samples.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt();
+                let se = standard_error(&samples);
                 let got = fisher_hat[(j * p + r, j * p + c)];
                 assert!(((got - want) / se).abs() < critical, "F[{j}]({r},{c}): {got} vs {want} (se {se})");
             }
@@ -353,15 +354,13 @@ fn the_gradient_vanishes_at_the_lqr_optimum() {
     let batch = sample(&env, &pol, 20_000, 40, gamma, 3);
     let est = Reinforce.estimate(&batch, &pol).unwrap();
     // Over 40 steps the truncation changes J by 0.8^40 ≈ 1e-4 relative: well inside the noise.
-    let n = batch.len() as f64;
     for j in 0..2 {
         let samples: Vec<f64> = batch
             .trajectories
             .iter()
             .map(|t| t.score_sum[j] * (t.discounted_return - est.baseline[j]))
             .collect();
-        let mean = samples.iter().sum::<f64>() / n;
-        let se = (samples.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt();
+        let se = standard_error(&samples);
         assert!(
             (est.direction[j] / se).abs() < z_critical(2),
             "component {j}: {} (se {se})",
