@@ -265,11 +265,20 @@ fn learning_phase(
 
     let checkpoint = with_suffix(prefix, ".ckpt");
     let progress_path = with_suffix(prefix, "-progress.json");
-    let (mut learner, mut start, mut bases) =
-        match (resume, load::<LearningProgress>(&progress_path, resume, fingerprint)?) {
-            (true, Some(p)) if checkpoint.exists() => (Learner::restore(&checkpoint)?, p.done, p.bases),
-            _ => (Learner::new(config, experiment.dim())?, 0, Vec::new()),
-        };
+    // The learner's checkpoint and the progress file are written one after the other; resume
+    // from them only if they describe the same session (an interruption between the two
+    // writes leaves them apart, and then the phase restarts, which gives the same result).
+    let saved = match load::<LearningProgress>(&progress_path, resume, fingerprint)? {
+        Some(p) if checkpoint.exists() => {
+            let learner = Learner::restore(&checkpoint)?;
+            (usize::try_from(learner.sessions()).ok() == Some(p.done)).then_some((learner, p.done, p.bases))
+        }
+        _ => None,
+    };
+    let (mut learner, mut start, mut bases) = match saved {
+        Some(s) => s,
+        None => (Learner::new(config, experiment.dim())?, 0, Vec::new()),
+    };
     progress.phase(&format!("learning phase: {} sessions", order.len()), order.len() as u64);
     progress.advance(start as u64);
     let take_snapshot = |learner: &Learner| -> Vec<Vec<f64>> {
