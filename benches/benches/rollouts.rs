@@ -4,6 +4,9 @@
 //!   of a linear-Gaussian policy (features, Gaussian noise, RK4 step, reward and score
 //!   accumulation included) into a reused batch, on one thread and on all cores; the throughput
 //!   is environment steps per second, and their ratio is the parallel speedup.
+//! * `rollouts/reference/cp`: a plain hand-written RK4 loop of the same cart-pole equations on
+//!   stack arrays, with a fixed linear feedback and no noise, no features, no score and no
+//!   bookkeeping: the ceiling the full rollout is measured against.
 //! * `estimator/enac/<system>` and `estimator/reinforce/<system>`: one estimate from such a
 //!   batch (eNAC: the column-scaled QR least squares).
 
@@ -64,6 +67,47 @@ fn bench_rollouts(c: &mut Criterion) {
     }
 }
 
+/// The cart-pole's equations written out on `[f64; 4]` (as in `dynamics::cart_pole::CartPole`).
+#[allow(clippy::inline_always)]
+#[inline(always)]
+fn cart_pole(p: &dynamics::cart_pole::CartPole, x: [f64; 4], u: f64) -> [f64; 4] {
+    let (s, c) = libm::sincos(x[2]);
+    let ml = p.mp * p.l;
+    let (m11, m12, m22) = (p.mc + p.mp, ml * c, p.i + ml * p.l);
+    let r1 = u - p.d * x[1] + ml * s * x[3] * x[3];
+    let r2 = ml * dynamics::GRAVITY * s;
+    let inv_det = 1.0 / (m11 * m22 - m12 * m12);
+    [x[1], (m22 * r1 - m12 * r2) * inv_det, x[3], (m11 * r2 - m12 * r1) * inv_det]
+}
+
+fn bench_reference(c: &mut Criterion) {
+    let dynamics::AnyTask::CartPole(task) = Domain::CartPole.sample(1) else { unreachable!() };
+    let (p, dt) = (task.system, task.dt);
+    let mut group = c.benchmark_group("rollouts/reference");
+    group.throughput(Throughput::Elements((TRAJECTORIES * HORIZON) as u64));
+    group.bench_function("cp", |b| {
+        b.iter(|| {
+            let mut total = 0.0;
+            for _ in 0..TRAJECTORIES {
+                let mut x = std::hint::black_box([0.1, 0.0, 0.1, 0.0]);
+                for _ in 0..HORIZON {
+                    let u = -(x[0] + 2.0 * x[1] + 20.0 * x[2] + 3.0 * x[3]);
+                    let k1 = cart_pole(&p, x, u);
+                    let k2 = cart_pole(&p, std::array::from_fn(|i| x[i] + 0.5 * dt * k1[i]), u);
+                    let k3 = cart_pole(&p, std::array::from_fn(|i| x[i] + 0.5 * dt * k2[i]), u);
+                    let k4 = cart_pole(&p, std::array::from_fn(|i| x[i] + dt * k3[i]), u);
+                    for i in 0..4 {
+                        x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+                    }
+                    total -= x.iter().map(|v| v * v).sum::<f64>().sqrt();
+                }
+            }
+            std::hint::black_box(total)
+        });
+    });
+    group.finish();
+}
+
 fn bench_estimators(c: &mut Criterion) {
     let mut group = c.benchmark_group("estimator");
     for domain in DOMAINS {
@@ -83,6 +127,6 @@ fn bench_estimators(c: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = criterion_config(20);
-    targets = bench_rollouts, bench_estimators
+    targets = bench_rollouts, bench_reference, bench_estimators
 }
 criterion_main!(benches);

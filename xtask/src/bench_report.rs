@@ -127,6 +127,7 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
             env_steps.insert(system.into(), serde_json::json!(1000.0 / (t * 1e-9)));
         }
     }
+    let reference = get("rollouts/reference/cp").map(|t| per_batch / (t * 1e-9));
     let tasks: BTreeMap<String, f64> = results
         .iter()
         .filter(|(k, _)| k.starts_with("basis_update/tasks/") || k.starts_with("pgella/session/"))
@@ -146,6 +147,7 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
             "parallel_speedup": speedup,
             "threads": rayon::current_num_threads(),
             "environment_steps_per_sec": env_steps,
+            "reference_cp_steps_per_sec": reference,
         },
         "cost_vs_tasks_ns": tasks,
     });
@@ -185,6 +187,13 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         let sp = f(&speedup).map_or("n/a".to_string(), |v| format!("{v:.2}×"));
         writeln!(md, "| {system} | {} | {} | {sp} | {} |", e(f(&steps)), e(f(&parallel)), e(f(&env_steps)))
             .unwrap();
+    }
+    if let Some(r) = reference {
+        let ratio = steps
+            .get("cp")
+            .and_then(serde_json::Value::as_f64)
+            .map_or("n/a".into(), |c| format!("{:.0}%", 100.0 * c / r));
+        writeln!(md, "\nhand-written RK4 loop of the cart-pole (no policy): {:.2}M steps/s; the full rollout reaches {ratio} of it", r / 1e6).unwrap();
     }
     for (id, v) in &tasks {
         writeln!(md, "{id}: {:.1} µs", v / 1e3).unwrap();

@@ -1,5 +1,6 @@
 //! Project chores, run as `cargo xtask <command>`; see `cargo xtask --help`.
 
+mod baseline;
 mod bench_report;
 mod io;
 mod reproduce;
@@ -18,6 +19,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Standard eNAC alone on a domain's tasks: how far it gets from its initial policy.
+    Baseline(baseline::BaselineArgs),
     /// Run the criterion benchmarks and condense them into target/bench-report.json.
     BenchReport(bench_report::BenchReportArgs),
     /// Run a paper experiment (sm, cp, 3cp, quad or all) and write curves, a figure and a report.
@@ -31,6 +34,7 @@ enum Command {
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
+        Command::Baseline(args) => baseline::run(&args),
         Command::BenchReport(args) => bench_report::run(&args),
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Simulate(args) => simulate::run(&args),

@@ -28,7 +28,7 @@ pub struct TuneArgs {
     config: Option<PathBuf>,
 }
 
-fn parse_domain(name: &str) -> Result<Domain, String> {
+pub fn parse_domain(name: &str) -> Result<Domain, String> {
     Domain::from_name(name)
         .filter(|d| *d != Domain::Linear)
         .ok_or_else(|| format!("unknown domain '{name}': expected sm, cp, 3cp or quad"))

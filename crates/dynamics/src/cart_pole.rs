@@ -34,7 +34,7 @@ pub struct CartPole {
 impl CartPole {
     /// Kinetic plus potential energy, `½ q̇ᵀ M q̇ + m_p g l cosθ` (for the energy tests).
     pub fn energy(&self, x: &[f64]) -> f64 {
-        let (c, xd, td) = (x[2].cos(), x[1], x[3]);
+        let (c, xd, td) = (libm::cos(x[2]), x[1], x[3]);
         let kinetic = 0.5 * (self.mc + self.mp) * xd * xd
             + self.mp * self.l * c * xd * td
             + 0.5 * (self.i + self.mp * self.l * self.l) * td * td;
@@ -43,15 +43,21 @@ impl CartPole {
 }
 
 impl System for CartPole {
+    #[inline]
     fn state_dim(&self) -> usize {
         4
     }
+    #[inline]
     fn action_dim(&self) -> usize {
         1
     }
+    // Inlined into each RK4 stage, the stage values stay in registers: measured 5% more rollout
+    // steps per second than with a call per stage (`rollouts/single/cp`).
+    #[allow(clippy::inline_always)]
+    #[inline(always)]
     fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
         let (xd, th, thd) = (x[1], x[2], x[3]);
-        let (s, c) = th.sin_cos();
+        let (s, c) = libm::sincos(th);
         let ml = self.mp * self.l;
         // The 2 × 2 mass matrix, solved by Cramer's rule (its determinant is positive).
         let m11 = self.mc + self.mp;
@@ -59,11 +65,11 @@ impl System for CartPole {
         let m22 = self.i + ml * self.l;
         let r1 = u[0] - self.d * xd + ml * s * thd * thd;
         let r2 = ml * GRAVITY * s;
-        let det = m11 * m22 - m12 * m12;
+        let inv_det = 1.0 / (m11 * m22 - m12 * m12);
         dx[0] = xd;
-        dx[1] = (m22 * r1 - m12 * r2) / det;
+        dx[1] = (m22 * r1 - m12 * r2) * inv_det;
         dx[2] = thd;
-        dx[3] = (m11 * r2 - m12 * r1) / det;
+        dx[3] = (m11 * r2 - m12 * r1) * inv_det;
     }
     fn state_names(&self) -> Vec<String> {
         names(&["x", "x_dot", "theta", "theta_dot"])

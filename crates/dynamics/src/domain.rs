@@ -125,18 +125,23 @@ impl AnyTask {
 }
 
 impl Environment for AnyTask {
+    #[inline]
     fn state_dim(&self) -> usize {
         dispatch!(self, t => t.state_dim())
     }
+    #[inline]
     fn action_dim(&self) -> usize {
         dispatch!(self, t => t.action_dim())
     }
+    #[inline]
     fn goal(&self) -> &[f64] {
         dispatch!(self, t => t.goal())
     }
+    #[inline]
     fn reset(&self, standard_normal: &[f64], x: &mut [f64]) {
         dispatch!(self, t => t.reset(standard_normal, x));
     }
+    #[inline]
     fn step(&self, x: &mut [f64], a: &[f64], rk4: &mut Rk4) -> StepOutcome {
         dispatch!(self, t => t.step(x, a, rk4))
     }

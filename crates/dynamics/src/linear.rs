@@ -59,12 +59,15 @@ impl LinearSystem {
 }
 
 impl System for LinearSystem {
+    #[inline]
     fn state_dim(&self) -> usize {
         self.a.len()
     }
+    #[inline]
     fn action_dim(&self) -> usize {
         self.b.first().map_or(0, Vec::len)
     }
+    #[inline]
     fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
         for (i, out) in dx.iter_mut().enumerate() {
             let ax: f64 = self.a[i].iter().zip(x).map(|(a, x)| a * x).sum();

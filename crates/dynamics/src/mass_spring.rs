@@ -22,12 +22,15 @@ pub struct MassSpringDamper {
 }
 
 impl System for MassSpringDamper {
+    #[inline]
     fn state_dim(&self) -> usize {
         2
     }
+    #[inline]
     fn action_dim(&self) -> usize {
         1
     }
+    #[inline]
     fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
         dx[0] = x[1];
         dx[1] = (u[0] - self.k * x[0] - self.d * x[1]) / self.m;

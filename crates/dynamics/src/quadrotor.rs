@@ -71,12 +71,15 @@ impl Quadrotor {
 }
 
 impl System for Quadrotor {
+    #[inline]
     fn state_dim(&self) -> usize {
         6
     }
+    #[inline]
     fn action_dim(&self) -> usize {
         4
     }
+    #[inline]
     fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
         let wh = self.hover_speed();
         let w = [wh + u[0], wh + u[1], wh + u[2], wh + u[3]];

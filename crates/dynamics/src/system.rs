@@ -51,6 +51,7 @@ impl Rk4 {
     /// # Panics
     /// If `x` does not have the dimension this scratch was made for.
     #[track_caller]
+    #[inline]
     pub fn step<S: System + ?Sized>(&mut self, system: &S, x: &mut [f64], u: &[f64], dt: f64) {
         let n = x.len();
         assert!(n == self.tmp.len(), "Rk4 scratch is for dimension {}, state has {n}", self.tmp.len());

@@ -65,10 +65,12 @@ pub struct Task<S> {
 
 impl<S: System> Task<S> {
     /// The reward `R(x, a) = −‖x − g‖`.
+    #[inline]
     pub fn reward(&self, x: &[f64]) -> f64 {
         -x.iter().zip(&self.goal).map(|(xi, gi)| (xi - gi) * (xi - gi)).sum::<f64>().sqrt()
     }
 
+    #[inline]
     fn violation(&self, x: &[f64]) -> Option<Termination> {
         if x.iter().any(|v| !v.is_finite()) {
             return Some(Termination::NonFinite);
@@ -80,24 +82,29 @@ impl<S: System> Task<S> {
 }
 
 impl<S: System> Environment for Task<S> {
+    #[inline]
     fn state_dim(&self) -> usize {
         self.system.state_dim()
     }
 
+    #[inline]
     fn action_dim(&self) -> usize {
         self.system.action_dim()
     }
 
+    #[inline]
     fn goal(&self) -> &[f64] {
         &self.goal
     }
 
+    #[inline]
     fn reset(&self, standard_normal: &[f64], x: &mut [f64]) {
         for i in 0..x.len() {
             x[i] = self.initial_mean[i] + self.initial_std[i] * standard_normal[i];
         }
     }
 
+    #[inline]
     fn step(&self, x: &mut [f64], a: &[f64], rk4: &mut Rk4) -> StepOutcome {
         let reward = self.reward(x);
         rk4.saved.copy_from_slice(x);

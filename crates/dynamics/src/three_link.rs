@@ -42,7 +42,39 @@ pub struct ThreeLinkCartPole {
     pub d: [f64; 3],
 }
 
+/// `sin φ_i` and `cos φ_i` of the three link angles: one `sincos` each, and the differences
+/// `φ_i − φ_j` by the addition formulas (3 trigonometric evaluations per derivative instead of
+/// 18).
+struct Trig {
+    sin: [f64; 3],
+    cos: [f64; 3],
+}
+
+impl Trig {
+    #[inline]
+    fn new(phi: &[f64]) -> Self {
+        let (mut sin, mut cos) = ([0.0; 3], [0.0; 3]);
+        for i in 0..3 {
+            (sin[i], cos[i]) = libm::sincos(phi[i]);
+        }
+        Self { sin, cos }
+    }
+
+    /// `cos(φ_i − φ_j)`.
+    #[inline]
+    fn cos_diff(&self, i: usize, j: usize) -> f64 {
+        self.cos[i] * self.cos[j] + self.sin[i] * self.sin[j]
+    }
+
+    /// `sin(φ_i − φ_j)`.
+    #[inline]
+    fn sin_diff(&self, i: usize, j: usize) -> f64 {
+        self.sin[i] * self.cos[j] - self.cos[i] * self.sin[j]
+    }
+}
+
 impl ThreeLinkCartPole {
+    #[inline]
     fn h(&self) -> [f64; 3] {
         let m = self.m;
         [m[0] * self.a[0] + self.l[0] * (m[1] + m[2]), m[1] * self.a[1] + self.l[1] * m[2], m[2] * self.a[2]]
@@ -50,16 +82,19 @@ impl ThreeLinkCartPole {
 
     /// The mass matrix `M(q)` for `q = (x, φ₁, φ₂, φ₃)`.
     pub fn mass_matrix(&self, q: &[f64]) -> [[f64; 4]; 4] {
-        let h = self.h();
+        self.mass_matrix_from(&self.h(), &Trig::new(&q[1..4]))
+    }
+
+    fn mass_matrix_from(&self, h: &[f64; 3], t: &Trig) -> [[f64; 4]; 4] {
         let mut mm = [[0.0; 4]; 4];
         mm[0][0] = self.mc + self.m.iter().sum::<f64>();
         for i in 0..3 {
             let beyond: f64 = self.m[i + 1..].iter().sum();
-            mm[0][i + 1] = h[i] * q[i + 1].cos();
+            mm[0][i + 1] = h[i] * t.cos[i];
             mm[i + 1][0] = mm[0][i + 1];
             mm[i + 1][i + 1] = self.i[i] + self.m[i] * self.a[i] * self.a[i] + self.l[i] * self.l[i] * beyond;
             for j in i + 1..3 {
-                let v = self.l[i] * h[j] * (q[i + 1] - q[j + 1]).cos();
+                let v = self.l[i] * h[j] * t.cos_diff(i, j);
                 mm[i + 1][j + 1] = v;
                 mm[j + 1][i + 1] = v;
             }
@@ -74,22 +109,25 @@ impl ThreeLinkCartPole {
         let kinetic: f64 =
             (0..4).map(|i| (0..4).map(|j| qd[i] * mm[i][j] * qd[j]).sum::<f64>()).sum::<f64>() * 0.5;
         let h = self.h();
-        kinetic + GRAVITY * (0..3).map(|i| h[i] * x[i + 1].cos()).sum::<f64>()
+        kinetic + GRAVITY * (0..3).map(|i| h[i] * libm::cos(x[i + 1])).sum::<f64>()
     }
 }
 
 impl System for ThreeLinkCartPole {
+    #[inline]
     fn state_dim(&self) -> usize {
         8
     }
+    #[inline]
     fn action_dim(&self) -> usize {
         1
     }
+    #[inline]
     fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
         let (q, qd) = (&x[..4], &x[4..8]);
         let h = self.h();
-        let mm = self.mass_matrix(q);
-        let phi = [q[1], q[2], q[3]];
+        let t = Trig::new(&q[1..4]);
+        let mm = self.mass_matrix_from(&h, &t);
         let rate = [qd[1], qd[2], qd[3]];
         let torque = [
             -self.d[0] * rate[0] + self.d[1] * (rate[1] - rate[0]),
@@ -97,13 +135,12 @@ impl System for ThreeLinkCartPole {
             -self.d[2] * (rate[2] - rate[1]),
         ];
         let mut rhs = [0.0; 4];
-        rhs[0] =
-            u[0] - self.dc * qd[0] + (0..3).map(|i| h[i] * phi[i].sin() * rate[i] * rate[i]).sum::<f64>();
+        rhs[0] = u[0] - self.dc * qd[0] + (0..3).map(|i| h[i] * t.sin[i] * rate[i] * rate[i]).sum::<f64>();
         for i in 0..3 {
-            let mut v = torque[i] + GRAVITY * h[i] * phi[i].sin();
+            let mut v = torque[i] + GRAVITY * h[i] * t.sin[i];
             for j in (0..3).filter(|&j| j != i) {
                 let (lo, hi) = (i.min(j), i.max(j));
-                v -= self.l[lo] * h[hi] * (phi[i] - phi[j]).sin() * rate[j] * rate[j];
+                v -= self.l[lo] * h[hi] * t.sin_diff(i, j) * rate[j] * rate[j];
             }
             rhs[i + 1] = v;
         }

@@ -24,6 +24,7 @@ impl Features {
     }
 
     /// Writes `φ(x)` into `out`.
+    #[inline]
     pub fn write(self, x: &[f64], goal: &[f64], out: &mut [f64]) {
         for ((o, xi), gi) in out.iter_mut().zip(x).zip(goal) {
             *o = xi - gi;

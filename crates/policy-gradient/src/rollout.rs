@@ -113,13 +113,42 @@ impl Batch {
     }
 }
 
-/// Per-thread scratch of a rollout: the state, features, action and integrator buffers.
+/// Per-thread scratch of a rollout: the state, features, action and integrator buffers, and
+/// the trajectory's record (features and score weights per step, one row per component) from
+/// which its sums are formed once it ends.
 struct Scratch {
     x: Vec<f64>,
     phi: Vec<f64>,
     a: Vec<f64>,
     noise: Vec<f64>,
     rk4: Rk4,
+    /// `φ_h[i]` at `i·H + h`.
+    features: Vec<f64>,
+    /// `ε_hj/σ_j` at `j·H + h`.
+    weights: Vec<f64>,
+    /// `γ^h ε_hj/σ_j` at `j·H + h`.
+    discounted_weights: Vec<f64>,
+}
+
+/// Component `i`'s first `steps` entries of a record with rows of length `horizon`.
+#[inline]
+fn row(buffer: &[f64], i: usize, horizon: usize, steps: usize) -> &[f64] {
+    &buffer[i * horizon..i * horizon + steps]
+}
+
+/// `Σ_h a_h b_h` with four interleaved partial sums (a fixed order, so the same bits on every
+/// machine, and one the compiler can keep in vector registers).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in ca.zip(cb) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
 }
 
 /// Simulates `count` trajectories of `policy` on `env` into `batch` (reusing its buffers), in
@@ -149,6 +178,9 @@ pub fn rollout<E: Environment + ?Sized>(
             a: vec![0.0; m],
             noise: vec![0.0; p.max(m)],
             rk4: Rk4::new(p),
+            features: vec![0.0; n * horizon],
+            weights: vec![0.0; m * horizon],
+            discounted_weights: vec![0.0; m * horizon],
         },
         |s, (index, summary)| {
             let mut rng = stream.trajectory_rng(index as u64);
@@ -167,9 +199,6 @@ fn run_trajectory<E: Environment + ?Sized>(
     out: &mut TrajectorySummary,
 ) {
     let (n, m) = (policy.n, policy.m);
-    out.score_sum.fill(0.0);
-    out.discounted_score_sum.fill(0.0);
-    out.feature_outer.fill(0.0);
     let p = s.x.len();
     for v in &mut s.noise[..p] {
         *v = StandardNormal.sample(rng);
@@ -179,6 +208,9 @@ fn run_trajectory<E: Environment + ?Sized>(
     let mut steps = 0;
     for h in 0..horizon {
         policy.features.write(&s.x, env.goal(), &mut s.phi);
+        for (i, &f) in s.phi.iter().enumerate() {
+            s.features[i * horizon + h] = f;
+        }
         for j in 0..m {
             let eps: f64 = StandardNormal.sample(rng);
             let theta = &policy.theta[j * n..(j + 1) * n];
@@ -186,17 +218,8 @@ fn run_trajectory<E: Environment + ?Sized>(
             s.a[j] = mean + policy.sigma[j] * eps;
             // ψ for action j: φ (a_j − μ_j)/σ_j² = φ ε_j/σ_j.
             let w = eps / policy.sigma[j];
-            for (i, &f) in s.phi.iter().enumerate() {
-                out.score_sum[j * n + i] += f * w;
-                out.discounted_score_sum[j * n + i] += discount * f * w;
-            }
-        }
-        // The upper triangle only; mirrored once the trajectory ends.
-        for c in 0..n {
-            let fc = s.phi[c];
-            for (o, &fr) in out.feature_outer[c * n..=c * n + c].iter_mut().zip(&s.phi[..=c]) {
-                *o += fr * fc;
-            }
+            s.weights[j * horizon + h] = w;
+            s.discounted_weights[j * horizon + h] = discount * w;
         }
         let outcome = env.step(&mut s.x, &s.a, &mut s.rk4);
         ret += discount * outcome.reward;
@@ -213,9 +236,20 @@ fn run_trajectory<E: Environment + ?Sized>(
             break;
         }
     }
+    // The sums over the steps taken: Σ_h φ_h w_hj, Σ_h φ_h γ^h w_hj and Σ_h φ_h φ_hᵀ.
+    for j in 0..m {
+        let (w, dw) = (row(&s.weights, j, horizon, steps), row(&s.discounted_weights, j, horizon, steps));
+        for i in 0..n {
+            let f = row(&s.features, i, horizon, steps);
+            out.score_sum[j * n + i] = dot(f, w);
+            out.discounted_score_sum[j * n + i] = dot(f, dw);
+        }
+    }
     for c in 0..n {
-        for r in c + 1..n {
-            out.feature_outer[r + c * n] = out.feature_outer[c + r * n];
+        for r in 0..=c {
+            let v = dot(row(&s.features, r, horizon, steps), row(&s.features, c, horizon, steps));
+            out.feature_outer[r + c * n] = v;
+            out.feature_outer[c + r * n] = v;
         }
     }
     out.discounted_return = ret;

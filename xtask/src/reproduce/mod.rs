@@ -2,9 +2,9 @@
 
 mod config;
 mod outputs;
-mod progress;
+pub mod progress;
 mod protocol;
-mod stats;
+pub mod stats;
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -13,7 +13,8 @@ use anyhow::Context;
 use dynamics::Domain;
 
 pub use config::Experiment;
-pub use protocol::{experiment_path, initial_policy, mix};
+pub use config::StepKind;
+pub use protocol::{evaluate_tasks, experiment_path, initial_policy, mix, seed_tasks};
 
 /// Which experiment to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

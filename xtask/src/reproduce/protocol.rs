@@ -123,11 +123,7 @@ pub fn run(
     let names = curve_names(experiment);
     let mut curves = Vec::new();
     for seed_index in 0..experiment.seeds {
-        let seed = mix(experiment.seed, 0, seed_index as u64);
-        let tasks: Vec<AnyTask> =
-            (0..experiment.tasks).map(|i| ranges.sample(mix(seed, TASK_DRAWS, i as u64))).collect();
-        let initial: Vec<Vec<f64>> =
-            tasks.iter().map(|t| initial_policy(experiment, t)).collect::<anyhow::Result<_>>()?;
+        let (seed, tasks, initial) = seed_tasks(experiment, ranges, seed_index)?;
         let snapshots = learning_phase(
             experiment,
             &tasks,
@@ -334,6 +330,19 @@ fn with_suffix(prefix: &Path, suffix: &str) -> PathBuf {
     PathBuf::from(s)
 }
 
+/// The tasks of seed `seed_index` and their default initial policies, as `run` draws them.
+pub fn seed_tasks(
+    experiment: &Experiment,
+    ranges: &Ranges,
+    seed_index: usize,
+) -> anyhow::Result<(u64, Vec<AnyTask>, Vec<Vec<f64>>)> {
+    let seed = mix(experiment.seed, 0, seed_index as u64);
+    let tasks: Vec<AnyTask> =
+        (0..experiment.tasks).map(|i| ranges.sample(mix(seed, TASK_DRAWS, i as u64))).collect();
+    let initial = tasks.iter().map(|t| initial_policy(experiment, t)).collect::<anyhow::Result<_>>()?;
+    Ok((seed, tasks, initial))
+}
+
 /// eNAC on every task from `starts`, measuring the mean average reward over tasks every
 /// `every` iterations. All curves of a seed share the same random streams, so they differ only
 /// by their starting policies.
@@ -344,6 +353,23 @@ fn evaluate_curve(
     seed: u64,
     progress: &Progress,
 ) -> anyhow::Result<Vec<(usize, f64)>> {
+    let (checkpoints, per_task) = evaluate_tasks(experiment, tasks, starts, seed, progress)?;
+    Ok(checkpoints
+        .iter()
+        .enumerate()
+        .map(|(i, &it)| (it, per_task.iter().map(|v| v[i]).sum::<f64>() / tasks.len() as f64))
+        .collect())
+}
+
+/// The per-task values behind [`evaluate_curve`]: the checkpoint iterations and, for each
+/// task, its performance at each of them.
+pub fn evaluate_tasks(
+    experiment: &Experiment,
+    tasks: &[AnyTask],
+    starts: &[Vec<f64>],
+    seed: u64,
+    progress: &Progress,
+) -> anyhow::Result<(Vec<usize>, Vec<Vec<f64>>)> {
     let ev = &experiment.evaluation;
     let base = base_learner(experiment, ev.trajectories, ev.horizon);
     let template = template(experiment, &tasks[0])?;
@@ -374,11 +400,7 @@ fn evaluate_curve(
             Ok(values)
         })
         .collect::<anyhow::Result<_>>()?;
-    Ok(checkpoints
-        .iter()
-        .enumerate()
-        .map(|(i, &it)| (it, per_task.iter().map(|v| v[i]).sum::<f64>() / tasks.len() as f64))
-        .collect())
+    Ok((checkpoints, per_task))
 }
 
 /// The experiment file of a domain.

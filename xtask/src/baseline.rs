@@ -1,0 +1,122 @@
+//! `cargo xtask baseline`: standard eNAC alone on a domain's tasks, from the default initial
+//! policy, with the experiment's settings (the `pg` curve of `reproduce`, the same tasks and
+//! random streams, without the learning phase). It reports how far eNAC gets from its start,
+//! and lets the step rule or the number of iterations be overridden to study the base learner.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use dynamics::Domain;
+
+use crate::reproduce::progress::Progress;
+use crate::reproduce::stats::Interval;
+use crate::reproduce::{Experiment, StepKind, evaluate_tasks, experiment_path, seed_tasks};
+
+/// Arguments of `baseline`.
+#[derive(Debug, clap::Args)]
+pub struct BaselineArgs {
+    /// The domain: sm, cp, 3cp or quad.
+    #[arg(value_parser = crate::tune::parse_domain)]
+    domain: Domain,
+    /// Number of seeds (default: the experiment file's).
+    #[arg(long)]
+    seeds: Option<usize>,
+    /// Tasks per seed (default: the experiment file's).
+    #[arg(long)]
+    tasks: Option<usize>,
+    /// Base seed (default: the experiment file's).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// eNAC iterations (default: the experiment file's `evaluation.iterations`).
+    #[arg(long)]
+    iterations: Option<usize>,
+    /// Step rule, `kl` or `fixed` (default: the experiment file's).
+    #[arg(long)]
+    step: Option<String>,
+    /// Step size: `ε` for `kl`, `α` for `fixed` (default: the experiment file's).
+    #[arg(long)]
+    step_size: Option<f64>,
+    /// Read the experiment from this file instead of `experiments/<domain>.toml`.
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+pub fn run(args: &BaselineArgs) -> anyhow::Result<()> {
+    let path = args.config.clone().unwrap_or_else(|| experiment_path(args.domain));
+    let (mut experiment, ranges) = Experiment::load(&path)?;
+    override_settings(&mut experiment, args)?;
+    let ev = &experiment.evaluation;
+    println!(
+        "{}: eNAC from the default initial policy, {} tasks × {} seeds, {} iterations of {} trajectories × {} steps, step {:?} {}",
+        experiment.domain,
+        experiment.tasks,
+        experiment.seeds,
+        ev.iterations,
+        ev.trajectories,
+        ev.horizon,
+        experiment.base.step,
+        experiment.base.step_size
+    );
+    let progress = Progress::new();
+    let start = Instant::now();
+    let (mut initial, mut last, mut best, mut gain) = (vec![], vec![], vec![], vec![]);
+    let (mut improved, mut total) = (0, 0);
+    for seed_index in 0..experiment.seeds {
+        let (seed, tasks, starts) = seed_tasks(&experiment, &ranges, seed_index)?;
+        progress.phase(&format!("seed {} of {}", seed_index + 1, experiment.seeds), tasks.len() as u64);
+        let (_, per_task) = evaluate_tasks(&experiment, &tasks, &starts, seed, &progress)?;
+        let mean = |f: &dyn Fn(&Vec<f64>) -> f64| per_task.iter().map(f).sum::<f64>() / per_task.len() as f64;
+        initial.push(mean(&|v| v[0]));
+        last.push(mean(&|v| v[v.len() - 1]));
+        best.push(mean(&|v| v.iter().copied().fold(f64::NEG_INFINITY, f64::max)));
+        gain.push(mean(&|v| v[v.len() - 1] - v[0]));
+        improved += per_task.iter().filter(|v| v[v.len() - 1] > v[0]).count();
+        total += per_task.len();
+    }
+    progress.finish();
+    let show = |name: &str, values: &[f64]| {
+        let i = Interval::of(values);
+        println!("  {name:<28} {:>10.4}  [{:.4}, {:.4}]", i.mean, i.low, i.high);
+    };
+    println!("mean over tasks, then mean and 95% interval over seeds:");
+    show("initial", &initial);
+    show("final", &last);
+    show("final − initial", &gain);
+    show("best along the curve", &best);
+    println!(
+        "  tasks whose final performance is above their start: {improved} of {total}; wall time {:.1} s",
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+fn override_settings(experiment: &mut Experiment, args: &BaselineArgs) -> anyhow::Result<()> {
+    if let Some(seeds) = args.seeds {
+        anyhow::ensure!(seeds >= 1, "--seeds must be at least 1");
+        experiment.seeds = seeds;
+    }
+    if let Some(tasks) = args.tasks {
+        anyhow::ensure!(tasks >= 1, "--tasks must be at least 1");
+        experiment.tasks = tasks;
+    }
+    if let Some(seed) = args.seed {
+        experiment.seed = seed;
+    }
+    if let Some(iterations) = args.iterations {
+        anyhow::ensure!(iterations >= 1, "--iterations must be at least 1");
+        experiment.evaluation.iterations = iterations;
+    }
+    if let Some(step) = &args.step {
+        experiment.base.step = match step.as_str() {
+            "kl" => StepKind::Kl,
+            "fixed" => StepKind::Fixed,
+            other => anyhow::bail!("--step {other}: expected kl or fixed"),
+        };
+    }
+    if let Some(size) = args.step_size {
+        anyhow::ensure!(size.is_finite() && size > 0.0, "--step-size {size}: must be finite and positive");
+        experiment.base.step_size = size;
+    }
+    experiment.evaluation.every = experiment.evaluation.every.min(experiment.evaluation.iterations);
+    Ok(())
+}
