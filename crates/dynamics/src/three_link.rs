@@ -102,6 +102,46 @@ impl ThreeLinkCartPole {
         mm
     }
 
+    /// The damping matrix `D` of `M q̈ + … = Bu − D q̇`: `d_c` on the cart, and the joint
+    /// dampers on the relative rates of the links.
+    pub fn damping_matrix(&self) -> [[f64; 4]; 4] {
+        let d = self.d;
+        [
+            [self.dc, 0.0, 0.0, 0.0],
+            [0.0, d[0] + d[1], -d[1], 0.0],
+            [0.0, -d[1], d[1] + d[2], -d[2]],
+            [0.0, 0.0, -d[2], d[2]],
+        ]
+    }
+
+    /// The fastest damping rate `λ_max`, the largest eigenvalue of `M(0)⁻¹ D` (s⁻¹): the stiff
+    /// mode an explicit integrator must resolve. Upright, where the links' coupling is largest,
+    /// gives the largest rate (checked over random configurations in the tests).
+    pub fn damping_rate(&self) -> f64 {
+        self.damping_rate_at(&[0.0; 4])
+    }
+
+    /// The largest eigenvalue of `M(q)⁻¹ D` at configuration `q` (s⁻¹).
+    pub fn damping_rate_at(&self, q: &[f64]) -> f64 {
+        let mm = self.mass_matrix(q);
+        let dd = self.damping_matrix();
+        let m = faer::Mat::from_fn(4, 4, |i, j| mm[i][j]);
+        let Ok(llt) = m.llt(faer::Side::Lower) else { return f64::NAN };
+        // L⁻¹ D L⁻ᵀ is symmetric with the eigenvalues of M⁻¹ D.
+        let mut c = faer::Mat::from_fn(4, 4, |i, j| dd[i][j]);
+        faer::linalg::triangular_solve::solve_lower_triangular_in_place(llt.L(), c.as_mut(), faer::Par::Seq);
+        let mut c = c.transpose().to_owned();
+        faer::linalg::triangular_solve::solve_lower_triangular_in_place(llt.L(), c.as_mut(), faer::Par::Seq);
+        c.self_adjoint_eigenvalues(faer::Side::Lower)
+            .map_or(f64::NAN, |ev| ev.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+    }
+
+    /// RK4 steps per control period `dt` that keep `h λ_max ≤ stiffness` for the integration
+    /// step `h = dt / substeps` (RK4 is stable on a decaying mode for `h λ < 2.785`).
+    pub fn substeps(&self, dt: f64, stiffness: f64) -> usize {
+        ((dt * self.damping_rate() / stiffness).ceil() as usize).max(1)
+    }
+
     /// Kinetic plus potential energy, `½ q̇ᵀ M q̇ + g Σ h_i cos φ_i`.
     pub fn energy(&self, x: &[f64]) -> f64 {
         let mm = self.mass_matrix(&x[..4]);
@@ -178,10 +218,11 @@ pub struct ThreeLinkRanges {
     pub dc: f64,
     /// Control period (choice: 0.01 s; the links fall in a few tenths of a second).
     pub dt: f64,
-    /// RK4 steps per control period (choice: 10, an integration step of 1 ms). The paper's
-    /// joint damping on links of inertia ~3e−4 kg m² relaxes in ~2 ms, so the system is stiff:
-    /// one RK4 step of 10 ms is unstable.
-    pub substeps: usize,
+    /// The bound on `h λ_max` that sets each task's RK4 substeps (choice: 1.5, see
+    /// [`ThreeLinkCartPole::substeps`]). The paper's joint damping on light links relaxes in
+    /// 0.2–2 ms (`λ_max` from 500 to 6000 s⁻¹ over the ranges), so the system is stiff: one RK4
+    /// step of 10 ms is unstable, and so is a fixed 1 ms step on about 4% of the tasks.
+    pub stiffness: f64,
 }
 
 impl Default for ThreeLinkRanges {
@@ -194,7 +235,7 @@ impl Default for ThreeLinkRanges {
             m: [0.2, 0.15, 0.1],
             dc: 0.05,
             dt: 0.01,
-            substeps: 10,
+            stiffness: 1.5,
         }
     }
 }
@@ -215,10 +256,11 @@ impl ThreeLinkRanges {
         let x0 = rng.random_range(-0.2..=0.2);
         let phi0 = [(); 3].map(|()| rng.random_range(-0.05..=0.05));
         let half = std::f64::consts::FRAC_PI_2;
+        let system = ThreeLinkCartPole { mc, dc: self.dc, m: self.m, l, a: l.map(|v| v / 2.0), i, d };
         Task {
-            system: ThreeLinkCartPole { mc, dc: self.dc, m: self.m, l, a: l.map(|v| v / 2.0), i, d },
+            system,
             dt: self.dt,
-            substeps: self.substeps,
+            substeps: system.substeps(self.dt, self.stiffness),
             goal: vec![0.0; 8],
             initial_mean: vec![x0, phi0[0], phi0[1], phi0[2], 0.0, 0.0, 0.0, 0.0],
             initial_std: vec![0.01; 8],

@@ -312,17 +312,17 @@ fn the_linear_system_is_its_matrices() {
 
 #[test]
 fn three_link_substeps_resolve_the_stiff_joint_damping() {
-    // The default integration step (10 substeps of the 10 ms control period) agrees with one
-    // four times finer; a single 10 ms RK4 step is unstable on the same task.
-    let mut task = ThreeLinkRanges::default().sample(11);
-    task.system.l[2] = 0.1;
-    task.system.d[2] = 0.2;
+    // Each task's substeps keep h·λ_max ≤ 1.5. Over sampled tasks and the stiffest corner of
+    // the ranges (shortest, lightest tip link with the strongest damper), that integration
+    // agrees with one four times finer to 1e-3 relative (measured: 1.6e-4, the RK4 error of the
+    // fast damped transient, which shrinks like (hλ)^5), while a fixed 1 ms step, stable for
+    // most tasks, diverges on the corner (its λ_max h exceeds RK4's stability limit 2.785).
     let run = |task: &dynamics::Task<ThreeLinkCartPole>| {
         let mut rk4 = Rk4::new(8);
         let mut x = task.initial_mean.clone();
         let mut out = Vec::new();
-        for h in 0..60 {
-            let f = [(f64::from(h) * 0.3).sin()];
+        for h in 0..40 {
+            let f = [(f64::from(h) * 0.3).sin() * 0.5];
             if task.step(&mut x, &f, &mut rk4).terminated.is_some() {
                 break;
             }
@@ -330,14 +330,45 @@ fn three_link_substeps_resolve_the_stiff_joint_damping() {
         }
         out
     };
-    let default = run(&task);
-    let fine = run(&dynamics::Task { substeps: 4 * task.substeps, ..task.clone() });
-    assert_eq!(default.len(), 60);
-    for (a, b) in default.iter().zip(&fine) {
-        for (u, v) in a.iter().zip(b) {
-            assert!((u - v).abs() < 1e-6 * (1.0 + v.abs()), "{a:?} vs {b:?}");
+    let ranges = ThreeLinkRanges::default();
+    let mut corner = ranges.sample(11);
+    corner.system.l[2] = 0.1;
+    corner.system.a[2] = 0.05;
+    corner.system.d[2] = 0.2;
+    corner.system.i[2] = 1e-6;
+    corner.substeps = corner.system.substeps(corner.dt, ranges.stiffness);
+    assert!(corner.system.damping_rate() * 1e-3 > 2.785, "the corner is stiffer than a 1 ms step resolves");
+    let mut tasks: Vec<_> = (0..60).map(|seed| ranges.sample(seed)).collect();
+    tasks.push(corner.clone());
+    for task in &tasks {
+        assert!(task.system.damping_rate() * task.dt / task.substeps as f64 <= ranges.stiffness);
+        let default = run(task);
+        let fine = run(&dynamics::Task { substeps: 4 * task.substeps, ..task.clone() });
+        assert_eq!(default.len(), 40);
+        assert_eq!(fine.len(), 40);
+        for (a, b) in default.iter().zip(&fine) {
+            for (u, v) in a.iter().zip(b) {
+                assert!((u - v).abs() < 1e-3 * (1.0 + v.abs()), "{a:?} vs {b:?}");
+            }
         }
     }
-    let coarse = run(&dynamics::Task { substeps: 1, ..task });
-    assert!(coarse.len() < 60 || coarse.iter().zip(&fine).any(|(a, b)| (a[7] - b[7]).abs() > 1.0));
+    let fine = run(&dynamics::Task { substeps: 4 * corner.substeps, ..corner.clone() });
+    let fixed = run(&dynamics::Task { substeps: 10, ..corner });
+    assert!(fixed.len() < 40 || fixed.iter().zip(&fine).any(|(a, b)| (a[7] - b[7]).abs() > 1.0));
+}
+
+#[test]
+fn three_link_damping_is_fastest_upright() {
+    // The substeps are set from λ_max at q = 0; no other configuration damps faster.
+    let ranges = ThreeLinkRanges::default();
+    for seed in 0..50 {
+        let system = ranges.sample(seed).system;
+        let upright = system.damping_rate();
+        assert!(upright > 100.0 && upright.is_finite());
+        for k in 0..40 {
+            let a = f64::from(k) * 0.77 + seed as f64;
+            let q = [0.0, 1.5 * a.sin(), 2.0 * (1.3 * a).cos(), 3.0 * (2.1 * a).sin()];
+            assert!(system.damping_rate_at(&q) <= upright * (1.0 + 1e-12), "seed {seed}, q = {q:?}");
+        }
+    }
 }

@@ -255,6 +255,14 @@ impl Experiment {
             Domain::Quadrotor => Ranges::Quadrotor(table.try_into().context("in table `ranges`")?),
             Domain::Linear => bail!("key `domain` = \"linear\": the experiments are sm, cp, 3cp and quad"),
         };
+        if let Ranges::ThreeLink(r) = &ranges
+            && !(r.stiffness > 0.0 && r.stiffness < 2.785)
+        {
+            bail!(
+                "key `ranges.stiffness` = {}: must lie in (0, 2.785), RK4's stability interval",
+                r.stiffness
+            );
+        }
         let sample = ranges.sample(0);
         if self.policy.sigma.len() != dynamics::Environment::action_dim(&sample) {
             bail!(
