@@ -1,10 +1,22 @@
-//! One PG-ELLA session (`Learner::update`: validation, coefficient lasso, basis update) with
-//! `T` = 10, 100, 1000 and 10,000 tasks already observed, at `d = 8` (two action blocks of
-//! four features) and `k = 4`: the paper's claim is that this cost does not depend on `T`.
+//! PG-ELLA sessions.
+//!
+//! * `pgella/session/T<T>`: one `Learner::update` (validation, coefficient lasso, basis update)
+//!   with `T` = 10, 100, 1000 and 10,000 tasks already observed, at `d = 8` (two action blocks
+//!   of four features) and `k = 4`: the paper's claim is that this cost does not depend on `T`.
+//! * `pgella/domain_session/<system>`: one whole learning session of `cargo xtask reproduce` on
+//!   each system, with its experiment's settings (`N` trajectories of 150 steps, eNAC, the
+//!   Fisher `Γ`, `k`), on a learner that has seen every task of a 30-task draw once; and
+//!   `pgella/domain_update/<system>` the same session's `Learner::update` alone, from the
+//!   session's `(α, Γ)`. Their difference is the simulation and estimation share.
 
 use benches::{block_hessian, criterion_config, rng};
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use dynamics::{AnyTask, Domain, Environment};
 use pgella::{Config, Learner};
+use policy_gradient::{
+    Enac, Estimator, Features, HessianForm, LinearGaussianPolicy, PolicyGradient, StepRule, Stream, hessian,
+    rollout,
+};
 use rand::RngExt;
 
 fn bench_session(c: &mut Criterion) {
@@ -34,9 +46,76 @@ fn bench_session(c: &mut Criterion) {
     group.finish();
 }
 
+/// The learning-phase settings of `experiments/<system>.toml`: trajectories per session and `k`.
+fn settings(domain: Domain) -> (usize, usize) {
+    match domain {
+        Domain::ThreeLink => (20, 1),
+        _ => (50, 3),
+    }
+}
+
+fn bench_domain_sessions(c: &mut Criterion) {
+    let mut sessions = c.benchmark_group("pgella/domain_session");
+    let mut updates = Vec::new();
+    for domain in [Domain::MassSpring, Domain::CartPole, Domain::ThreeLink, Domain::Quadrotor] {
+        let (trajectories, k) = settings(domain);
+        let tasks: Vec<AnyTask> = (0..30).map(|i| domain.sample(i)).collect();
+        let sigma = vec![if domain == Domain::Quadrotor { 2.0 } else { 1.0 }; tasks[0].action_dim()];
+        let template =
+            LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, tasks[0].state_dim(), sigma).unwrap();
+        let base = PolicyGradient {
+            estimator: Enac { ridge: 1e-6 },
+            step: StepRule::KlBounded { epsilon: 0.03 },
+            trajectories,
+            horizon: 150,
+            gamma: 0.99,
+        };
+        let config = Config { k, mu: 1e-3, lambda: 1e-5, ..Config::default() }.check().unwrap();
+        let mut learner = Learner::new(config, template.dim()).unwrap();
+        for (t, task) in tasks.iter().enumerate() {
+            learner.session(&format!("t{t}"), task, &base, &template, None).unwrap();
+        }
+        let mut i = 0usize;
+        sessions.bench_function(BenchmarkId::from_parameter(domain.name()), |b| {
+            b.iter(|| {
+                let t = i % tasks.len();
+                i += 1;
+                std::hint::black_box(
+                    learner.session(&format!("t{t}"), &tasks[t], &base, &template, None).unwrap(),
+                )
+            });
+        });
+        // The same session's (α, Γ), for the update alone.
+        let mut batch = base.batch();
+        let mut policy = template.clone();
+        policy.theta = learner.policy("t0");
+        rollout(&tasks[0], &policy, Stream { seed: 9, task: 0, iteration: 0 }, trajectories, &mut batch);
+        let estimate = base.estimator.estimate(&batch, &policy).unwrap();
+        let gamma = hessian(&batch, &policy, HessianForm::Fisher, 1e-6).unwrap();
+        let mut alpha = policy.theta.clone();
+        for (a, s) in alpha.iter_mut().zip(base.step.step(&estimate).unwrap()) {
+            *a += s;
+        }
+        updates.push((domain, learner, alpha, gamma, tasks.len()));
+    }
+    sessions.finish();
+    let mut group = c.benchmark_group("pgella/domain_update");
+    for (domain, mut learner, alpha, gamma, tasks) in updates {
+        let mut i = 0usize;
+        group.bench_function(BenchmarkId::from_parameter(domain.name()), |b| {
+            b.iter(|| {
+                let key = format!("t{}", i % tasks);
+                i += 1;
+                std::hint::black_box(learner.update(&key, &alpha, gamma.as_ref()).unwrap())
+            });
+        });
+    }
+    group.finish();
+}
+
 criterion_group! {
     name = benches;
     config = criterion_config(20);
-    targets = bench_session
+    targets = bench_session, bench_domain_sessions
 }
 criterion_main!(benches);

@@ -127,6 +127,18 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
             env_steps.insert(system.into(), serde_json::json!(1000.0 / (t * 1e-9)));
         }
     }
+    // One learning session of `reproduce` per system, and its basis/coefficient update alone.
+    let mut sessions = serde_json::Map::new();
+    for system in ["sm", "cp", "3cp", "quad"] {
+        if let (Some(all), Some(update)) =
+            (get(&format!("pgella/domain_session/{system}")), get(&format!("pgella/domain_update/{system}")))
+        {
+            sessions.insert(
+                system.into(),
+                serde_json::json!({ "session_ns": all, "update_ns": update, "update_share": update / all }),
+            );
+        }
+    }
     let reference = get("rollouts/reference/cp").map(|t| per_batch / (t * 1e-9));
     let tasks: BTreeMap<String, f64> = results
         .iter()
@@ -150,6 +162,7 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
             "reference_cp_steps_per_sec": reference,
         },
         "cost_vs_tasks_ns": tasks,
+        "session": sessions,
     });
     let out = root.join("target").join("bench-report.json");
     write_atomic(&out, serde_json::to_string_pretty(&report)?.as_bytes())?;
@@ -194,6 +207,20 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
             .and_then(serde_json::Value::as_f64)
             .map_or("n/a".into(), |c| format!("{:.0}%", 100.0 * c / r));
         writeln!(md, "\nhand-written RK4 loop of the cart-pole (no policy): {:.2}M steps/s; the full rollout reaches {ratio} of it", r / 1e6).unwrap();
+    }
+    if !sessions.is_empty() {
+        writeln!(md, "\n| system | one learning session | of which PG-ELLA's update | share |\n| --- | --- | --- | --- |").unwrap();
+        for (system, v) in &sessions {
+            let f = |key: &str| v[key].as_f64().unwrap_or(f64::NAN);
+            writeln!(
+                md,
+                "| {system} | {:.1} µs | {:.1} µs | {:.1}% |",
+                f("session_ns") / 1e3,
+                f("update_ns") / 1e3,
+                100.0 * f("update_share")
+            )
+            .unwrap();
+        }
     }
     for (id, v) in &tasks {
         writeln!(md, "{id}: {:.1} µs", v / 1e3).unwrap();
