@@ -195,6 +195,10 @@ pub struct BasisSystem {
     pending_add: Vec<Pending>,
     pending_remove: Vec<Pending>,
     stats: SolveStats,
+    /// Scratch for the update vectors `W` of a rank update, kept between solves (a fresh
+    /// allocation of this size is a fresh mapping, whose page faults cost more than the update's
+    /// bookkeeping).
+    scratch: Vec<f64>,
 }
 
 impl BasisSystem {
@@ -225,6 +229,7 @@ impl BasisSystem {
             pending_add: Vec::new(),
             pending_remove: Vec::new(),
             stats: SolveStats::default(),
+            scratch: Vec::new(),
         };
         system.reset_blocks(d);
         Ok(system)
@@ -471,29 +476,26 @@ impl BasisSystem {
                         }
                     }
                 }
+                let mut weighted: Vec<(f64, &[f64])> = Vec::with_capacity(terms.len());
                 for j2 in 0..k {
                     let col = j2 * n + i2;
-                    let hi = block.a.col_as_slice_mut(col);
-                    let lo = block.a_lo.col_as_slice_mut(col);
-                    for (t, (c, sign)) in terms.iter().enumerate() {
-                        let w = sign * c.s[j2];
-                        if w == 0.0 {
-                            continue;
-                        }
-                        // The lower triangle, rows from `col` to the end of the last live block
-                        // (rows of zero coefficients inside hold zeros and add exactly nothing).
-                        let last = live[t].last().map_or(0, |&j| (j + 1) * n);
-                        if last <= col {
-                            continue;
-                        }
-                        let rows = col..last;
-                        let column = &columns[t * size..(t + 1) * size];
-                        let entries =
-                            hi[rows.clone()].iter_mut().zip(&mut lo[rows.clone()]).zip(&column[rows]);
-                        for ((h, l), &x) in entries {
-                            two_sum_add(h, l, w * x);
-                        }
+                    // The lower triangle, rows from `col` to the end of the last live block of
+                    // any term (rows of zero coefficients hold zeros and add exactly nothing).
+                    let last = live.iter().filter_map(|l| l.last()).max().map_or(0, |&j| (j + 1) * n);
+                    if last <= col {
+                        continue;
                     }
+                    let hi = &mut block.a.col_as_slice_mut(col)[col..last];
+                    let lo = &mut block.a_lo.col_as_slice_mut(col)[col..last];
+                    weighted.clear();
+                    weighted.extend(
+                        terms
+                            .iter()
+                            .enumerate()
+                            .map(|(t, (c, sign))| (sign * c.s[j2], &columns[t * size + col..t * size + last]))
+                            .filter(|(w, _)| *w != 0.0),
+                    );
+                    add_columns(hi, lo, &weighted);
                 }
             }
             for (t, (c, sign)) in terms.iter().enumerate() {
@@ -602,7 +604,12 @@ impl BasisSystem {
             factor_block(block, index, shift, &mut self.stats)?;
         } else if rank > 0 {
             let factor = block.factor.as_mut().expect("factor exists on the update path");
-            let mut w = Mat::zeros(size, rank);
+            if self.scratch.len() < size * rank {
+                self.scratch.resize(size * rank, 0.0);
+            }
+            let buffer = &mut self.scratch[..size * rank];
+            buffer.fill(0.0);
+            let mut w = faer::MatMut::from_column_major_slice_mut(buffer, size, rank);
             let mut alpha = faer::Col::<f64>::zeros(rank);
             let mut col = 0;
             for p in pending_add.iter().chain(pending_remove) {
@@ -619,7 +626,7 @@ impl BasisSystem {
                     col += 1;
                 }
             }
-            if llt::update::rank_r_update_clobber(factor.l.as_mut(), w.as_mut(), alpha.as_diagonal_mut())
+            if llt::update::rank_r_update_clobber(factor.l.as_mut(), w.rb_mut(), alpha.as_diagonal_mut())
                 .is_ok()
             {
                 self.stats.rank_updates += 1;
@@ -645,7 +652,46 @@ impl BasisSystem {
     }
 }
 
+/// `hi + lo ← hi + lo + Σ_t w_t x_t` entrywise, with compensated (two-sum) additions, two terms
+/// per pass (a revisit's removal and addition in one), vectorized by the dispatch.
+fn add_columns(hi: &mut [f64], lo: &mut [f64], terms: &[(f64, &[f64])]) {
+    pulp::Arch::new().dispatch(AddColumns { hi, lo, terms });
+}
+
+/// The arguments of [`add_columns`], as a [`pulp::WithSimd`] operation (see [`Symv`]).
+struct AddColumns<'a, 'b> {
+    hi: &'a mut [f64],
+    lo: &'a mut [f64],
+    terms: &'a [(f64, &'b [f64])],
+}
+
+impl pulp::WithSimd for AddColumns<'_, '_> {
+    type Output = ();
+
+    #[allow(clippy::inline_always)]
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        let Self { hi, lo, terms } = self;
+        for pair in terms.chunks(2) {
+            if let [(w0, x0), (w1, x1)] = pair {
+                for (((h, l), &a), &b) in hi.iter_mut().zip(lo.iter_mut()).zip(*x0).zip(*x1) {
+                    two_sum_add(h, l, w0 * a);
+                    two_sum_add(h, l, w1 * b);
+                }
+            } else {
+                let (w0, x0) = pair[0];
+                for ((h, l), &a) in hi.iter_mut().zip(lo.iter_mut()).zip(x0) {
+                    two_sum_add(h, l, w0 * a);
+                }
+            }
+        }
+    }
+}
+
 /// `hi + lo ← hi + lo + x` without losing the rounding error of the addition (Knuth's two-sum).
+// Always inlined, so that it is compiled with the instruction set of the dispatching caller.
+#[allow(clippy::inline_always)]
+#[inline(always)]
 fn two_sum_add(hi: &mut f64, lo: &mut f64, x: f64) {
     let sum = *hi + x;
     let virtual_x = sum - *hi;
@@ -692,29 +738,76 @@ fn apply_operator(y: &mut Mat<f64>, block: &Block, x: &Mat<f64>, shift: f64) -> 
     for (yi, xi) in y.iter_mut().zip(x) {
         *yi = shift * xi;
     }
-    let norm_sq = symv_lower_add(y, block.a.as_ref(), x);
-    symv_lower_add(y, block.a_lo.as_ref(), x);
-    norm_sq
+    symv_lower_add(y, block.a.as_ref(), block.a_lo.as_ref(), x)
 }
 
-/// `y += A x` for symmetric `A` given by its lower triangle (column-major, as BLAS `symv`);
-/// returns `‖A‖_F²`.
-fn symv_lower_add(y: &mut [f64], a: MatRef<'_, f64>, x: &[f64]) -> f64 {
-    let size = x.len();
-    let mut norm_sq = 0.0;
-    for j in 0..size {
-        let column = &a.col(j).try_as_col_major().expect("owned matrices are column-major").as_slice()[j..];
-        let (xj, mut acc, mut sq) = (x[j], 0.0, 0.0);
-        y[j] += column[0] * xj;
-        for ((yi, &xi), &aij) in y[j + 1..].iter_mut().zip(&x[j + 1..]).zip(&column[1..]) {
-            *yi += aij * xj;
-            acc += aij * xi;
-            sq += aij * aij;
+/// Lanes of the vectorized loops: two AVX2 registers of four `f64`, so that each lane's
+/// running sum waits on its own add.
+const LANES: usize = 8;
+
+/// `y += (hi + lo) x` for symmetric `hi` and `lo` given by their lower triangles (column-major,
+/// as BLAS `symv`), in one pass over both; returns `‖hi‖_F²`. The sums run in a fixed order
+/// (eight interleaved partial sums per column), so the result has the same bits whichever
+/// instruction set the dispatch picks.
+fn symv_lower_add(y: &mut [f64], hi: MatRef<'_, f64>, lo: MatRef<'_, f64>, x: &[f64]) -> f64 {
+    pulp::Arch::new().dispatch(Symv { y, hi, lo, x })
+}
+
+/// The arguments of [`symv_lower_add`], as a [`pulp::WithSimd`] operation: its body is inlined
+/// into the dispatcher's function compiled for the detected instruction set (AVX2 and FMA on
+/// x86-64), where the compiler vectorizes the lane loops.
+struct Symv<'a> {
+    y: &'a mut [f64],
+    hi: MatRef<'a, f64>,
+    lo: MatRef<'a, f64>,
+    x: &'a [f64],
+}
+
+impl pulp::WithSimd for Symv<'_> {
+    type Output = f64;
+
+    // Inlined into the dispatcher, so that it is compiled for the dispatched instruction set.
+    #[allow(clippy::inline_always)]
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> f64 {
+        #[allow(clippy::inline_always)]
+        #[inline(always)]
+        fn column(a: MatRef<'_, f64>, j: usize) -> &[f64] {
+            &a.col(j).try_as_col_major().expect("owned matrices are column-major").as_slice()[j..]
         }
-        y[j] += acc;
-        norm_sq += column[0] * column[0] + 2.0 * sq;
+        let Self { y, hi, lo, x } = self;
+        let size = x.len();
+        let mut norm_sq = 0.0;
+        for j in 0..size {
+            let (h, l) = (column(hi, j), column(lo, j));
+            let xj = x[j];
+            y[j] += h[0] * xj + l[0] * xj;
+            let (ys, xs, hs, ls) = (&mut y[j + 1..], &x[j + 1..], &h[1..], &l[1..]);
+            let (mut acc, mut sq) = ([0.0; LANES], [0.0; LANES]);
+            let whole = ys.len() / LANES * LANES;
+            let chunks = ys[..whole]
+                .chunks_exact_mut(LANES)
+                .zip(xs[..whole].chunks_exact(LANES))
+                .zip(hs[..whole].chunks_exact(LANES))
+                .zip(ls[..whole].chunks_exact(LANES));
+            for (((yc, xc), hc), lc) in chunks {
+                for lane in 0..LANES {
+                    yc[lane] += hc[lane] * xj + lc[lane] * xj;
+                    acc[lane] += hc[lane] * xc[lane] + lc[lane] * xc[lane];
+                    sq[lane] += hc[lane] * hc[lane];
+                }
+            }
+            let (mut acc_tail, mut sq_tail) = (0.0, 0.0);
+            for i in whole..ys.len() {
+                ys[i] += hs[i] * xj + ls[i] * xj;
+                acc_tail += hs[i] * xs[i] + ls[i] * xs[i];
+                sq_tail += hs[i] * hs[i];
+            }
+            y[j] += acc.iter().sum::<f64>() + acc_tail;
+            norm_sq += h[0] * h[0] + 2.0 * (sq.iter().sum::<f64>() + sq_tail);
+        }
+        norm_sq
     }
-    norm_sq
 }
 
 fn precondition(l: MatRef<'_, f64>, mut r: MatMut<'_, f64>) {
@@ -913,6 +1006,7 @@ impl BasisSystem {
             pending_add: Vec::new(),
             pending_remove: Vec::new(),
             stats,
+            scratch: Vec::new(),
         })
     }
 }
