@@ -337,14 +337,28 @@ impl BasisSystem {
         if self.tasks == 0 {
             return Err(Error::NoTasks);
         }
-        self.flush_terms();
         let shift = self.lambda * self.tasks as f64;
         let n = self.d / self.m;
         let pending_add = std::mem::take(&mut self.pending_add);
         let pending_remove = std::mem::take(&mut self.pending_remove);
+        let terms = std::mem::take(&mut self.terms);
+        let flush = (!terms.is_empty()).then(|| Flush::new(&terms, self.k, n));
         let mut basis = Mat::zeros(self.d, self.k);
         for index in 0..self.m {
-            let x = self.solve_block(index, shift, &pending_add, &pending_remove)?;
+            let x = match self.solve_block(index, shift, &pending_add, &pending_remove, flush.as_ref()) {
+                Ok(x) => x,
+                Err(e) => {
+                    // The failing block has its terms; the remaining ones get theirs, so the
+                    // stored `A` and `b` stay the exact sums of what was added.
+                    if let Some(flush) = &flush {
+                        for (later, block) in self.blocks.iter_mut().enumerate().skip(index + 1) {
+                            flush.b(block, later);
+                            flush.a(block, later, None);
+                        }
+                    }
+                    return Err(e);
+                }
+            };
             for j in 0..self.k {
                 for i in 0..n {
                     basis[(index * n + i, j)] = x[(j * n + i, 0)];
@@ -459,58 +473,10 @@ impl BasisSystem {
             return;
         }
         let terms = std::mem::take(&mut self.terms);
-        let (k, n) = (self.k, self.d / self.m);
-        let size = n * k;
-        let live: Vec<Vec<usize>> =
-            terms.iter().map(|(c, _)| (0..k).filter(|&j| c.s[j] != 0.0).collect()).collect();
-        let mut columns = vec![0.0; size * terms.len()];
+        let flush = Flush::new(&terms, self.k, self.d / self.m);
         for (index, block) in self.blocks.iter_mut().enumerate() {
-            let off = index * n;
-            for i2 in 0..n {
-                // Column (j2, i2) of (s sᵀ) ⊗ Γ_a is s_j2 · (s ⊗ Γ_a[:, i2]).
-                for (t, (c, _)) in terms.iter().enumerate() {
-                    let column = &mut columns[t * size..(t + 1) * size];
-                    for &j1 in &live[t] {
-                        for i1 in 0..n {
-                            column[j1 * n + i1] = c.s[j1] * c.gamma[(off + i1, off + i2)];
-                        }
-                    }
-                }
-                let mut weighted: Vec<(f64, &[f64])> = Vec::with_capacity(terms.len());
-                for j2 in 0..k {
-                    let col = j2 * n + i2;
-                    // The lower triangle, rows from `col` to the end of the last live block of
-                    // any term (rows of zero coefficients hold zeros and add exactly nothing).
-                    let last = live.iter().filter_map(|l| l.last()).max().map_or(0, |&j| (j + 1) * n);
-                    if last <= col {
-                        continue;
-                    }
-                    let hi = &mut block.a.col_as_slice_mut(col)[col..last];
-                    let lo = &mut block.a_lo.col_as_slice_mut(col)[col..last];
-                    weighted.clear();
-                    weighted.extend(
-                        terms
-                            .iter()
-                            .enumerate()
-                            .map(|(t, (c, sign))| (sign * c.s[j2], &columns[t * size + col..t * size + last]))
-                            .filter(|(w, _)| *w != 0.0),
-                    );
-                    add_columns(hi, lo, &weighted);
-                }
-            }
-            for (t, (c, sign)) in terms.iter().enumerate() {
-                for &j in &live[t] {
-                    for i in 0..n {
-                        let at = (j * n + i, 0);
-                        two_sum_add(
-                            &mut block.b[at],
-                            &mut block.b_lo[at],
-                            sign * c.s[j] * c.gamma_alpha[off + i],
-                        );
-                        block.b_eff[at] = block.b[at] + block.b_lo[at];
-                    }
-                }
-            }
+            flush.b(block, index);
+            flush.a(block, index, None);
         }
     }
 
@@ -573,6 +539,7 @@ impl BasisSystem {
         shift: f64,
         pending_add: &[Pending],
         pending_remove: &[Pending],
+        flush: Option<&Flush<'_>>,
     ) -> Result<Mat<f64>> {
         let n = self.d / self.m;
         let size = n * self.k;
@@ -600,7 +567,17 @@ impl BasisSystem {
             }
         };
 
+        if let Some(flush) = flush {
+            flush.b(block, index);
+        }
+        // The stored `A` is brought up to date before a refactor reads it; on the update path
+        // the factor is updated from the pending changes alone, and `A` in the same pass that
+        // computes PCG's first residual.
+        let mut flush = flush;
         if refactor {
+            if let Some(f) = flush.take() {
+                f.a(block, index, None);
+            }
             factor_block(block, index, shift, &mut self.stats)?;
         } else if rank > 0 {
             let factor = block.factor.as_mut().expect("factor exists on the update path");
@@ -632,11 +609,22 @@ impl BasisSystem {
                 self.stats.rank_updates += 1;
             } else {
                 self.stats.downdate_fallbacks += 1;
+                if let Some(f) = flush.take() {
+                    f.a(block, index, None);
+                }
                 factor_block(block, index, shift, &mut self.stats)?;
             }
         }
 
-        let (x, iterations, converged) = pcg(block, shift);
+        let start = flush.map(|f| {
+            let l = block.factor.as_ref().expect("a factor exists before PCG").l.as_ref();
+            let mut x = block.b_eff.to_owned();
+            precondition(l, x.as_mut());
+            let mut y: Vec<f64> = x.col_as_slice(0).iter().map(|v| shift * v).collect();
+            let norm_sq = f.a(block, index, Some((x.col_as_slice(0), &mut y)));
+            Start { x, ax: y, a_norm_sq: norm_sq }
+        });
+        let (x, iterations, converged) = pcg(block, shift, start);
         self.stats.pcg_iterations += iterations;
         if converged {
             return Ok(x);
@@ -646,43 +634,129 @@ impl BasisSystem {
         // direct Cholesky solve and cannot be less accurate than the dense reference.
         self.stats.pcg_fallbacks += 1;
         factor_block(block, index, shift, &mut self.stats)?;
-        let (x, iterations, _) = pcg(block, shift);
+        let (x, iterations, _) = pcg(block, shift, None);
         self.stats.pcg_iterations += iterations;
         Ok(x)
     }
 }
 
-/// `hi + lo ← hi + lo + Σ_t w_t x_t` entrywise, with compensated (two-sum) additions, two terms
-/// per pass (a revisit's removal and addition in one), vectorized by the dispatch.
-fn add_columns(hi: &mut [f64], lo: &mut [f64], terms: &[(f64, &[f64])]) {
-    pulp::Arch::new().dispatch(AddColumns { hi, lo, terms });
+/// The pending terms of a solve, ready to be added to each block's stored `A` and `b`.
+struct Flush<'a> {
+    terms: &'a [(Contribution, f64)],
+    /// Per term, the indices `j` with `s_j ≠ 0`.
+    live: Vec<Vec<usize>>,
+    k: usize,
+    n: usize,
+    /// One past the last row any term touches.
+    last: usize,
 }
 
-/// The arguments of [`add_columns`], as a [`pulp::WithSimd`] operation (see [`Symv`]).
-struct AddColumns<'a, 'b> {
-    hi: &'a mut [f64],
-    lo: &'a mut [f64],
-    terms: &'a [(f64, &'b [f64])],
+impl<'a> Flush<'a> {
+    fn new(terms: &'a [(Contribution, f64)], k: usize, n: usize) -> Self {
+        let live: Vec<Vec<usize>> =
+            terms.iter().map(|(c, _)| (0..k).filter(|&j| c.s[j] != 0.0).collect()).collect();
+        let last = live.iter().filter_map(|l| l.last()).max().map_or(0, |&j| (j + 1) * n);
+        Self { terms, live, k, n, last }
+    }
+
+    /// `b_a += Σ sign · s ⊗ (Γ α)_a`, compensated.
+    fn b(&self, block: &mut Block, index: usize) {
+        let (n, off) = (self.n, index * self.n);
+        for (t, (c, sign)) in self.terms.iter().enumerate() {
+            for &j in &self.live[t] {
+                for i in 0..n {
+                    let at = (j * n + i, 0);
+                    two_sum_add(
+                        &mut block.b[at],
+                        &mut block.b_lo[at],
+                        sign * c.s[j] * c.gamma_alpha[off + i],
+                    );
+                    block.b_eff[at] = block.b[at] + block.b_lo[at];
+                }
+            }
+        }
+    }
+
+    /// `A_a += Σ sign · (s sᵀ) ⊗ Γ_a`, compensated, one pass over each column for all terms.
+    /// With `residual = (x, y)`, the same pass adds `A_a,new x` to `y` and returns `‖hi‖_F²`.
+    fn a(&self, block: &mut Block, index: usize, residual: Option<(&[f64], &mut [f64])>) -> f64 {
+        pulp::Arch::new().dispatch(FlushPass { flush: self, block, index, residual })
+    }
 }
 
-impl pulp::WithSimd for AddColumns<'_, '_> {
-    type Output = ();
+/// [`Flush::a`] as a [`pulp::WithSimd`] operation: its body is inlined into the dispatcher's
+/// function compiled for the detected instruction set (AVX2 and FMA on x86-64), where the
+/// compiler vectorizes the loops. The sums run in a fixed order, so the bits do not depend on
+/// the instruction set.
+struct FlushPass<'a, 'b, 'c> {
+    flush: &'a Flush<'b>,
+    block: &'a mut Block,
+    index: usize,
+    residual: Option<(&'c [f64], &'c mut [f64])>,
+}
 
+impl pulp::WithSimd for FlushPass<'_, '_, '_> {
+    type Output = f64;
+
+    // Inlined into the dispatcher, so that it is compiled for the dispatched instruction set.
     #[allow(clippy::inline_always)]
     #[inline(always)]
-    fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        let Self { hi, lo, terms } = self;
-        for pair in terms.chunks(2) {
-            if let [(w0, x0), (w1, x1)] = pair {
-                for (((h, l), &a), &b) in hi.iter_mut().zip(lo.iter_mut()).zip(*x0).zip(*x1) {
-                    two_sum_add(h, l, w0 * a);
-                    two_sum_add(h, l, w1 * b);
+    fn with_simd<S: pulp::Simd>(self, _simd: S) -> f64 {
+        let Self { flush, block, index, mut residual } = self;
+        let (k, n, last) = (flush.k, flush.n, flush.last);
+        let size = n * k;
+        let off = index * n;
+        let mut columns = vec![0.0; size * flush.terms.len()];
+        let mut norm_sq = 0.0;
+        for i2 in 0..n {
+            // Column (j2, i2) of (s sᵀ) ⊗ Γ_a is s_j2 · (s ⊗ Γ_a[:, i2]).
+            for (t, (c, _)) in flush.terms.iter().enumerate() {
+                let column = &mut columns[t * size..(t + 1) * size];
+                for &j1 in &flush.live[t] {
+                    for i1 in 0..n {
+                        column[j1 * n + i1] = c.s[j1] * c.gamma[(off + i1, off + i2)];
+                    }
                 }
-            } else {
-                let (w0, x0) = pair[0];
-                for ((h, l), &a) in hi.iter_mut().zip(lo.iter_mut()).zip(x0) {
-                    two_sum_add(h, l, w0 * a);
+            }
+            let mut weighted: Vec<(f64, &[f64])> = Vec::with_capacity(flush.terms.len());
+            for j2 in 0..k {
+                let col = j2 * n + i2;
+                let hi = &mut block.a.col_as_slice_mut(col)[col..];
+                let lo = &mut block.a_lo.col_as_slice_mut(col)[col..];
+                // The lower triangle, rows from `col` to the end of the last live block of any
+                // term (rows of zero coefficients hold zeros and add exactly nothing).
+                if last > col {
+                    weighted.clear();
+                    weighted.extend(flush.terms.iter().enumerate().filter_map(|(t, (c, sign))| {
+                        let w = sign * c.s[j2];
+                        (w != 0.0).then(|| (w, &columns[t * size + col..t * size + last]))
+                    }));
+                    add_columns(&mut hi[..last - col], &mut lo[..last - col], &weighted);
                 }
+                if let Some((x, y)) = residual.as_mut() {
+                    norm_sq += symv_column(y, hi, lo, x, col);
+                }
+            }
+        }
+        norm_sq
+    }
+}
+
+/// `hi + lo ← hi + lo + Σ_t w_t x_t` entrywise, with compensated (two-sum) additions, two terms
+/// per pass (a revisit's removal and addition in one).
+#[allow(clippy::inline_always)]
+#[inline(always)]
+fn add_columns(hi: &mut [f64], lo: &mut [f64], terms: &[(f64, &[f64])]) {
+    for pair in terms.chunks(2) {
+        if let [(w0, x0), (w1, x1)] = pair {
+            for (((h, l), &a), &b) in hi.iter_mut().zip(lo.iter_mut()).zip(*x0).zip(*x1) {
+                two_sum_add(h, l, w0 * a);
+                two_sum_add(h, l, w1 * b);
+            }
+        } else {
+            let (w0, x0) = pair[0];
+            for ((h, l), &a) in hi.iter_mut().zip(lo.iter_mut()).zip(x0) {
+                two_sum_add(h, l, w0 * a);
             }
         }
     }
@@ -770,44 +844,53 @@ impl pulp::WithSimd for Symv<'_> {
     #[allow(clippy::inline_always)]
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) -> f64 {
-        #[allow(clippy::inline_always)]
-        #[inline(always)]
-        fn column(a: MatRef<'_, f64>, j: usize) -> &[f64] {
-            &a.col(j).try_as_col_major().expect("owned matrices are column-major").as_slice()[j..]
-        }
         let Self { y, hi, lo, x } = self;
-        let size = x.len();
         let mut norm_sq = 0.0;
-        for j in 0..size {
-            let (h, l) = (column(hi, j), column(lo, j));
-            let xj = x[j];
-            y[j] += h[0] * xj + l[0] * xj;
-            let (ys, xs, hs, ls) = (&mut y[j + 1..], &x[j + 1..], &h[1..], &l[1..]);
-            let (mut acc, mut sq) = ([0.0; LANES], [0.0; LANES]);
-            let whole = ys.len() / LANES * LANES;
-            let chunks = ys[..whole]
-                .chunks_exact_mut(LANES)
-                .zip(xs[..whole].chunks_exact(LANES))
-                .zip(hs[..whole].chunks_exact(LANES))
-                .zip(ls[..whole].chunks_exact(LANES));
-            for (((yc, xc), hc), lc) in chunks {
-                for lane in 0..LANES {
-                    yc[lane] += hc[lane] * xj + lc[lane] * xj;
-                    acc[lane] += hc[lane] * xc[lane] + lc[lane] * xc[lane];
-                    sq[lane] += hc[lane] * hc[lane];
-                }
-            }
-            let (mut acc_tail, mut sq_tail) = (0.0, 0.0);
-            for i in whole..ys.len() {
-                ys[i] += hs[i] * xj + ls[i] * xj;
-                acc_tail += hs[i] * xs[i] + ls[i] * xs[i];
-                sq_tail += hs[i] * hs[i];
-            }
-            y[j] += acc.iter().sum::<f64>() + acc_tail;
-            norm_sq += h[0] * h[0] + 2.0 * (sq.iter().sum::<f64>() + sq_tail);
+        for j in 0..x.len() {
+            norm_sq += symv_column(y, lower_column(hi, j), lower_column(lo, j), x, j);
         }
         norm_sq
     }
+}
+
+/// Rows `j..` of column `j` of a column-major matrix.
+#[allow(clippy::inline_always)]
+#[inline(always)]
+fn lower_column(a: MatRef<'_, f64>, j: usize) -> &[f64] {
+    &a.col(j).try_as_col_major().expect("owned matrices are column-major").as_slice()[j..]
+}
+
+/// Column `j` of `y += (hi + lo) x` for symmetric matrices stored by their lower triangles:
+/// `h = hi[j.., j]`, `l = lo[j.., j]`. Returns column `j`'s share of `‖hi‖_F²`
+/// (`h₀² + 2 Σ h_i²`), with eight interleaved partial sums in a fixed order.
+#[allow(clippy::inline_always)]
+#[inline(always)]
+fn symv_column(y: &mut [f64], h: &[f64], l: &[f64], x: &[f64], j: usize) -> f64 {
+    let xj = x[j];
+    y[j] += h[0] * xj + l[0] * xj;
+    let (ys, xs, hs, ls) = (&mut y[j + 1..], &x[j + 1..], &h[1..], &l[1..]);
+    let (mut acc, mut sq) = ([0.0; LANES], [0.0; LANES]);
+    let whole = ys.len() / LANES * LANES;
+    let chunks = ys[..whole]
+        .chunks_exact_mut(LANES)
+        .zip(xs[..whole].chunks_exact(LANES))
+        .zip(hs[..whole].chunks_exact(LANES))
+        .zip(ls[..whole].chunks_exact(LANES));
+    for (((yc, xc), hc), lc) in chunks {
+        for lane in 0..LANES {
+            yc[lane] += hc[lane] * xj + lc[lane] * xj;
+            acc[lane] += hc[lane] * xc[lane] + lc[lane] * xc[lane];
+            sq[lane] += hc[lane] * hc[lane];
+        }
+    }
+    let (mut acc_tail, mut sq_tail) = (0.0, 0.0);
+    for i in whole..ys.len() {
+        ys[i] += hs[i] * xj + ls[i] * xj;
+        acc_tail += hs[i] * xs[i] + ls[i] * xs[i];
+        sq_tail += hs[i] * hs[i];
+    }
+    y[j] += acc.iter().sum::<f64>() + acc_tail;
+    h[0] * h[0] + 2.0 * (sq.iter().sum::<f64>() + sq_tail)
 }
 
 fn precondition(l: MatRef<'_, f64>, mut r: MatMut<'_, f64>) {
@@ -819,19 +902,32 @@ fn dot(a: MatRef<'_, f64>, b: MatRef<'_, f64>) -> f64 {
     (0..a.nrows()).map(|i| a[(i, 0)] * b[(i, 0)]).sum()
 }
 
+/// PCG's starting point computed elsewhere: `x₀ = F⁻¹ b`, `(A + shift·I) x₀` and `‖A‖_F²`.
+struct Start {
+    x: Mat<f64>,
+    ax: Vec<f64>,
+    a_norm_sq: f64,
+}
+
 /// PCG on `(A + shift·I) x = b` preconditioned by the block's factor, started from the
 /// preconditioned right-hand side (the direct solve when the factor is current). Returns
 /// `(x, iterations, converged)`.
-fn pcg(block: &Block, shift: f64) -> (Mat<f64>, usize, bool) {
+fn pcg(block: &Block, shift: f64, start: Option<Start>) -> (Mat<f64>, usize, bool) {
     let l = block.factor.as_ref().expect("a factor exists before PCG").l.as_ref();
     let b = block.b_eff.as_ref();
     let size = b.nrows();
     let b_norm = b.norm_l2();
 
-    let mut x = b.to_owned();
-    precondition(l, x.as_mut());
-    let mut r = Mat::zeros(size, 1);
-    let a_norm_sq = apply_operator(&mut r, block, &x, shift);
+    let (mut x, mut r, a_norm_sq) = match start {
+        Some(Start { x, ax, a_norm_sq }) => (x, Mat::from_fn(size, 1, |i, _| ax[i]), a_norm_sq),
+        None => {
+            let mut x = b.to_owned();
+            precondition(l, x.as_mut());
+            let mut r = Mat::zeros(size, 1);
+            let a_norm_sq = apply_operator(&mut r, block, &x, shift);
+            (x, r, a_norm_sq)
+        }
+    };
     for i in 0..size {
         r[(i, 0)] = b[(i, 0)] - r[(i, 0)];
     }

@@ -358,6 +358,25 @@ fn removing_what_was_never_added_is_reported() {
 }
 
 #[test]
+fn a_failed_solve_keeps_the_stored_sums_exact() {
+    // Two action blocks; a removal of something never added makes the first block indefinite.
+    // Every block must still hold the exact sums, so adding it back restores the solution.
+    let d = 4;
+    let mut system = BasisSystem::new(d, 2, 1e-3).unwrap().with_structure(Structure::ActionBlocks(2));
+    let gamma = Mat::from_fn(d, d, |i, j| if i == j { 1.0 + i as f64 } else { 0.0 });
+    system.add(&Contribution::new(&[1.0, 0.5], gamma.as_ref(), &[1.0, 2.0, 3.0, 4.0]).unwrap()).unwrap();
+    system.set_task_count(1);
+    let before = system.solve().unwrap();
+    let big = Mat::from_fn(d, d, |i, j| if i == j { 10.0 } else { 0.0 });
+    let ghost = Contribution::new(&[1.0, 1.0], big.as_ref(), &[1.0, -1.0, 0.5, 2.0]).unwrap();
+    system.remove(&ghost).unwrap();
+    assert!(matches!(system.solve(), Err(Error::NotPositiveDefinite { .. })));
+    system.add(&ghost).unwrap();
+    let after = system.solve().unwrap();
+    assert!(rel_err(after.as_ref(), before.as_ref()) < 1e-12, "{after:?} vs {before:?}");
+}
+
+#[test]
 fn a_restored_snapshot_continues_bit_identically() {
     let mut rng = ChaCha8Rng::seed_from_u64(21);
     let (n, m, k) = (3, 2, 4);
