@@ -51,7 +51,7 @@ impl System for CartPole {
     fn action_dim(&self) -> usize {
         1
     }
-    // Inlined into each RK4 stage, the stage values stay in registers: measured 5% more rollout
+    // Inlined into each RK4 stage, the stage values stay in registers: measured 2% more rollout
     // steps per second than with a call per stage (`rollouts/single/cp`).
     #[allow(clippy::inline_always)]
     #[inline(always)]
