@@ -182,7 +182,10 @@ pub fn write_report(
 }
 
 fn verdict(a: &Interval, b: &Interval) -> &'static str {
-    if a.above(b) {
+    if a.n < 2 || b.n < 2 {
+        // One seed has no interval: nothing can be called significant.
+        if a.mean > b.mean { "higher with one seed (no confidence interval)" } else { "no (one seed)" }
+    } else if a.above(b) {
         "yes (95% intervals do not overlap)"
     } else if a.mean > b.mean {
         "higher mean, but the 95% intervals overlap"
@@ -192,6 +195,9 @@ fn verdict(a: &Interval, b: &Interval) -> &'static str {
 }
 
 fn fmt(iv: &Interval) -> String {
+    if iv.n < 2 {
+        return format!("{:.4} (one seed)", iv.mean);
+    }
     format!("{:.4} [{:.4}, {:.4}]", iv.mean, iv.low, iv.high)
 }
 

@@ -35,8 +35,24 @@ impl Interval {
         Self { mean, low: mean - half, high: mean + half, n }
     }
 
-    /// Whether this interval lies entirely above `other`.
+    /// Whether this interval lies entirely above `other`. Never with fewer than two seeds on
+    /// either side: a single value has no interval, and its zero width is no evidence.
     pub fn above(&self, other: &Self) -> bool {
-        self.low > other.high
+        self.n >= 2 && other.n >= 2 && self.low > other.high
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Interval;
+
+    #[test]
+    fn one_seed_is_never_significant() {
+        let (a, b) = (Interval::of(&[2.0]), Interval::of(&[1.0]));
+        assert!(!a.above(&b));
+        let (a, b) = (Interval::of(&[2.0, 2.1, 1.9, 2.05, 1.95]), Interval::of(&[1.0, 1.1, 0.9, 1.05, 0.95]));
+        assert!(a.above(&b) && !b.above(&a));
+        // Student's t with 4 degrees of freedom: 2.776 · 0.079 / √5 ≈ 0.098.
+        assert!((a.high - a.mean - 0.0982).abs() < 1e-3, "{a:?}");
     }
 }
