@@ -31,8 +31,8 @@ pub struct BaselineArgs {
     #[arg(long)]
     iterations: Option<usize>,
     /// Step rule, `kl` or `fixed` (default: the experiment file's).
-    #[arg(long)]
-    step: Option<String>,
+    #[arg(long, value_enum)]
+    step: Option<StepKind>,
     /// Step size: `ε` for `kl`, `α` for `fixed` (default: the experiment file's).
     #[arg(long)]
     step_size: Option<f64>,
@@ -106,12 +106,8 @@ fn override_settings(experiment: &mut Experiment, args: &BaselineArgs) -> anyhow
         anyhow::ensure!(iterations >= 1, "--iterations must be at least 1");
         experiment.evaluation.iterations = iterations;
     }
-    if let Some(step) = &args.step {
-        experiment.base.step = match step.as_str() {
-            "kl" => StepKind::Kl,
-            "fixed" => StepKind::Fixed,
-            other => anyhow::bail!("--step {other}: expected kl or fixed"),
-        };
+    if let Some(step) = args.step {
+        experiment.base.step = step;
     }
     if let Some(size) = args.step_size {
         anyhow::ensure!(size.is_finite() && size > 0.0, "--step-size {size}: must be finite and positive");

@@ -74,8 +74,8 @@ pub struct BaseSection {
     pub step_size: f64,
 }
 
-/// Step rule kinds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// Step rule kinds (also the values of `cargo xtask baseline --step`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum StepKind {
     /// KL-bounded natural step.
