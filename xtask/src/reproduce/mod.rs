@@ -7,7 +7,6 @@ mod protocol;
 pub mod stats;
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use anyhow::Context;
 use dynamics::Domain;
@@ -113,16 +112,15 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             experiment.seeds,
             out.display()
         ));
-        let start = Instant::now();
-        let curves = protocol::run(&experiment, &ranges, &out, args.resume, &progress)?;
-        let wall = start.elapsed().as_secs_f64();
+        let protocol::Outcome { curves, timing } =
+            protocol::run(&experiment, &ranges, &out, args.resume, &progress)?;
         progress.finish();
         let summaries = outputs::summarize(&experiment, &curves);
         outputs::write_curves(&out, &curves)?;
-        outputs::write_summary(&out, &experiment, &summaries, wall, args.quick)?;
+        outputs::write_summary(&out, &experiment, &summaries, &timing, args.quick)?;
         outputs::write_figure(&out, &experiment, &curves)?;
-        outputs::write_report(&out, &experiment, &summaries, wall, args.quick)?;
-        println!("{}", outputs::report(&experiment, &summaries, wall, args.quick));
+        outputs::write_report(&out, &experiment, &summaries, &timing, args.quick)?;
+        println!("{}", outputs::report(&experiment, &summaries, &timing, args.quick));
         eprintln!("wrote {}/{{curves.csv, summary.json, figure.svg, report.md}}", out.display());
     }
     Ok(())

@@ -8,7 +8,7 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use super::config::Experiment;
-use super::protocol::{Curve, curve_names};
+use super::protocol::{Curve, Timing, curve_names};
 use super::stats::Interval;
 use crate::io::write_atomic;
 
@@ -68,7 +68,7 @@ pub fn write_summary(
     dir: &Path,
     experiment: &Experiment,
     summaries: &[CurveSummary],
-    wall_seconds: f64,
+    timing: &Timing,
     quick: bool,
 ) -> anyhow::Result<()> {
     let json = serde_json::json!({
@@ -76,7 +76,10 @@ pub fn write_summary(
         "quick": quick,
         "curves": summaries,
         "configuration": experiment,
-        "wall_time_seconds": wall_seconds,
+        "wall_time_seconds": timing.seconds,
+        "wall_time": "summed over the protocol's units (each seed's learning phase and each curve of each seed), over every invocation that computed them",
+        "threads": timing.threads,
+        "untimed_units": timing.untimed,
         "versions": {
             "pg-ella-rs": env!("CARGO_PKG_VERSION"),
             "rustc": option_env!("RUSTC_VERSION").unwrap_or("see `rustc --version`"),
@@ -174,10 +177,10 @@ pub fn write_report(
     dir: &Path,
     experiment: &Experiment,
     summaries: &[CurveSummary],
-    wall_seconds: f64,
+    timing: &Timing,
     quick: bool,
 ) -> anyhow::Result<()> {
-    let report = report(experiment, summaries, wall_seconds, quick);
+    let report = report(experiment, summaries, timing, quick);
     write_atomic(&dir.join("report.md"), report.as_bytes())
 }
 
@@ -201,8 +204,21 @@ fn fmt(iv: &Interval) -> String {
     format!("{:.4} [{:.4}, {:.4}]", iv.mean, iv.low, iv.high)
 }
 
+fn wall_time(timing: &Timing) -> String {
+    let threads = match timing.threads.as_slice() {
+        [] => String::new(),
+        [one] => format!(" on {one} thread{}", if *one == 1 { "" } else { "s" }),
+        many => format!(" on {} threads", many.iter().map(ToString::to_string).collect::<Vec<_>>().join("/")),
+    };
+    let untimed = match timing.untimed {
+        0 => String::new(),
+        n => format!("; {n} units resumed from state without a recorded time are not included"),
+    };
+    format!("wall time {:.1} s{threads} (summed over the protocol's units{untimed})", timing.seconds)
+}
+
 /// The report's text.
-pub fn report(experiment: &Experiment, summaries: &[CurveSummary], wall_seconds: f64, quick: bool) -> String {
+pub fn report(experiment: &Experiment, summaries: &[CurveSummary], timing: &Timing, quick: bool) -> String {
     let mut s = String::new();
     let domain = experiment.domain.name();
     writeln!(s, "# Reproduction report: `{domain}`\n").unwrap();
@@ -211,9 +227,9 @@ pub fn report(experiment: &Experiment, summaries: &[CurveSummary], wall_seconds:
     }
     writeln!(
         s,
-        "{} tasks, {} seeds, {} eNAC iterations per task, {} trajectories per iteration, {} evaluation episodes of {} steps; wall time {:.1} s.\n",
+        "{} tasks, {} seeds, {} eNAC iterations per task, {} trajectories per iteration, {} evaluation episodes of {} steps; {}.\n",
         experiment.tasks, experiment.seeds, experiment.evaluation.iterations, experiment.evaluation.trajectories, experiment.evaluation.episodes,
-        experiment.evaluation.horizon, wall_seconds
+        experiment.evaluation.horizon, wall_time(timing)
     )
     .unwrap();
     writeln!(s, "| curve | initial | final | area under curve |\n| --- | --- | --- | --- |").unwrap();

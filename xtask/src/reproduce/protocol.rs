@@ -3,6 +3,7 @@
 //! saved under `DIR/state/`; the learning phase also checkpoints the learner as it goes.
 
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use anyhow::{Context, bail};
 use dynamics::lqr::dlqr;
@@ -86,6 +87,48 @@ fn base_learner(experiment: &Experiment, trajectories: usize, horizon: usize) ->
     }
 }
 
+/// The wall time a unit of the protocol took to compute, and on how many worker threads. A unit
+/// interrupted and resumed adds up the time of each invocation that worked on it. `None` in
+/// state files written before units recorded their time.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct UnitTime {
+    pub seconds: f64,
+    pub threads: usize,
+}
+
+/// The wall time of a whole protocol: the sum of its units' times, over however many
+/// invocations computed them (so a resumed run reports its full cost, not the last part's).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Timing {
+    /// Summed wall time of the units that recorded it.
+    pub seconds: f64,
+    /// The distinct thread counts the units ran on, ascending.
+    pub threads: Vec<usize>,
+    /// Units whose state predates time recording (their time is not in `seconds`).
+    pub untimed: usize,
+}
+
+impl Timing {
+    fn add(&mut self, time: Option<UnitTime>) {
+        match time {
+            Some(t) => {
+                self.seconds += t.seconds;
+                if let Err(at) = self.threads.binary_search(&t.threads) {
+                    self.threads.insert(at, t.threads);
+                }
+            }
+            None => self.untimed += 1,
+        }
+    }
+}
+
+/// Every curve of every seed, and what computing them cost.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub curves: Vec<Curve>,
+    pub timing: Timing,
+}
+
 /// The learning phase's result: for each fraction, every task's initial policy.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct Snapshots {
@@ -93,6 +136,8 @@ struct Snapshots {
     /// `(fraction, policies per task)`.
     bases: Vec<(f64, Vec<Vec<f64>>)>,
     sessions: usize,
+    #[serde(default)]
+    time: Option<UnitTime>,
 }
 
 /// Progress of a learning phase, saved beside the learner's checkpoint.
@@ -101,12 +146,21 @@ struct LearningProgress {
     config: u64,
     done: usize,
     bases: Vec<(f64, Vec<Vec<f64>>)>,
+    /// Wall time spent on the sessions done so far.
+    #[serde(default)]
+    seconds: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct SavedCurve {
     config: u64,
     curve: Curve,
+    #[serde(default)]
+    time: Option<UnitTime>,
+}
+
+fn unit_time(seconds: f64) -> UnitTime {
+    UnitTime { seconds, threads: rayon::current_num_threads() }
 }
 
 /// Runs the whole protocol and returns every curve of every seed.
@@ -116,12 +170,13 @@ pub fn run(
     out: &Path,
     resume: bool,
     progress: &Progress,
-) -> anyhow::Result<Vec<Curve>> {
+) -> anyhow::Result<Outcome> {
     let state = out.join("state");
     std::fs::create_dir_all(&state).with_context(|| format!("creating {}", state.display()))?;
     let fingerprint = fingerprint(experiment);
     let names = curve_names(experiment);
     let mut curves = Vec::new();
+    let mut timing = Timing::default();
     for seed_index in 0..experiment.seeds {
         let (seed, tasks, initial) = seed_tasks(experiment, ranges, seed_index)?;
         let snapshots = learning_phase(
@@ -134,26 +189,33 @@ pub fn run(
             resume,
             progress,
         )?;
+        timing.add(snapshots.time);
         for (index, name) in names.iter().enumerate() {
             let path = state.join(format!("seed{seed_index}-{name}.json"));
             let starts = if index == 0 { initial.clone() } else { snapshots.bases[index - 1].1.clone() };
-            let curve = match load::<SavedCurve>(&path, resume, fingerprint)? {
-                Some(saved) => saved.curve,
+            let saved = match load::<SavedCurve>(&path, resume, fingerprint)? {
+                Some(saved) => saved,
                 None => {
                     progress.phase(
                         &format!("seed {} of {}: evaluating {name}", seed_index + 1, experiment.seeds),
                         experiment.tasks as u64,
                     );
+                    let clock = Instant::now();
                     let points = evaluate_curve(experiment, &tasks, &starts, seed, progress)?;
-                    let curve = Curve { name: name.clone(), seed: seed_index, points };
-                    save(&path, &SavedCurve { config: fingerprint, curve: curve.clone() })?;
-                    curve
+                    let saved = SavedCurve {
+                        config: fingerprint,
+                        curve: Curve { name: name.clone(), seed: seed_index, points },
+                        time: Some(unit_time(clock.elapsed().as_secs_f64())),
+                    };
+                    save(&path, &saved)?;
+                    saved
                 }
             };
-            curves.push(curve);
+            timing.add(saved.time);
+            curves.push(saved.curve);
         }
     }
-    Ok(curves)
+    Ok(Outcome { curves, timing })
 }
 
 fn fingerprint(experiment: &Experiment) -> u64 {
@@ -267,14 +329,17 @@ fn learning_phase(
     let saved = match load::<LearningProgress>(&progress_path, resume, fingerprint)? {
         Some(p) if checkpoint.exists() => {
             let learner = Learner::restore(&checkpoint)?;
-            (usize::try_from(learner.sessions()).ok() == Some(p.done)).then_some((learner, p.done, p.bases))
+            (usize::try_from(learner.sessions()).ok() == Some(p.done))
+                .then_some((learner, p.done, p.bases, p.seconds))
         }
         _ => None,
     };
-    let (mut learner, mut start, mut bases) = match saved {
+    let clock = Instant::now();
+    let (mut learner, mut start, mut bases, earlier) = match saved {
         Some(s) => s,
-        None => (Learner::new(config, experiment.dim())?, 0, Vec::new()),
+        None => (Learner::new(config, experiment.dim())?, 0, Vec::new(), 0.0),
     };
+    let seconds = || earlier + clock.elapsed().as_secs_f64();
     progress.phase(&format!("learning phase: {} sessions", order.len()), order.len() as u64);
     progress.advance(start as u64);
     let take_snapshot = |learner: &Learner| -> Vec<Vec<f64>> {
@@ -306,7 +371,12 @@ fn learning_phase(
             learner.checkpoint(&checkpoint)?;
             save(
                 &progress_path,
-                &LearningProgress { config: fingerprint, done: start, bases: bases.clone() },
+                &LearningProgress {
+                    config: fingerprint,
+                    done: start,
+                    bases: bases.clone(),
+                    seconds: seconds(),
+                },
             )?;
         }
     }
@@ -317,7 +387,12 @@ fn learning_phase(
         let (_, policies) = bases.iter().find(|(g, _)| *g == f).context("a fraction was never reached")?;
         ordered.push((f, policies.clone()));
     }
-    let snapshots = Snapshots { config: fingerprint, bases: ordered, sessions: order.len() };
+    let snapshots = Snapshots {
+        config: fingerprint,
+        bases: ordered,
+        sessions: order.len(),
+        time: Some(unit_time(seconds())),
+    };
     save(&done_path, &snapshots)?;
     let _ = std::fs::remove_file(&checkpoint);
     let _ = std::fs::remove_file(&progress_path);
@@ -409,4 +484,87 @@ pub fn experiment_path(domain: Domain) -> PathBuf {
         .join("..")
         .join("experiments")
         .join(format!("{}.toml", domain.name()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn quick_sm() -> (Experiment, Ranges) {
+        let (experiment, ranges) =
+            Experiment::load(&experiment_path(Domain::MassSpring)).expect("sm.toml loads");
+        (experiment.quick(), ranges)
+    }
+
+    fn scratch(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("pgella-protocol-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        dir
+    }
+
+    #[test]
+    fn an_interrupted_run_resumes_to_the_same_curves_and_counts_all_its_time() {
+        let (experiment, ranges) = quick_sm();
+        let progress = Progress::new();
+        let whole_dir = scratch("whole");
+        let whole = run(&experiment, &ranges, &whole_dir, false, &progress).unwrap();
+        assert!(whole.timing.seconds > 0.0 && whole.timing.untimed == 0);
+
+        // Interrupt after the first seed: drop the second seed's units, then resume.
+        let resumed_dir = scratch("resumed");
+        let original = run(&experiment, &ranges, &resumed_dir, false, &progress).unwrap();
+        // Nothing is recomputed on a complete state, and the time reported is the original run's.
+        let again = run(&experiment, &ranges, &resumed_dir, true, &progress).unwrap();
+        assert_eq!(again.timing, original.timing);
+        let first = original.timing.seconds;
+        let mut dropped = 0.0;
+        for entry in std::fs::read_dir(resumed_dir.join("state")).unwrap() {
+            let path = entry.unwrap().path();
+            if path.file_name().unwrap().to_string_lossy().starts_with("seed1-") {
+                let text = std::fs::read_to_string(&path).unwrap();
+                let value: serde_json::Value = serde_json::from_str(&text).unwrap();
+                dropped += value["time"]["seconds"].as_f64().unwrap();
+                std::fs::remove_file(path).unwrap();
+            }
+        }
+        let resumed = run(&experiment, &ranges, &resumed_dir, true, &progress).unwrap();
+        assert_eq!(resumed.curves, whole.curves);
+        // The kept units keep their recorded time; the recomputed ones add their new time.
+        let recomputed: f64 = std::fs::read_dir(resumed_dir.join("state"))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("seed1-"))
+            .map(|p| {
+                let value: serde_json::Value =
+                    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+                value["time"]["seconds"].as_f64().unwrap()
+            })
+            .sum();
+        let expected = first - dropped + recomputed;
+        assert!(
+            (resumed.timing.seconds - expected).abs() <= 1e-9 * expected,
+            "{} vs {expected}",
+            resumed.timing.seconds
+        );
+        assert_eq!(resumed.timing.threads, vec![rayon::current_num_threads()]);
+        let _ = std::fs::remove_dir_all(whole_dir);
+        let _ = std::fs::remove_dir_all(resumed_dir);
+    }
+
+    #[test]
+    fn state_without_recorded_time_still_resumes_and_is_counted_as_untimed() {
+        let (experiment, ranges) = quick_sm();
+        let progress = Progress::new();
+        let dir = scratch("untimed");
+        let whole = run(&experiment, &ranges, &dir, false, &progress).unwrap();
+        let path = dir.join("state").join("seed0-pg.json");
+        let mut value: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        value.as_object_mut().unwrap().remove("time");
+        std::fs::write(&path, value.to_string()).unwrap();
+        let resumed = run(&experiment, &ranges, &dir, true, &progress).unwrap();
+        assert_eq!(resumed.curves, whole.curves);
+        assert_eq!(resumed.timing.untimed, 1);
+        let _ = std::fs::remove_dir_all(dir);
+    }
 }
