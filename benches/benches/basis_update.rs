@@ -7,6 +7,8 @@
 //!   unsplit `dk × dk` system, as public implementations do it.
 //! * `new_task`: add a contribution and increment `T` (which moves the diagonal shift `λT`),
 //!   solve. Averaged over many sessions, this includes the refactor on every doubling of `T`.
+//! * `rank_update`: the factor update alone, `N = 1024`, rank 32 (a revisit at `d = 16, k = 64`):
+//!   `linalg_kron::update::rank_update` against faer's `rank_r_update_clobber`.
 //! * `tasks`: the revisit session at `d = 16, k = 8` with `T` from 10 to 10,000 tasks already
 //!   in the system, to show the cost does not depend on `T`.
 //!
@@ -14,7 +16,7 @@
 //! `m ∈ {1, 4}` action blocks (`m = 4` splits the system into four of size `dk/4`).
 
 use benches::{criterion_config, rng, task};
-use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
 use linalg_kron::{BasisSystem, Contribution, Structure, UpdateStrategy};
 
 const LAMBDA: f64 = 1e-2;
@@ -144,9 +146,55 @@ fn bench_tasks(c: &mut Criterion) {
     group.finish();
 }
 
+/// The factor update alone: rank 32 (16 updates, then the same 16 columns downdated with half
+/// their weight) of an
+/// `N = 1024` factor, each kernel on its preferred layout.
+fn bench_rank_update(c: &mut Criterion) {
+    use linalg_kron::update::{leading_dimension, rank_update, rank_update_faer};
+    let (n, rank) = (1024, 32);
+    let mut r = rng(5);
+    let mut l = vec![0.0; n * n];
+    for j in 0..n {
+        l[j * n + j] = 3.0;
+        for i in j + 1..n {
+            l[j * n + i] = (rand::RngExt::random::<f64>(&mut r) - 0.5) / (n as f64).sqrt();
+        }
+    }
+    // The downdates remove half of what the updates add, so the result is definite.
+    let half: Vec<f64> = (0..n * rank / 2).map(|_| rand::RngExt::random::<f64>(&mut r) - 0.5).collect();
+    let w: Vec<f64> = half.iter().chain(&half).copied().collect();
+    let alpha: Vec<f64> = (0..rank).map(|t| if t < rank / 2 { 1.0 } else { -0.5 }).collect();
+    // Each iteration starts from the same factor (copied outside the measurement).
+    let mut group = c.benchmark_group("basis_update/rank_update");
+    group.bench_function(BenchmarkId::from_parameter("faer_N1024_r32"), |b| {
+        b.iter_batched_ref(
+            || (l.clone(), w.clone(), alpha.clone()),
+            |(l, w, alpha)| rank_update_faer(l, w, alpha).unwrap(),
+            BatchSize::LargeInput,
+        );
+    });
+    let ld = leading_dimension(n);
+    let pad = |v: &[f64], cols: usize| {
+        let mut out = vec![0.0; ld * cols];
+        for c in 0..cols {
+            out[c * ld..c * ld + n].copy_from_slice(&v[c * n..(c + 1) * n]);
+        }
+        out
+    };
+    let (lp, wp) = (pad(&l, n), pad(&w, rank));
+    group.bench_function(BenchmarkId::from_parameter("panel_N1024_r32"), |b| {
+        b.iter_batched_ref(
+            || (lp.clone(), wp.clone(), alpha.clone()),
+            |(l, w, alpha)| rank_update(l, w, alpha, n, ld).unwrap(),
+            BatchSize::LargeInput,
+        );
+    });
+    group.finish();
+}
+
 criterion_group! {
     name = benches;
     config = criterion_config(10);
-    targets = bench_revisit, bench_crossover, bench_dense_refactor, bench_new_task, bench_tasks
+    targets = bench_revisit, bench_crossover, bench_dense_refactor, bench_new_task, bench_tasks, bench_rank_update
 }
 criterion_main!(benches);

@@ -4,6 +4,7 @@ mod contribution;
 mod error;
 pub mod kron;
 mod system;
+pub mod update;
 
 pub use contribution::{Contribution, PSD_TOL, SYMMETRY_TOL};
 pub use error::{Error, Result};

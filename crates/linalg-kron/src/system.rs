@@ -44,6 +44,7 @@ use faer::{Mat, MatMut, MatRef, Par, Side, Spec};
 
 use crate::contribution::Contribution;
 use crate::error::{Error, Result};
+use crate::update;
 
 /// Cost of one column of a rank update, per `N²`, in units where a refactorization costs
 /// `N³/3`. Measured for whole revisit sessions (benchmark `basis_update/crossover_*`): the
@@ -140,8 +141,43 @@ struct Block {
 
 #[derive(Debug, Clone)]
 struct Factor {
-    l: Mat<f64>,
+    /// The lower triangle, column-major with leading dimension `ld`
+    /// ([`update::leading_dimension`], which keeps the rank update's columns from aliasing).
+    l: Vec<f64>,
+    size: usize,
+    ld: usize,
     shift: f64,
+}
+
+impl Factor {
+    fn zeros(size: usize, shift: f64) -> Self {
+        let ld = update::leading_dimension(size);
+        Self { l: vec![0.0; ld * size], size, ld, shift }
+    }
+
+    fn view(&self) -> MatRef<'_, f64> {
+        MatRef::from_column_major_slice_with_stride(&self.l, self.size, self.size, self.ld)
+    }
+
+    fn view_mut(&mut self) -> MatMut<'_, f64> {
+        MatMut::from_column_major_slice_with_stride_mut(&mut self.l, self.size, self.size, self.ld)
+    }
+
+    /// The entries column by column without the padding (the snapshot's form).
+    fn to_vec(&self) -> Vec<f64> {
+        (0..self.size).flat_map(|j| self.l[j * self.ld..j * self.ld + self.size].iter().copied()).collect()
+    }
+
+    fn from_vec(v: &[f64], size: usize, shift: f64) -> Option<Self> {
+        if v.len() != size * size || !v.iter().all(|x| x.is_finite()) {
+            return None;
+        }
+        let mut factor = Self::zeros(size, shift);
+        for j in 0..size {
+            factor.l[j * factor.ld..j * factor.ld + size].copy_from_slice(&v[j * size..(j + 1) * size]);
+        }
+        Some(factor)
+    }
 }
 
 /// A low-rank change of the factors not yet applied: per block, `W diag(α) Wᵀ` with
@@ -581,13 +617,14 @@ impl BasisSystem {
             factor_block(block, index, shift, &mut self.stats)?;
         } else if rank > 0 {
             let factor = block.factor.as_mut().expect("factor exists on the update path");
-            if self.scratch.len() < size * rank {
-                self.scratch.resize(size * rank, 0.0);
+            let ld = factor.ld;
+            if self.scratch.len() < ld * rank {
+                self.scratch.resize(ld * rank, 0.0);
             }
-            let buffer = &mut self.scratch[..size * rank];
-            buffer.fill(0.0);
-            let mut w = faer::MatMut::from_column_major_slice_mut(buffer, size, rank);
-            let mut alpha = faer::Col::<f64>::zeros(rank);
+            // `W` (`size × rank`, leading dimension `ld`, as the factor) and its weights.
+            let w = &mut self.scratch[..ld * rank];
+            w.fill(0.0);
+            let mut alpha = vec![0.0; rank];
             let mut col = 0;
             for p in pending_add.iter().chain(pending_remove) {
                 let (v, vals) = &p.blocks[index];
@@ -595,7 +632,7 @@ impl BasisSystem {
                     for (j, &sj) in p.s.iter().enumerate() {
                         if sj != 0.0 {
                             for i in 0..n {
-                                w[(j * n + i, col)] = sj * v[(i, c)];
+                                w[col * ld + j * n + i] = sj * v[(i, c)];
                             }
                         }
                     }
@@ -603,9 +640,7 @@ impl BasisSystem {
                     col += 1;
                 }
             }
-            if llt::update::rank_r_update_clobber(factor.l.as_mut(), w.rb_mut(), alpha.as_diagonal_mut())
-                .is_ok()
-            {
+            if update::rank_update(&mut factor.l, w, &mut alpha, size, ld).is_ok() {
                 self.stats.rank_updates += 1;
             } else {
                 self.stats.downdate_fallbacks += 1;
@@ -617,7 +652,7 @@ impl BasisSystem {
         }
 
         let start = flush.map(|f| {
-            let l = block.factor.as_ref().expect("a factor exists before PCG").l.as_ref();
+            let l = block.factor.as_ref().expect("a factor exists before PCG").view();
             let mut x = block.b_eff.to_owned();
             precondition(l, x.as_mut());
             let mut y: Vec<f64> = x.col_as_slice(0).iter().map(|v| shift * v).collect();
@@ -777,7 +812,9 @@ fn two_sum_add(hi: &mut f64, lo: &mut f64, x: f64) {
 /// Factors `A_a + shift·I` into the block's factor.
 fn factor_block(block: &mut Block, index: usize, shift: f64, stats: &mut SolveStats) -> Result<()> {
     let size = block.a.nrows();
-    let mut l = block.factor.take().map_or_else(|| Mat::zeros(size, size), |f| f.l);
+    let mut factor = block.factor.take().unwrap_or_else(|| Factor::zeros(size, shift));
+    factor.shift = shift;
+    let mut l = factor.view_mut();
     for j in 0..size {
         for i in 0..size {
             l[(i, j)] = if i < j { 0.0 } else { block.a[(i, j)] + block.a_lo[(i, j)] };
@@ -796,7 +833,7 @@ fn factor_block(block: &mut Block, index: usize, shift: f64, stats: &mut SolveSt
     stats.refactors += 1;
     match result {
         Ok(_) => {
-            block.factor = Some(Factor { l, shift });
+            block.factor = Some(factor);
             Ok(())
         }
         Err(llt::factor::LltError::NonPositivePivot { index: pivot }) => {
@@ -913,7 +950,7 @@ struct Start {
 /// preconditioned right-hand side (the direct solve when the factor is current). Returns
 /// `(x, iterations, converged)`.
 fn pcg(block: &Block, shift: f64, start: Option<Start>) -> (Mat<f64>, usize, bool) {
-    let l = block.factor.as_ref().expect("a factor exists before PCG").l.as_ref();
+    let l = block.factor.as_ref().expect("a factor exists before PCG").view();
     let b = block.b_eff.as_ref();
     let size = b.nrows();
     let b_norm = b.norm_l2();
@@ -936,7 +973,8 @@ fn pcg(block: &Block, shift: f64, start: Option<Start>) -> (Mat<f64>, usize, boo
     let op_norm = (a_norm_sq + 2.0 * shift * trace + shift * shift * size as f64).max(0.0).sqrt();
     let tolerance = |x: &Mat<f64>| SOLVE_TOL * (op_norm * x.norm_l2() + b_norm);
 
-    let mut r_is_true = true;
+    // Steps taken since `r` was last computed as `b − (A + shift·I)x`.
+    let mut steps_since_true = 0;
     let mut z = Mat::zeros(size, 1);
     let mut p = Mat::zeros(size, 1);
     let mut q = Mat::zeros(size, 1);
@@ -944,10 +982,14 @@ fn pcg(block: &Block, shift: f64, start: Option<Start>) -> (Mat<f64>, usize, boo
     let mut restart = true;
     for iteration in 0..=MAX_PCG_ITERATIONS {
         if r.norm_l2() <= tolerance(&x) {
-            if r_is_true {
+            // One step after a true residual, the recursive residual `r₀ − step·q` differs from
+            // the true one by the rounding of `x₀ + step·p`, of `q = (A + shift·I)p` (scaled by
+            // the step, which is small next to `x`) and of `r₀` itself: the same order as the
+            // error of evaluating the true residual afresh. Over more steps it drifts.
+            if steps_since_true <= 1 {
                 return (x, iteration, true);
             }
-            // Confirm on the true residual: the recursive one drifts.
+            // Confirm on the true residual.
             apply_operator(&mut q, block, &x, shift);
             for i in 0..size {
                 r[(i, 0)] = b[(i, 0)] - q[(i, 0)];
@@ -955,6 +997,7 @@ fn pcg(block: &Block, shift: f64, start: Option<Start>) -> (Mat<f64>, usize, boo
             if r.norm_l2() <= tolerance(&x) {
                 return (x, iteration, true);
             }
+            steps_since_true = 0;
             restart = true;
         }
         if iteration == MAX_PCG_ITERATIONS {
@@ -983,7 +1026,7 @@ fn pcg(block: &Block, shift: f64, start: Option<Start>) -> (Mat<f64>, usize, boo
             x[(i, 0)] += step * p[(i, 0)];
             r[(i, 0)] -= step * q[(i, 0)];
         }
-        r_is_true = false;
+        steps_since_true += 1;
     }
     (x, MAX_PCG_ITERATIONS, false)
 }
@@ -1051,7 +1094,7 @@ impl BasisSystem {
                     b: mat_to_vec(&b.b),
                     b_lo: mat_to_vec(&b.b_lo),
                     b_eff: mat_to_vec(&b.b_eff),
-                    factor: b.factor.as_ref().map(|f| (mat_to_vec(&f.l), f.shift)),
+                    factor: b.factor.as_ref().map(|f| (f.to_vec(), f.shift)),
                 })
                 .collect(),
             stats: self.stats,
@@ -1077,7 +1120,7 @@ impl BasisSystem {
             .map(|b| {
                 let factor = match &b.factor {
                     None => None,
-                    Some((l, shift)) => Some(Factor { l: vec_to_mat(l, size, size)?, shift: *shift }),
+                    Some((l, shift)) => Some(Factor::from_vec(l, size, *shift)?),
                 };
                 Some(Block {
                     a: vec_to_mat(&b.a, size, size)?,
