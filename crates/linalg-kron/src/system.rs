@@ -80,6 +80,11 @@ pub const SOLVE_TOL: f64 = 1e-15;
 
 const MAX_PCG_ITERATIONS: usize = 60;
 
+/// Terms of `A` a block holds back before adding them into its stored matrix (eight revisits).
+/// Until then the solve applies them through their Kronecker structure, so a revisit's pass
+/// over the stored matrix only reads it; the pass that adds them writes it, once for all.
+pub const MAX_DEFERRED: usize = 16;
+
 /// How the system exploits the block structure of `Γ`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum Structure {
@@ -137,6 +142,13 @@ struct Block {
     b_eff: Mat<f64>,
     /// Lower Cholesky factor of `A_a,applied + shift·I`, if built.
     factor: Option<Factor>,
+    /// Terms of `A_a` not yet added into `a`/`a_lo` (their `b` part is): the exact `A_a` is
+    /// the stored one plus these. Applied to vectors through their Kronecker structure
+    /// (`O(nk + n²)` each) until [`MAX_DEFERRED`] accumulate.
+    deferred: Vec<(Contribution, f64)>,
+    /// This block's index among the `m` and its feature count `n` (where its terms sit in `Γ`).
+    index: usize,
+    n: usize,
 }
 
 #[derive(Debug, Clone)]
@@ -452,14 +464,18 @@ impl BasisSystem {
     fn reset_blocks(&mut self, m: usize) {
         let size = self.d / m * self.k;
         self.m = m;
+        let n = self.d / m;
         self.blocks = (0..m)
-            .map(|_| Block {
+            .map(|index| Block {
                 a: Mat::zeros(size, size),
                 a_lo: Mat::zeros(size, size),
                 b: Mat::zeros(size, 1),
                 b_lo: Mat::zeros(size, 1),
                 b_eff: Mat::zeros(size, 1),
                 factor: None,
+                deferred: Vec::new(),
+                index,
+                n,
             })
             .collect();
         self.pending_add.clear();
@@ -505,11 +521,15 @@ impl BasisSystem {
     /// Adds the pending contributions' terms to the stored `A` and `b`, in one pass over each
     /// column of `A` for all of them (a revisit's removal and addition cost one pass, not two).
     fn flush_terms(&mut self) {
+        let (k, n) = (self.k, self.d / self.m);
+        for (index, block) in self.blocks.iter_mut().enumerate() {
+            flush_deferred(block, index, k, n);
+        }
         if self.terms.is_empty() {
             return;
         }
         let terms = std::mem::take(&mut self.terms);
-        let flush = Flush::new(&terms, self.k, self.d / self.m);
+        let flush = Flush::new(&terms, k, n);
         for (index, block) in self.blocks.iter_mut().enumerate() {
             flush.b(block, index);
             flush.a(block, index, None);
@@ -542,6 +562,9 @@ impl BasisSystem {
     /// entries between old blocks are zero. Factors are dropped and rebuilt on the next solve.
     fn coarsen(&mut self, m: usize) {
         let (k, old_n, new_n) = (self.k, self.d / self.m, self.d / m);
+        for (index, block) in self.blocks.iter_mut().enumerate() {
+            flush_deferred(block, index, k, old_n);
+        }
         let ratio = self.m / m;
         let old = std::mem::take(&mut self.blocks);
         self.reset_blocks(m);
@@ -605,15 +628,15 @@ impl BasisSystem {
 
         if let Some(flush) = flush {
             flush.b(block, index);
+            block.deferred.extend(flush.terms.iter().cloned());
         }
-        // The stored `A` is brought up to date before a refactor reads it; on the update path
-        // the factor is updated from the pending changes alone, and `A` in the same pass that
+        // The stored `A` is brought up to date before a refactor reads it. On the update path
+        // the factor is updated from the pending changes alone, and the terms of `A` are
+        // deferred until `MAX_DEFERRED` accumulate; then they are added in the same pass that
         // computes PCG's first residual.
-        let mut flush = flush;
+        let mut flush_now = block.deferred.len() > MAX_DEFERRED;
         if refactor {
-            if let Some(f) = flush.take() {
-                f.a(block, index, None);
-            }
+            flush_deferred(block, index, self.k, n);
             factor_block(block, index, shift, &mut self.stats)?;
         } else if rank > 0 {
             let factor = block.factor.as_mut().expect("factor exists on the update path");
@@ -644,19 +667,19 @@ impl BasisSystem {
                 self.stats.rank_updates += 1;
             } else {
                 self.stats.downdate_fallbacks += 1;
-                if let Some(f) = flush.take() {
-                    f.a(block, index, None);
-                }
+                flush_deferred(block, index, self.k, n);
                 factor_block(block, index, shift, &mut self.stats)?;
+                flush_now = false;
             }
         }
 
-        let start = flush.map(|f| {
+        let start = flush_now.then(|| {
+            let deferred = std::mem::take(&mut block.deferred);
             let l = block.factor.as_ref().expect("a factor exists before PCG").view();
             let mut x = block.b_eff.to_owned();
             precondition(l, x.as_mut());
             let mut y: Vec<f64> = x.col_as_slice(0).iter().map(|v| shift * v).collect();
-            let norm_sq = f.a(block, index, Some((x.col_as_slice(0), &mut y)));
+            let norm_sq = Flush::new(&deferred, self.k, n).a(block, index, Some((x.col_as_slice(0), &mut y)));
             Start { x, ax: y, a_norm_sq: norm_sq }
         });
         let (x, iterations, converged) = pcg(block, shift, start);
@@ -668,6 +691,7 @@ impl BasisSystem {
         // updates): rebuild it at the current shift, where PCG is iterative refinement of a
         // direct Cholesky solve and cannot be less accurate than the dense reference.
         self.stats.pcg_fallbacks += 1;
+        flush_deferred(block, index, self.k, n);
         factor_block(block, index, shift, &mut self.stats)?;
         let (x, iterations, _) = pcg(block, shift, None);
         self.stats.pcg_iterations += iterations;
@@ -769,7 +793,7 @@ impl pulp::WithSimd for FlushPass<'_, '_, '_> {
                     add_columns(&mut hi[..last - col], &mut lo[..last - col], &weighted);
                 }
                 if let Some((x, y)) = residual.as_mut() {
-                    norm_sq += symv_column(y, hi, lo, x, col);
+                    norm_sq += symv_column(y, hi, x, col);
                 }
             }
         }
@@ -778,7 +802,8 @@ impl pulp::WithSimd for FlushPass<'_, '_, '_> {
 }
 
 /// `hi + lo ← hi + lo + Σ_t w_t x_t` entrywise, with compensated (two-sum) additions, two terms
-/// per pass (a revisit's removal and addition in one).
+/// per pass (a revisit's removal and addition in one); then each pair is normalized, so that
+/// `hi` is the sum rounded to nearest and `|lo| ≤ ulp(hi)/2`.
 #[allow(clippy::inline_always)]
 #[inline(always)]
 fn add_columns(hi: &mut [f64], lo: &mut [f64], terms: &[(f64, &[f64])]) {
@@ -795,6 +820,18 @@ fn add_columns(hi: &mut [f64], lo: &mut [f64], terms: &[(f64, &[f64])]) {
             }
         }
     }
+    for (h, l) in hi.iter_mut().zip(lo.iter_mut()) {
+        (*h, *l) = two_sum(*h, *l);
+    }
+}
+
+/// `(s, e)` with `s = fl(a + b)` and `s + e = a + b` exactly (Knuth's two-sum).
+#[allow(clippy::inline_always)]
+#[inline(always)]
+fn two_sum(a: f64, b: f64) -> (f64, f64) {
+    let sum = a + b;
+    let virtual_b = sum - a;
+    (sum, (a - (sum - virtual_b)) + (b - virtual_b))
 }
 
 /// `hi + lo ← hi + lo + x` without losing the rounding error of the addition (Knuth's two-sum).
@@ -849,19 +886,73 @@ fn apply_operator(y: &mut Mat<f64>, block: &Block, x: &Mat<f64>, shift: f64) -> 
     for (yi, xi) in y.iter_mut().zip(x) {
         *yi = shift * xi;
     }
-    symv_lower_add(y, block.a.as_ref(), block.a_lo.as_ref(), x)
+    let norm_sq = symv_lower_add(y, block.a.as_ref(), x);
+    apply_deferred(y, block, x);
+    norm_sq
+}
+
+/// `y += Σ sign · ((s sᵀ) ⊗ Γ_a) x` over the block's deferred terms, through the Kronecker
+/// structure: with `X` the `n × k` matrix of `x`, the term is `vec(Γ_a X s sᵀ)`, so
+/// `u = X s`, `v = Γ_a u`, and column `j` of `Y` gains `sign · s_j · v`.
+fn apply_deferred(y: &mut [f64], block: &Block, x: &[f64]) {
+    let (n, off) = (block.n, block.index * block.n);
+    let (mut u, mut v) = (vec![0.0; n], vec![0.0; n]);
+    for (c, sign) in &block.deferred {
+        u.fill(0.0);
+        for (j, &sj) in c.s.iter().enumerate() {
+            if sj != 0.0 {
+                for (ui, xi) in u.iter_mut().zip(&x[j * n..(j + 1) * n]) {
+                    *ui += sj * xi;
+                }
+            }
+        }
+        for (i, vi) in v.iter_mut().enumerate() {
+            *vi = (0..n).map(|l| c.gamma[(off + i, off + l)] * u[l]).sum();
+        }
+        for (j, &sj) in c.s.iter().enumerate() {
+            if sj != 0.0 {
+                let w = sign * sj;
+                for (yi, vi) in y[j * n..(j + 1) * n].iter_mut().zip(&v) {
+                    *yi += w * vi;
+                }
+            }
+        }
+    }
+}
+
+/// `‖Σ sign · (s sᵀ) ⊗ Γ_a‖_F ≤ Σ ‖s‖² ‖Γ_a‖_F` over the block's deferred terms.
+fn deferred_norm(block: &Block) -> f64 {
+    let (n, off) = (block.n, block.index * block.n);
+    block
+        .deferred
+        .iter()
+        .map(|(c, _)| {
+            c.s.iter().map(|v| v * v).sum::<f64>() * c.gamma.as_ref().submatrix(off, off, n, n).norm_l2()
+        })
+        .sum()
+}
+
+/// Adds a block's deferred terms into its stored `A` (their `b` part is already there).
+fn flush_deferred(block: &mut Block, index: usize, k: usize, n: usize) {
+    if block.deferred.is_empty() {
+        return;
+    }
+    let deferred = std::mem::take(&mut block.deferred);
+    Flush::new(&deferred, k, n).a(block, index, None);
 }
 
 /// Lanes of the vectorized loops: two AVX2 registers of four `f64`, so that each lane's
 /// running sum waits on its own add.
 const LANES: usize = 8;
 
-/// `y += (hi + lo) x` for symmetric `hi` and `lo` given by their lower triangles (column-major,
-/// as BLAS `symv`), in one pass over both; returns `‖hi‖_F²`. The sums run in a fixed order
-/// (eight interleaved partial sums per column), so the result has the same bits whichever
-/// instruction set the dispatch picks.
-fn symv_lower_add(y: &mut [f64], hi: MatRef<'_, f64>, lo: MatRef<'_, f64>, x: &[f64]) -> f64 {
-    pulp::Arch::new().dispatch(Symv { y, hi, lo, x })
+/// `y += A x` for the symmetric stored `A`, given by the lower triangle of `hi` (column-major, as
+/// BLAS `symv`); returns `‖hi‖_F²`. The pairs `(hi, lo)` are kept normalized (`hi` is `hi + lo`
+/// rounded to nearest), so `hi` is the stored `A` rounded once, as a dense solver would hold
+/// it, and the product reads half the data. The sums run in a fixed order (eight interleaved
+/// partial sums per column), so the result has the same bits whichever instruction set the
+/// dispatch picks.
+fn symv_lower_add(y: &mut [f64], hi: MatRef<'_, f64>, x: &[f64]) -> f64 {
+    pulp::Arch::new().dispatch(Symv { y, hi, x })
 }
 
 /// The arguments of [`symv_lower_add`], as a [`pulp::WithSimd`] operation: its body is inlined
@@ -870,7 +961,6 @@ fn symv_lower_add(y: &mut [f64], hi: MatRef<'_, f64>, lo: MatRef<'_, f64>, x: &[
 struct Symv<'a> {
     y: &'a mut [f64],
     hi: MatRef<'a, f64>,
-    lo: MatRef<'a, f64>,
     x: &'a [f64],
 }
 
@@ -881,10 +971,10 @@ impl pulp::WithSimd for Symv<'_> {
     #[allow(clippy::inline_always)]
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) -> f64 {
-        let Self { y, hi, lo, x } = self;
+        let Self { y, hi, x } = self;
         let mut norm_sq = 0.0;
         for j in 0..x.len() {
-            norm_sq += symv_column(y, lower_column(hi, j), lower_column(lo, j), x, j);
+            norm_sq += symv_column(y, lower_column(hi, j), x, j);
         }
         norm_sq
     }
@@ -897,33 +987,32 @@ fn lower_column(a: MatRef<'_, f64>, j: usize) -> &[f64] {
     &a.col(j).try_as_col_major().expect("owned matrices are column-major").as_slice()[j..]
 }
 
-/// Column `j` of `y += (hi + lo) x` for symmetric matrices stored by their lower triangles:
-/// `h = hi[j.., j]`, `l = lo[j.., j]`. Returns column `j`'s share of `‖hi‖_F²`
-/// (`h₀² + 2 Σ h_i²`), with eight interleaved partial sums in a fixed order.
+/// Column `j` of `y += A x` for a symmetric matrix stored by its lower triangle: `h = A[j.., j]`.
+/// Returns column `j`'s share of `‖A‖_F²` (`h₀² + 2 Σ h_i²`), with eight interleaved partial
+/// sums in a fixed order.
 #[allow(clippy::inline_always)]
 #[inline(always)]
-fn symv_column(y: &mut [f64], h: &[f64], l: &[f64], x: &[f64], j: usize) -> f64 {
+fn symv_column(y: &mut [f64], h: &[f64], x: &[f64], j: usize) -> f64 {
     let xj = x[j];
-    y[j] += h[0] * xj + l[0] * xj;
-    let (ys, xs, hs, ls) = (&mut y[j + 1..], &x[j + 1..], &h[1..], &l[1..]);
+    y[j] += h[0] * xj;
+    let (ys, xs, hs) = (&mut y[j + 1..], &x[j + 1..], &h[1..]);
     let (mut acc, mut sq) = ([0.0; LANES], [0.0; LANES]);
     let whole = ys.len() / LANES * LANES;
     let chunks = ys[..whole]
         .chunks_exact_mut(LANES)
         .zip(xs[..whole].chunks_exact(LANES))
-        .zip(hs[..whole].chunks_exact(LANES))
-        .zip(ls[..whole].chunks_exact(LANES));
-    for (((yc, xc), hc), lc) in chunks {
+        .zip(hs[..whole].chunks_exact(LANES));
+    for ((yc, xc), hc) in chunks {
         for lane in 0..LANES {
-            yc[lane] += hc[lane] * xj + lc[lane] * xj;
-            acc[lane] += hc[lane] * xc[lane] + lc[lane] * xc[lane];
+            yc[lane] += hc[lane] * xj;
+            acc[lane] += hc[lane] * xc[lane];
             sq[lane] += hc[lane] * hc[lane];
         }
     }
     let (mut acc_tail, mut sq_tail) = (0.0, 0.0);
     for i in whole..ys.len() {
-        ys[i] += hs[i] * xj + ls[i] * xj;
-        acc_tail += hs[i] * xs[i] + ls[i] * xs[i];
+        ys[i] += hs[i] * xj;
+        acc_tail += hs[i] * xs[i];
         sq_tail += hs[i] * hs[i];
     }
     y[j] += acc.iter().sum::<f64>() + acc_tail;
@@ -968,9 +1057,12 @@ fn pcg(block: &Block, shift: f64, start: Option<Start>) -> (Mat<f64>, usize, boo
     for i in 0..size {
         r[(i, 0)] = b[(i, 0)] - r[(i, 0)];
     }
-    // ‖A + shift·I‖_F, with `hi` standing for `A` (`lo` is below its last bit).
+    // ‖A + shift·I‖_F, with `hi` standing for the stored `A` (`lo` is below its last bit),
+    // less a bound on the deferred terms: a lower bound on the exact norm, so the tolerance is
+    // never looser than with the exact `A`.
     let trace: f64 = (0..size).map(|i| block.a[(i, i)]).sum();
-    let op_norm = (a_norm_sq + 2.0 * shift * trace + shift * shift * size as f64).max(0.0).sqrt();
+    let stored = (a_norm_sq + 2.0 * shift * trace + shift * shift * size as f64).max(0.0).sqrt();
+    let op_norm = (stored - deferred_norm(block)).max(0.0);
     let tolerance = |x: &Mat<f64>| SOLVE_TOL * (op_norm * x.norm_l2() + b_norm);
 
     // Steps taken since `r` was last computed as `b − (A + shift·I)x`.
@@ -1117,19 +1209,31 @@ impl BasisSystem {
         let size = d / m * k;
         let blocks = blocks
             .iter()
-            .map(|b| {
+            .enumerate()
+            .map(|(index, b)| {
                 let factor = match &b.factor {
                     None => None,
                     Some((l, shift)) => Some(Factor::from_vec(l, size, *shift)?),
                 };
-                Some(Block {
+                let mut block = Block {
                     a: vec_to_mat(&b.a, size, size)?,
                     a_lo: vec_to_mat(&b.a_lo, size, size)?,
                     b: vec_to_mat(&b.b, size, 1)?,
                     b_lo: vec_to_mat(&b.b_lo, size, 1)?,
                     b_eff: vec_to_mat(&b.b_eff, size, 1)?,
                     factor,
-                })
+                    deferred: Vec::new(),
+                    index,
+                    n: d / m,
+                };
+                // Snapshots written before the pairs were kept normalized.
+                for j in 0..size {
+                    for i in j..size {
+                        let (hi, lo) = (block.a[(i, j)], block.a_lo[(i, j)]);
+                        (block.a[(i, j)], block.a_lo[(i, j)]) = two_sum(hi, lo);
+                    }
+                }
+                Some(block)
             })
             .collect::<Option<Vec<_>>>()?;
         Some(Self {

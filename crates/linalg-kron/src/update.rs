@@ -19,8 +19,10 @@ use faer::MatMut;
 
 /// Columns of `L` per panel: how many columns a tile of `W` stays in registers for.
 pub const PANEL: usize = 32;
-/// Columns of `W` applied per pass over a tile (the tile of `W` held in registers).
+/// Columns of `W` applied per pass over a tile (the tile of `W` held in registers). The kernel
+/// handles remainders of 1 to 3 columns.
 const BLOCK: usize = 4;
+const _: () = assert!(BLOCK == 4);
 /// Rows per tile.
 const LANES: usize = 8;
 
@@ -154,7 +156,6 @@ impl pulp::WithSimd for RankUpdate<'_> {
             let panel = Panel { steps: &steps[..(j1 - j0) * r], scale: &scale[..j1 - j0], n, ld, r, j0, j1 };
             let mut t0 = 0;
             // `BLOCK` columns of `W` at a time; the last group has the remaining 1 to 3.
-            const _: () = assert!(BLOCK == 4);
             while t0 < r {
                 match r - t0 {
                     1 => below::<1>(l, w, &panel, t0),
