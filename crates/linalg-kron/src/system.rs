@@ -4,19 +4,27 @@
 //!
 //! The system is kept in the equivalent form `(A + λT·I) vec(L) = b`. For each action block
 //! `a` (see below) it stores the lower triangle of the exact matrix `A_a` and the vector `b_a`,
-//! accumulated with compensated summation (`O(k²n²)` per contribution, all of a session's
-//! contributions in one pass), and a Cholesky factor of `A_a + c₀·I` for some shift `c₀` (the
-//! last shift the factor was built at). The factor is a cache: the solution is always computed
-//! against the exact `A + λT·I` by preconditioned conjugate gradients (PCG) with the factor as
-//! preconditioner, so a stale or drifted factor costs iterations, never accuracy.
+//! accumulated with compensated summation as pairs `hi + lo` kept normalized (`hi` is the sum
+//! rounded to nearest, so it is what a dense solver would hold), and a Cholesky factor of
+//! `A_a + c₀·I` for some shift `c₀` (the last shift the factor was built at). The factor is a
+//! cache: the solution is always computed against the exact `A + λT·I` by preconditioned
+//! conjugate gradients (PCG) with the factor as preconditioner, so a stale or drifted factor
+//! costs iterations, never accuracy.
+//!
+//! On the update path the terms `(s sᵀ) ⊗ Γ_a` of a session are not added into the stored
+//! matrix at once: up to [`MAX_DEFERRED`] are held back and applied to vectors through their
+//! Kronecker structure (`O(nk + n²)` each), then added all in one compensated pass
+//! (`O(k²n²)` per term), the pass that also computes PCG's first residual. A revisit's passes
+//! over the stored matrix then only read it.
 //!
 //! # The paths, and their cost (`N = n·k` per block, `r` the rank of the pending change)
 //!
 //! * **Revisit** (remove then add): `A` changes by `(s_new s_newᵀ) ⊗ Γ_new − (s_old s_oldᵀ) ⊗ Γ_old`,
-//!   rank `≤ 2n` per block. The factor is updated and downdated in place
-//!   (`faer::linalg::cholesky::llt::update::rank_r_update_clobber`), `O(r·N²) = O(k²n³)`.
-//!   Updates are applied before downdates so every intermediate matrix is positive definite.
-//!   If a downdate loses positive definiteness numerically, the block is refactored.
+//!   rank `≤ 2n` per block. The factor is updated and downdated in place by
+//!   [`crate::update::rank_update`] (faer's column recurrence, reordered to keep `W` in
+//!   registers across a panel of columns), `O(r·N²) = O(k²n³)`. Updates are applied before
+//!   downdates so every intermediate matrix is positive definite. If a downdate loses positive
+//!   definiteness numerically, the block is refactored.
 //! * **New task**: `T` grows by one, so the shift `λT` changes — a full-rank change, handled
 //!   exactly in one of two ways. Either the block is refactored at the new shift
 //!   (`O(N³)`), or the factor keeps its shift `c₀` and PCG solves `A + c·I` with it as

@@ -106,43 +106,57 @@ impl pulp::WithSimd for RankUpdate<'_> {
         let mut steps = vec![Step::default(); PANEL * r];
         // Per column of the panel, `σ_r`: the scale that turns `L̂` back into `L`.
         let mut scale = [1.0; PANEL];
-        // A column's pivot `d_t` after each of its `r` transformations (squared, then not).
-        let mut pivots = vec![0.0; r + 1];
+        // A column's pivot `d_t` after each of its `r` transformations (squared, then not), their
+        // inverses, and the column's row of `W`.
+        let (mut pivots, mut inverses, mut row) = (vec![0.0; r + 1], vec![0.0; r + 1], vec![0.0; r]);
         for j0 in (0..n).step_by(PANEL) {
             let j1 = (j0 + PANEL).min(n);
             // The diagonal block, column by column: each column's parameters, then the rows of
             // the panel below the diagonal.
             for j in j0..j1 {
-                // The pivots first: their squares are a chain of additions only, so the square
-                // roots and divisions below do not wait on each other.
-                let mut square = l[j * ld + j] * l[j * ld + j];
-                pivots[0] = l[j * ld + j];
-                for t in 0..r {
-                    let p = w[t * ld + j];
-                    square += alpha[t] * p * p;
-                    // Not positive, or NaN.
-                    if square.is_nan() || square <= 0.0 {
-                        return Err(j);
-                    }
-                    pivots[t + 1] = square;
+                // The pivots first: their squares are a chain of additions only; the square
+                // roots and divisions then run over all `t` at once, vectorized.
+                let d0 = l[j * ld + j];
+                for (t, wt) in row.iter_mut().enumerate() {
+                    *wt = w[t * ld + j];
                 }
-                let mut sigma = 1.0;
+                let mut square = d0 * d0;
+                for ((sq, &a), &p) in pivots[1..].iter_mut().zip(alpha.iter()).zip(&row) {
+                    square += a * p * p;
+                    *sq = square;
+                }
+                // Not positive, or NaN.
+                if pivots[1..].iter().any(|sq| sq.is_nan() || *sq <= 0.0) {
+                    return Err(j);
+                }
+                pivots[0] = d0;
+                for d in &mut pivots[1..] {
+                    *d = d.sqrt();
+                }
+                for (inv, d) in inverses.iter_mut().zip(pivots.iter()) {
+                    *inv = d.recip();
+                }
+                // `σ_t = γ_0 ⋯ γ_{t−1} = d_t/d_0` telescopes, and `1/d_{t+1}` serves twice, so a
+                // transformation costs one square root and one division.
+                let d0_inv = inverses[0];
+                let at = &mut steps[(j - j0) * r..(j - j0 + 1) * r];
                 for t in 0..r {
-                    let p = w[t * ld + j];
-                    let alpha_p = alpha[t] * p;
-                    let (d, new_d) = (pivots[t], pivots[t + 1].sqrt());
-                    pivots[t + 1] = new_d;
-                    let (d_inv, new_d_inv) = (d.recip(), new_d.recip());
-                    let (p, beta, gamma) = (-p * d_inv, alpha_p * new_d_inv, new_d * d_inv);
-                    let next = sigma * gamma;
+                    let (d, new_d, d_inv, new_d_inv) =
+                        (pivots[t], pivots[t + 1], inverses[t], inverses[t + 1]);
+                    let alpha_p = alpha[t] * row[t];
+                    let (p, beta, gamma) = (-row[t] * d_inv, alpha_p * new_d_inv, new_d * d_inv);
                     alpha[t] -= beta * beta;
-                    steps[(j - j0) * r + t] =
-                        Step { p, beta, gamma, p_scaled: p * sigma, beta_scaled: beta / next };
-                    sigma = next;
+                    at[t] = Step {
+                        p,
+                        beta,
+                        gamma,
+                        p_scaled: p * (d * d0_inv),
+                        beta_scaled: beta * (d0 * new_d_inv),
+                    };
                 }
-                let d = pivots[r];
+                let sigma = pivots[r] * d0_inv;
                 scale[j - j0] = sigma;
-                l[j * ld + j] = d;
+                l[j * ld + j] = pivots[r];
                 // The rows are independent: transformation by transformation, across the rows.
                 let column = &mut l[j * ld + j + 1..j * ld + j1];
                 for (t, step) in steps[(j - j0) * r..(j - j0 + 1) * r].iter().enumerate() {
