@@ -42,7 +42,7 @@
 //!   The constants [`UPDATE_TO_FACTOR_COST`] (`c_u`) and [`PCG_ITERATION_COST`] (`c_p`) are
 //!   measured: the blocked Cholesky runs at matrix-multiply speed while the rank update and
 //!   PCG are bound by vector operations and memory traffic, so both are well above one. For a
-//!   revisit (`r = 2n`, `N = nk`) the update wins when `k > 6·c_u ≈ 32`, for any `n`.
+//!   revisit (`r = 2n`, `N = nk`) the update wins when `k > 6·c_u ≈ 21`, for any `n`.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt;
@@ -56,9 +56,11 @@ use crate::update;
 
 /// Cost of one column of a rank update, per `N²`, in units where a refactorization costs
 /// `N³/3`. Measured for whole revisit sessions (benchmark `basis_update/crossover_*`): the
-/// two paths cost the same at `k ≈ 32` for both `d = 4` and `d = 16`, so `6·c_u ≈ 32`. faer's
-/// rank update alone measures `c_u ≈ 4.3` at `N = 512` and `N = 2048`.
-pub const UPDATE_TO_FACTOR_COST: f64 = 5.3;
+/// two paths cost the same at `k ≈ 20` for both `d = 4` and `d = 16` (at `k = 16` the update
+/// is 8–13% slower, at `k = 32` 8–22% faster), so `6·c_u ≈ 21`. The rank update alone
+/// ([`crate::update::rank_update`], benchmark `basis_update/rank_update`) measures
+/// `c_u ≈ 2.7` at `N = 1024`; the rest is the revisit's extra solve pass.
+pub const UPDATE_TO_FACTOR_COST: f64 = 3.5;
 
 /// Cost of one PCG iteration (two passes over `N²` entries: the product with `A` and the two
 /// triangular solves) in the same units as [`UPDATE_TO_FACTOR_COST`]: about 14 at `N = 512`,
@@ -167,12 +169,16 @@ struct Factor {
     size: usize,
     ld: usize,
     shift: f64,
+    /// The factor has drifted from the exact matrix by the rounding of its updates far enough
+    /// that a direct solve no longer meets [`SOLVE_TOL`] on an unchanged shift, so every solve
+    /// pays a PCG step; the cost model rebuilds it at the next change.
+    drifted: bool,
 }
 
 impl Factor {
     fn zeros(size: usize, shift: f64) -> Self {
         let ld = update::leading_dimension(size);
-        Self { l: vec![0.0; ld * size], size, ld, shift }
+        Self { l: vec![0.0; ld * size], size, ld, shift, drifted: false }
     }
 
     fn view(&self) -> MatRef<'_, f64> {
@@ -628,7 +634,9 @@ impl BasisSystem {
                             let update = UPDATE_TO_FACTOR_COST * rank as f64
                                 + PCG_ITERATION_COST * expected_pcg_iterations(kappa);
                             let refactor = size as f64 / 3.0 + PCG_ITERATION_COST;
-                            changed && refactor < update
+                            // A drifted factor would cost a PCG step on every later solve;
+                            // rebuilding it once costs less over the revisits it then serves.
+                            changed && (refactor < update || f.drifted)
                         }
                     }
             }
@@ -693,6 +701,10 @@ impl BasisSystem {
         let (x, iterations, converged) = pcg(block, shift, start);
         self.stats.pcg_iterations += iterations;
         if converged {
+            let factor = block.factor.as_mut().expect("a factor exists after PCG");
+            if !refactor && iterations > 0 && factor.shift == shift {
+                factor.drifted = true;
+            }
             return Ok(x);
         }
         // The stale factor was not a good enough preconditioner (drift after very many
@@ -859,6 +871,7 @@ fn factor_block(block: &mut Block, index: usize, shift: f64, stats: &mut SolveSt
     let size = block.a.nrows();
     let mut factor = block.factor.take().unwrap_or_else(|| Factor::zeros(size, shift));
     factor.shift = shift;
+    factor.drifted = false;
     let mut l = factor.view_mut();
     for j in 0..size {
         for i in 0..size {
@@ -928,16 +941,37 @@ fn apply_deferred(y: &mut [f64], block: &Block, x: &[f64]) {
     }
 }
 
-/// `‖Σ sign · (s sᵀ) ⊗ Γ_a‖_F ≤ Σ ‖s‖² ‖Γ_a‖_F` over the block's deferred terms.
+/// An upper bound on `‖D‖_F` for `D = Σ_t sign_t (s_t s_tᵀ) ⊗ Γ_t` over the block's deferred
+/// terms, from their Gram matrix, `⟨(s sᵀ) ⊗ Γ, (u uᵀ) ⊗ Δ⟩ = (s·u)² ⟨Γ, Δ⟩`, in
+/// `O(terms² (k + n²))`. A revisit's removal and addition largely cancel, so `‖D‖_F` is far below
+/// the triangle bound `Σ_t ‖s_t‖² ‖Γ_t‖_F = S`, which would make the tolerance collapse as terms
+/// accumulate. Each Gram entry is at most `‖s‖²‖u‖²‖Γ‖_F‖Δ‖_F` in size, so the rounding of the
+/// whole sum is at most `γ_m S²` with `m` its number of operations (the classical bound for a
+/// sum of products); the bound adds that.
 fn deferred_norm(block: &Block) -> f64 {
     let (n, off) = (block.n, block.index * block.n);
-    block
-        .deferred
-        .iter()
-        .map(|(c, _)| {
-            c.s.iter().map(|v| v * v).sum::<f64>() * c.gamma.as_ref().submatrix(off, off, n, n).norm_l2()
-        })
-        .sum()
+    let terms = &block.deferred;
+    let (mut gram, mut scale) = (0.0, 0.0);
+    for (a, (c, sc)) in terms.iter().enumerate() {
+        let gc = c.gamma.as_ref().submatrix(off, off, n, n);
+        scale += c.s.iter().map(|v| v * v).sum::<f64>() * gc.norm_l2();
+        for (b, (e, se)) in terms.iter().enumerate().skip(a) {
+            let ge = e.gamma.as_ref().submatrix(off, off, n, n);
+            let su: f64 = c.s.iter().zip(&e.s).map(|(x, y)| x * y).sum();
+            let mut inner = 0.0;
+            for j in 0..n {
+                for i in 0..n {
+                    inner += gc[(i, j)] * ge[(i, j)];
+                }
+            }
+            let weight = if a == b { 1.0 } else { 2.0 };
+            gram += weight * sc * se * su * su * inner;
+        }
+    }
+    let k = terms.first().map_or(0, |(c, _)| c.s.len());
+    let operations = (terms.len() * terms.len() * (k + n * n + 8)) as f64;
+    let gamma = operations * f64::EPSILON / (1.0 - operations * f64::EPSILON).max(0.5);
+    (gram.max(0.0) + gamma * scale * scale).sqrt()
 }
 
 /// Adds a block's deferred terms into its stored `A` (their `b` part is already there).
@@ -1154,6 +1188,9 @@ struct BlockSnapshot {
     b_lo: Vec<f64>,
     b_eff: Vec<f64>,
     factor: Option<(Vec<f64>, f64)>,
+    /// Whether the factor has drifted (absent in older snapshots: not known to have).
+    #[serde(default)]
+    drifted: bool,
 }
 
 fn mat_to_vec(m: &Mat<f64>) -> Vec<f64> {
@@ -1195,6 +1232,7 @@ impl BasisSystem {
                     b_lo: mat_to_vec(&b.b_lo),
                     b_eff: mat_to_vec(&b.b_eff),
                     factor: b.factor.as_ref().map(|f| (f.to_vec(), f.shift)),
+                    drifted: b.factor.as_ref().is_some_and(|f| f.drifted),
                 })
                 .collect(),
             stats: self.stats,
@@ -1221,7 +1259,11 @@ impl BasisSystem {
             .map(|(index, b)| {
                 let factor = match &b.factor {
                     None => None,
-                    Some((l, shift)) => Some(Factor::from_vec(l, size, *shift)?),
+                    Some((l, shift)) => {
+                        let mut factor = Factor::from_vec(l, size, *shift)?;
+                        factor.drifted = b.drifted;
+                        Some(factor)
+                    }
                 };
                 let mut block = Block {
                     a: vec_to_mat(&b.a, size, size)?,

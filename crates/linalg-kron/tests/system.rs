@@ -403,3 +403,70 @@ fn a_restored_snapshot_continues_bit_identically() {
     }
     assert_eq!(system.snapshot(), restored.snapshot());
 }
+
+#[test]
+fn a_drifted_factor_is_rebuilt_and_revisits_stay_exact() {
+    // Sizes where the cost model updates the factor on a revisit (k above the crossover), so
+    // the factor accumulates the rounding of thousands of updates and downdates.
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    let (n, m, k) = (2, 1, 48);
+    let d = n * m;
+    let lambda = 1e-3;
+    let mut system = BasisSystem::new(d, k, lambda).unwrap();
+    let mut tasks: Vec<(Task, Contribution)> = (0..6)
+        .map(|_| {
+            let t = random_task(&mut rng, n, m, k, false);
+            let c = contribution(&t);
+            system.add(&c).unwrap();
+            (t, c)
+        })
+        .collect();
+    system.set_task_count(tasks.len());
+    system.solve().unwrap();
+    let start = system.stats();
+    let mut worst = 0.0f64;
+    let mut restored = None;
+    let revisits = 3000;
+    for step in 0..revisits {
+        let i = step % 2;
+        let t = random_task(&mut rng, n, m, k, false);
+        let c = contribution(&t);
+        for s in std::iter::once(&mut system).chain(restored.as_mut()) {
+            s.remove(&tasks[i].1).unwrap();
+            s.add(&c).unwrap();
+        }
+        tasks[i] = (t, c);
+        let got = system.solve().unwrap();
+        if let Some(r) = restored.as_mut() {
+            assert_eq!(r.solve().unwrap(), got, "restored system, step {step}");
+        }
+        if step == revisits / 2 {
+            // The drift flag is part of the state: a restored system makes the same choices.
+            restored = BasisSystem::restore(&system.snapshot());
+        }
+        if step % 50 == 49 {
+            let live: Vec<&Task> = tasks.iter().map(|(t, _)| t).collect();
+            let want = dense_reference(&live, d, k, lambda, tasks.len());
+            worst = worst.max(rel_err(got.as_ref(), want.as_ref()));
+        }
+    }
+    assert!(worst <= TOL, "relative error {worst:e}");
+    let stats = system.stats();
+    let (updates, refactors, iterations) = (
+        stats.rank_updates - start.rank_updates,
+        stats.refactors - start.refactors,
+        stats.pcg_iterations - start.pcg_iterations,
+    );
+    // The factor drifted (a direct solve missed the tolerance) and was rebuilt: each PCG step
+    // is followed by a refactor at the next revisit, instead of a PCG step on every revisit
+    // from then on. Without the rebuild the steps would number in the thousands.
+    assert!(refactors >= 1, "updates {updates}, refactors {refactors}, PCG iterations {iterations}");
+    assert!(
+        iterations <= 2 * refactors + 2,
+        "updates {updates}, refactors {refactors}, PCG iterations {iterations}"
+    );
+    // Most revisits still update the factor (here it drifts past the tolerance about every
+    // fifteen revisits: at this size a refactor is cheap, and the rebuild is what keeps the
+    // direct solve within it).
+    assert!(updates >= revisits * 3 / 4, "updates {updates}, refactors {refactors}");
+}
