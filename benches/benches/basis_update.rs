@@ -147,8 +147,7 @@ fn bench_tasks(c: &mut Criterion) {
 }
 
 /// The factor update alone: rank 32 (16 updates, then the same 16 columns downdated with half
-/// their weight) of an
-/// `N = 1024` factor, each kernel on its preferred layout.
+/// their weight) of an `N = 1024` factor, each kernel on its preferred layout.
 fn bench_rank_update(c: &mut Criterion) {
     use linalg_kron::update::{leading_dimension, rank_update, rank_update_faer};
     let (n, rank) = (1024, 32);

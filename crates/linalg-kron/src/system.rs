@@ -532,8 +532,9 @@ impl BasisSystem {
         Ok(())
     }
 
-    /// Adds the pending contributions' terms to the stored `A` and `b`, in one pass over each
-    /// column of `A` for all of them (a revisit's removal and addition cost one pass, not two).
+    /// Adds the blocks' deferred terms to their stored `A`, and the pending contributions'
+    /// terms to the stored `A` and `b`, in one pass over each column of `A` for all of them (a
+    /// revisit's removal and addition cost one pass, not two).
     fn flush_terms(&mut self) {
         let (k, n) = (self.k, self.d / self.m);
         for (index, block) in self.blocks.iter_mut().enumerate() {

@@ -6,14 +6,18 @@
 //!
 //! Transformation `(j, t)` acts on the pair `(L[i, j], W[i, t])` of every row `i > j`; it must
 //! follow `(j, t − 1)` (same `L[i, j]`) and `(j − 1, t)` (same `W[i, t]`). Any order that keeps
-//! both is the same computation, so each entry goes through exactly the operations of the
-//! column-by-column recurrence, in the same order, with the same rounding: the result has the
-//! same bits as faer's (a test checks it). The order used here: the parameters of a panel's
-//! columns come from its diagonal block first; then, below the panel, for each group of
-//! [`BLOCK`] columns of `W` and each tile of [`LANES`] rows, the tile of `W` stays in registers
-//! while the panel's columns of `L` stream past it. faer's order streams all of `W` through
-//! the cache once per column of `L`; this one does a fraction `1/PANEL` of that traffic, and the
-//! arithmetic runs at the full vector width of the dispatched instruction set.
+//! both is the same computation. The order used here: the parameters of a panel's columns come
+//! from its diagonal block first; then, below the panel, for each group of [`BLOCK`] columns of
+//! `W` and each tile of [`LANES`] rows, the tile of `W` stays in registers while the panel's
+//! columns of `L` stream past it. faer's order streams all of `W` through the cache once per
+//! column of `L`; this one does a fraction `1/PANEL` of that traffic. Below the panel each
+//! column of `L` is carried scaled by the product of its transformations' `γ` (two
+//! multiply-adds per entry and transformation, one product per entry at the end), and a
+//! column's pivots are computed from their squares (one square root and one division per
+//! transformation, off the chain of additions), so the rounding differs from faer's in the
+//! last bits: the tests check agreement with faer to `1e-14` of the pivot and with the updated
+//! matrix itself. Each entry's operations do not depend on the instruction set (no reductions),
+//! so the bits are the same whichever one `pulp` dispatches to.
 
 use faer::MatMut;
 
