@@ -74,7 +74,7 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         cmd.current_dir(&root).args(["bench", "-p", "benches", "--benches"]);
         if args.quick {
             // The cells the report's figures use, with criterion's shortest settings.
-            cmd.args(["--", "--warm-up-time", "0.1", "--measurement-time", "0.3", "basis_update/(revisit|dense_refactor)/m./d(4|8|16|32)_k(8|16|32|64)$|basis_update/tasks|dynamics|lasso|pgella|rollouts|estimator"]);
+            cmd.args(["--", "--warm-up-time", "0.1", "--measurement-time", "0.3", "basis_update/(revisit|dense_refactor)/m./d(4|8|16|32)_k(8|16|32|64)$|basis_update/tasks|basis_update/rank_update|dynamics|lasso|pgella|rollouts|estimator"]);
         }
         let status = cmd.status().context("running cargo bench")?;
         anyhow::ensure!(status.success(), "cargo bench failed");
@@ -140,6 +140,16 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         }
     }
     let reference = get("rollouts/reference/cp").map(|t| per_batch / (t * 1e-9));
+    // The factor's rank update alone, against faer's.
+    let rank_update = match (
+        get("basis_update/rank_update/panel_N1024_r32"),
+        get("basis_update/rank_update/faer_N1024_r32"),
+    ) {
+        (Some(own), Some(faer)) => {
+            serde_json::json!({ "n": 1024, "rank": 32, "own_ns": own, "faer_ns": faer, "speedup": faer / own })
+        }
+        _ => serde_json::Value::Null,
+    };
     let tasks: BTreeMap<String, f64> = results
         .iter()
         .filter(|(k, _)| k.starts_with("basis_update/tasks/") || k.starts_with("pgella/session/"))
@@ -152,6 +162,7 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
             "exponent_d": slope(&d_points),
             "exponent_d_cells": "basis_update/revisit/m1/d{4,8,16,32}_k32",
             "speedup_vs_dense": speedups,
+            "rank_update": rank_update,
         },
         "rollout": {
             "steps_per_sec": steps,
@@ -191,6 +202,16 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         fmt(slope(&d_points))
     )
     .unwrap();
+    if let (Some(own), Some(faer)) = (rank_update["own_ns"].as_f64(), rank_update["faer_ns"].as_f64()) {
+        writeln!(
+            md,
+            "rank-32 update of an N = 1024 factor: {:.2} ms (faer's kernel: {:.2} ms, {:.2}×)",
+            own / 1e6,
+            faer / 1e6,
+            faer / own
+        )
+        .unwrap();
+    }
     writeln!(md, "\n| system | rollout steps/s, 1 thread | all cores | parallel speedup | bare environment steps/s |\n| --- | --- | --- | --- | --- |").unwrap();
     for system in ["sm", "cp", "3cp", "quad"] {
         let f = |m: &serde_json::Map<String, serde_json::Value>| {

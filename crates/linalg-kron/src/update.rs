@@ -314,6 +314,38 @@ mod tests {
         }
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 64, ..Default::default() })]
+
+        /// Random sizes, ranks, signs and padding: the kernel's factor reproduces
+        /// `L Lᵀ + W diag(α) Wᵀ`, and agrees with faer's recurrence.
+        #[test]
+        fn any_update_and_downdate_is_factored(
+            n in 1usize..90,
+            r in 1usize..12,
+            pad in 0usize..11,
+            seed in proptest::prelude::any::<u64>(),
+        ) {
+            let (l, w, alpha) = case(n, r, seed);
+            let ld = n + pad;
+            let (mut expected, mut w_faer, mut a_faer) = (l.clone(), w.clone(), alpha.clone());
+            rank_update_faer(&mut expected, &mut w_faer, &mut a_faer).unwrap();
+            let (mut l1, mut w1, mut a1) = (restride(&l, n, n, n, ld), restride(&w, n, r, n, ld), alpha.clone());
+            rank_update(&mut l1, &mut w1, &mut a1, n, ld).unwrap();
+            let lower = |v: &[f64], ld: usize| Mat::from_fn(n, n, |i, j| if i >= j { v[j * ld + i] } else { 0.0 });
+            let wm = Mat::from_fn(n, r, |i, t| w[t * n + i]);
+            let a = Mat::from_fn(r, r, |s, t| if s == t { alpha[t] } else { 0.0 });
+            let before = lower(&l, n);
+            let target = &before * before.transpose() + &wm * &a * wm.transpose();
+            let after = lower(&l1, ld);
+            let error = (&after * after.transpose() - &target).norm_max() / target.norm_max();
+            proptest::prop_assert!(error < 1e-13, "relative error {}", error);
+            let faer = lower(&expected, n);
+            let diff = (&after - &faer).norm_max() / faer.norm_max();
+            proptest::prop_assert!(diff < 1e-13, "difference from faer {}", diff);
+        }
+    }
+
     #[test]
     fn factors_the_updated_matrix() {
         let (n, r) = (150, 12);
