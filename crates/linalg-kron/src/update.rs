@@ -7,8 +7,8 @@
 //! Transformation `(j, t)` acts on the pair `(L[i, j], W[i, t])` of every row `i > j`; it must
 //! follow `(j, t − 1)` (same `L[i, j]`) and `(j − 1, t)` (same `W[i, t]`). Any order that keeps
 //! both is the same computation. The order used here: the parameters of a panel's columns come
-//! from its diagonal block first; then, below the panel, for each group of [`BLOCK`] columns of
-//! `W` and each tile of [`LANES`] rows, the tile of `W` stays in registers while the panel's
+//! from its diagonal block first; then, below the panel, for each group of four (`BLOCK`) columns of
+//! `W` and each tile of eight (`LANES`) rows, the tile of `W` stays in registers while the panel's
 //! columns of `L` stream past it. faer's order streams all of `W` through the cache once per
 //! column of `L`; this one does a fraction `1/PANEL` of that traffic. Below the panel each
 //! column of `L` is carried scaled by the product of its transformations' `γ` (two
