@@ -77,6 +77,26 @@ fn contribution(task: &Task) -> Contribution {
     Contribution::new(&task.s, task.gamma.as_ref(), &task.alpha).expect("valid task")
 }
 
+/// Adds `count` random tasks (block-diagonal `Γ`) to `system`, sets `T` and solves once.
+fn add_solved_tasks(
+    system: &mut BasisSystem,
+    rng: &mut ChaCha8Rng,
+    (n, m, k): (usize, usize, usize),
+    count: usize,
+) -> Vec<(Task, Contribution)> {
+    let tasks: Vec<(Task, Contribution)> = (0..count)
+        .map(|_| {
+            let t = random_task(rng, n, m, k, false);
+            let c = contribution(&t);
+            system.add(&c).unwrap();
+            (t, c)
+        })
+        .collect();
+    system.set_task_count(tasks.len());
+    system.solve().unwrap();
+    tasks
+}
+
 /// Runs a random sequence of new tasks, revisits, `T` changes and solves, comparing every
 /// solve with the dense reference. Returns the worst relative error.
 fn run_sequence(
@@ -172,16 +192,7 @@ fn thousands_of_revisits_of_one_task_stay_exact() {
     let d = n * m;
     let lambda = 0.05;
     let mut system = BasisSystem::new(d, k, lambda).unwrap().with_strategy(UpdateStrategy::AlwaysUpdate);
-    let mut tasks: Vec<(Task, Contribution)> = (0..5)
-        .map(|_| {
-            let t = random_task(&mut rng, n, m, k, false);
-            let c = contribution(&t);
-            system.add(&c).unwrap();
-            (t, c)
-        })
-        .collect();
-    system.set_task_count(tasks.len());
-    system.solve().unwrap();
+    let mut tasks = add_solved_tasks(&mut system, &mut rng, (n, m, k), 5);
     let mut worst = 0.0f64;
     for step in 0..3000 {
         system.remove(&tasks[0].1).unwrap();
@@ -413,16 +424,7 @@ fn a_drifted_factor_is_rebuilt_and_revisits_stay_exact() {
     let d = n * m;
     let lambda = 1e-3;
     let mut system = BasisSystem::new(d, k, lambda).unwrap();
-    let mut tasks: Vec<(Task, Contribution)> = (0..6)
-        .map(|_| {
-            let t = random_task(&mut rng, n, m, k, false);
-            let c = contribution(&t);
-            system.add(&c).unwrap();
-            (t, c)
-        })
-        .collect();
-    system.set_task_count(tasks.len());
-    system.solve().unwrap();
+    let mut tasks = add_solved_tasks(&mut system, &mut rng, (n, m, k), 6);
     let start = system.stats();
     let mut worst = 0.0f64;
     let mut restored = None;

@@ -502,53 +502,50 @@ mod tests {
         dir
     }
 
-    #[test]
-    fn an_interrupted_run_resumes_to_the_same_curves_and_counts_all_its_time() {
-        let (experiment, ranges) = quick_sm();
-        let progress = Progress::new();
-        let whole_dir = scratch("whole");
-        let whole = run(&experiment, &ranges, &whole_dir, false, &progress).unwrap();
-        assert!(whole.timing.seconds > 0.0 && whole.timing.untimed == 0);
-
-        // Interrupt after the first seed: drop the second seed's units, then resume.
-        let resumed_dir = scratch("resumed");
-        let original = run(&experiment, &ranges, &resumed_dir, false, &progress).unwrap();
-        // Nothing is recomputed on a complete state, and the time reported is the original run's.
-        let again = run(&experiment, &ranges, &resumed_dir, true, &progress).unwrap();
-        assert_eq!(again.timing, original.timing);
-        let first = original.timing.seconds;
-        let mut dropped = 0.0;
-        for entry in std::fs::read_dir(resumed_dir.join("state")).unwrap() {
-            let path = entry.unwrap().path();
-            if path.file_name().unwrap().to_string_lossy().starts_with("seed1-") {
-                let text = std::fs::read_to_string(&path).unwrap();
-                let value: serde_json::Value = serde_json::from_str(&text).unwrap();
-                dropped += value["time"]["seconds"].as_f64().unwrap();
-                std::fs::remove_file(path).unwrap();
-            }
-        }
-        let resumed = run(&experiment, &ranges, &resumed_dir, true, &progress).unwrap();
-        assert_eq!(resumed.curves, whole.curves);
-        // The kept units keep their recorded time; the recomputed ones add their new time.
-        let recomputed: f64 = std::fs::read_dir(resumed_dir.join("state"))
+    /// The recorded seconds of the units in `dir/state` whose file names start with `prefix`.
+    fn unit_seconds(dir: &Path, prefix: &str) -> f64 {
+        std::fs::read_dir(dir.join("state"))
             .unwrap()
             .map(|e| e.unwrap().path())
-            .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("seed1-"))
+            .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with(prefix))
             .map(|p| {
                 let value: serde_json::Value =
                     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
                 value["time"]["seconds"].as_f64().unwrap()
             })
-            .sum();
-        let expected = first - dropped + recomputed;
+            .sum()
+    }
+
+    #[test]
+    fn an_interrupted_run_resumes_to_the_same_curves_and_counts_all_its_time() {
+        let (experiment, ranges) = quick_sm();
+        let progress = Progress::new();
+        let dir = scratch("resumed");
+        let original = run(&experiment, &ranges, &dir, false, &progress).unwrap();
+        assert!(original.timing.seconds > 0.0 && original.timing.untimed == 0);
+        // Nothing is recomputed on a complete state, and the time reported is the original run's.
+        let again = run(&experiment, &ranges, &dir, true, &progress).unwrap();
+        assert_eq!(again.timing, original.timing);
+
+        // Interrupt after the first seed: drop the second seed's units, then resume.
+        let dropped = unit_seconds(&dir, "seed1-");
+        for entry in std::fs::read_dir(dir.join("state")).unwrap() {
+            let path = entry.unwrap().path();
+            if path.file_name().unwrap().to_string_lossy().starts_with("seed1-") {
+                std::fs::remove_file(path).unwrap();
+            }
+        }
+        let resumed = run(&experiment, &ranges, &dir, true, &progress).unwrap();
+        assert_eq!(resumed.curves, original.curves);
+        // The kept units keep their recorded time; the recomputed ones add their new time.
+        let expected = original.timing.seconds - dropped + unit_seconds(&dir, "seed1-");
         assert!(
             (resumed.timing.seconds - expected).abs() <= 1e-9 * expected,
             "{} vs {expected}",
             resumed.timing.seconds
         );
         assert_eq!(resumed.timing.threads, vec![rayon::current_num_threads()]);
-        let _ = std::fs::remove_dir_all(whole_dir);
-        let _ = std::fs::remove_dir_all(resumed_dir);
+        let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]
