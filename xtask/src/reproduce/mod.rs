@@ -115,12 +115,12 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
         let protocol::Outcome { curves, timing } =
             protocol::run(&experiment, &ranges, &out, args.resume, &progress)?;
         progress.finish();
-        let summaries = outputs::summarize(&experiment, &curves);
+        let summary = outputs::summarize(&experiment, &curves);
         outputs::write_curves(&out, &curves)?;
-        outputs::write_summary(&out, &experiment, &summaries, &timing, args.quick)?;
+        outputs::write_summary(&out, &experiment, &summary, &timing, args.quick)?;
         outputs::write_figure(&out, &experiment, &curves)?;
-        outputs::write_report(&out, &experiment, &summaries, &timing, args.quick)?;
-        println!("{}", outputs::report(&experiment, &summaries, &timing, args.quick));
+        outputs::write_report(&out, &experiment, &summary, &timing, args.quick)?;
+        println!("{}", outputs::report(&experiment, &summary, &timing, args.quick));
         eprintln!("wrote {}/{{curves.csv, summary.json, figure.svg, report.md}}", out.display());
     }
     Ok(())

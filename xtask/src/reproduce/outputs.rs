@@ -33,23 +33,54 @@ fn area(points: &[(usize, f64)]) -> f64 {
     points.windows(2).map(|w| 0.5 * (w[0].1 + w[1].1) * (w[1].0 - w[0].0) as f64).sum::<f64>() / span
 }
 
-/// Per-curve summaries, in curve order.
-pub fn summarize(experiment: &Experiment, curves: &[Curve]) -> Vec<CurveSummary> {
-    curve_names(experiment)
-        .into_iter()
-        .map(|name| {
-            let of: Vec<&Curve> = curves.iter().filter(|c| c.name == name).collect();
-            let initial: Vec<f64> = of.iter().map(|c| c.points[0].1).collect();
-            let last: Vec<f64> = of.iter().map(|c| c.points[c.points.len() - 1].1).collect();
-            let areas: Vec<f64> = of.iter().map(|c| area(&c.points)).collect();
-            CurveSummary {
-                curve: name,
-                initial: Interval::of(&initial),
-                r#final: Interval::of(&last),
-                area: Interval::of(&areas),
-            }
-        })
-        .collect()
+/// What a run found: each curve over seeds, and each PG-ELLA curve paired with standard eNAC.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// Per-curve summaries, in curve order.
+    pub curves: Vec<CurveSummary>,
+    /// For each PG-ELLA curve, in curve order: its initial, final and area performance minus
+    /// standard eNAC's on the same seed (the same tasks), as mean and 95% interval over seeds.
+    /// Pairing removes the spread between seeds' task draws, which the unpaired intervals of
+    /// `curves` carry in full.
+    pub paired: Vec<CurveSummary>,
+}
+
+/// A seed's initial, final and area-under-curve performance on one curve.
+fn measures(curve: &Curve) -> [f64; 3] {
+    [curve.points[0].1, curve.points[curve.points.len() - 1].1, area(&curve.points)]
+}
+
+fn over_seeds(curve: String, values: &[[f64; 3]]) -> CurveSummary {
+    let column = |i: usize| Interval::of(&values.iter().map(|v| v[i]).collect::<Vec<_>>());
+    CurveSummary { curve, initial: column(0), r#final: column(1), area: column(2) }
+}
+
+/// The curves called `name`.
+fn named<'a>(curves: &'a [Curve], name: &'a str) -> impl Iterator<Item = &'a Curve> {
+    curves.iter().filter(move |c| c.name == name)
+}
+
+/// Summarizes the curves of every seed (as [`run`](super::protocol::run) returns them: every
+/// curve for every seed).
+pub fn summarize(experiment: &Experiment, curves: &[Curve]) -> Summary {
+    let names = curve_names(experiment);
+    let summaries = names
+        .iter()
+        .map(|name| over_seeds(name.clone(), &named(curves, name).map(measures).collect::<Vec<_>>()));
+    let (pg, ella) = names.split_first().expect("the protocol has a standard eNAC curve");
+    let paired = ella.iter().map(|name| {
+        let differences: Vec<[f64; 3]> = named(curves, name)
+            .map(|c| {
+                let base = named(curves, pg)
+                    .find(|b| b.seed == c.seed)
+                    .expect("every seed has a standard eNAC curve");
+                let (a, b) = (measures(c), measures(base));
+                [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+            })
+            .collect();
+        over_seeds(name.clone(), &differences)
+    });
+    Summary { curves: summaries.collect(), paired: paired.collect() }
 }
 
 /// Writes `curves.csv` (`curve,seed,iteration,avg_reward`).
@@ -67,14 +98,15 @@ pub fn write_curves(dir: &Path, curves: &[Curve]) -> anyhow::Result<()> {
 pub fn write_summary(
     dir: &Path,
     experiment: &Experiment,
-    summaries: &[CurveSummary],
+    summary: &Summary,
     timing: &Timing,
     quick: bool,
 ) -> anyhow::Result<()> {
     let json = serde_json::json!({
         "domain": experiment.domain.name(),
         "quick": quick,
-        "curves": summaries,
+        "curves": summary.curves,
+        "paired_differences": summary.paired,
         "configuration": experiment,
         "wall_time_seconds": timing.seconds,
         "wall_time": "summed over the protocol's units (each seed's learning phase and each curve of each seed), over every invocation that computed them",
@@ -85,7 +117,7 @@ pub fn write_summary(
             "rustc": option_env!("RUSTC_VERSION").unwrap_or("see `rustc --version`"),
             "git": git_revision(),
         },
-        "statistics": "mean and 95% confidence interval (Student's t) over seeds; performance is the mean over tasks of the average reward over episodes",
+        "statistics": "mean and 95% confidence interval (Student's t) over seeds; performance is the mean over tasks of the average reward over episodes; paired_differences are, per seed, a PG-ELLA curve's value minus standard eNAC's on the same tasks",
     });
     write_atomic(&dir.join("summary.json"), serde_json::to_string_pretty(&json)?.as_bytes())
 }
@@ -176,11 +208,11 @@ fn label(name: &str) -> String {
 pub fn write_report(
     dir: &Path,
     experiment: &Experiment,
-    summaries: &[CurveSummary],
+    summary: &Summary,
     timing: &Timing,
     quick: bool,
 ) -> anyhow::Result<()> {
-    let report = report(experiment, summaries, timing, quick);
+    let report = report(experiment, summary, timing, quick);
     write_atomic(&dir.join("report.md"), report.as_bytes())
 }
 
@@ -217,8 +249,34 @@ fn wall_time(timing: &Timing) -> String {
     format!("wall time {:.1} s{threads} (summed over the protocol's units{untimed})", timing.seconds)
 }
 
+/// A paired difference's verdict: whether its 95% interval lies above zero.
+fn paired_verdict(d: &Interval) -> String {
+    if d.n < 2 {
+        return format!("{:+.4} (one seed)", d.mean);
+    }
+    let verdict = if d.low > 0.0 {
+        "above zero"
+    } else if d.high < 0.0 {
+        "below zero"
+    } else {
+        "contains zero"
+    };
+    let p = decimals(d);
+    format!("{:+.p$} [{:+.p$}, {:+.p$}], {verdict}", d.mean, d.low, d.high)
+}
+
+/// Enough decimals for an interval's half-width to show two significant digits (at least four,
+/// at most eight): the quadrotor's differences are ten thousand times smaller than SM's.
+fn decimals(d: &Interval) -> usize {
+    let half = 0.5 * (d.high - d.low);
+    if half.is_nan() || half <= 0.0 {
+        return 4;
+    }
+    (1.0 - half.log10().floor()).clamp(4.0, 8.0) as usize
+}
+
 /// The report's text.
-pub fn report(experiment: &Experiment, summaries: &[CurveSummary], timing: &Timing, quick: bool) -> String {
+pub fn report(experiment: &Experiment, summary: &Summary, timing: &Timing, quick: bool) -> String {
     let mut s = String::new();
     let domain = experiment.domain.name();
     writeln!(s, "# Reproduction report: `{domain}`\n").unwrap();
@@ -227,47 +285,131 @@ pub fn report(experiment: &Experiment, summaries: &[CurveSummary], timing: &Timi
     }
     writeln!(
         s,
-        "{} tasks, {} seeds, {} eNAC iterations per task, {} trajectories per iteration, {} evaluation episodes of {} steps; {}.\n",
-        experiment.tasks, experiment.seeds, experiment.evaluation.iterations, experiment.evaluation.trajectories, experiment.evaluation.episodes,
-        experiment.evaluation.horizon, wall_time(timing)
+        "{} tasks, {} seed{}, {} eNAC iterations per task, {} trajectories per iteration, {} evaluation episodes of {} steps; {}.\n",
+        experiment.tasks,
+        experiment.seeds,
+        if experiment.seeds == 1 { "" } else { "s" },
+        experiment.evaluation.iterations,
+        experiment.evaluation.trajectories,
+        experiment.evaluation.episodes,
+        experiment.evaluation.horizon,
+        wall_time(timing)
     )
     .unwrap();
     writeln!(s, "| curve | initial | final | area under curve |\n| --- | --- | --- | --- |").unwrap();
-    for c in summaries {
+    for c in &summary.curves {
         writeln!(s, "| {} | {} | {} | {} |", label(&c.curve), fmt(&c.initial), fmt(&c.r#final), fmt(&c.area))
             .unwrap();
     }
     writeln!(s, "\nMean and 95% confidence interval over seeds of the mean average reward over tasks (higher is better).\n").unwrap();
-    let pg = &summaries[0];
-    let full = summaries.last().expect("at least one PG-ELLA curve");
-    writeln!(s, "| the paper's claim | this run |\n| --- | --- |").unwrap();
+    let pg = &summary.curves[0];
+    let full = summary.curves.last().expect("at least one PG-ELLA curve");
+    let paired = summary.paired.last().expect("at least one PG-ELLA curve");
     writeln!(
         s,
-        "| PG-ELLA (all tasks observed) beats standard eNAC in initial performance | {} |",
-        verdict(&full.initial, &pg.initial)
+        "| the paper's claim | this run (95% intervals of the two curves) | paired per seed (PG-ELLA − eNAC, same tasks) |\n| --- | --- | --- |"
     )
     .unwrap();
-    writeln!(
-        s,
-        "| PG-ELLA (all tasks observed) beats standard eNAC in final performance | {} |",
-        verdict(&full.r#final, &pg.r#final)
-    )
-    .unwrap();
-    writeln!(
-        s,
-        "| PG-ELLA (all tasks observed) learns faster (area under the curve) | {} |",
-        verdict(&full.area, &pg.area)
-    )
-    .unwrap();
-    let ella = &summaries[1..];
+    for (claim, ella, base, difference) in [
+        ("beats standard eNAC in initial performance", &full.initial, &pg.initial, &paired.initial),
+        ("beats standard eNAC in final performance", &full.r#final, &pg.r#final, &paired.r#final),
+        ("learns faster (area under the curve)", &full.area, &pg.area, &paired.area),
+    ] {
+        writeln!(
+            s,
+            "| PG-ELLA (all tasks observed) {claim} | {} | {} |",
+            verdict(ella, base),
+            paired_verdict(difference)
+        )
+        .unwrap();
+    }
+    let ella = &summary.curves[1..];
     let increasing = ella.windows(2).all(|w| w[1].initial.mean >= w[0].initial.mean);
     let values: Vec<String> = ella.iter().map(|c| format!("{:.4}", c.initial.mean)).collect();
+    let differences: Vec<String> =
+        summary.paired.iter().map(|d| format!("{:+.p$}", d.initial.mean, p = decimals(&d.initial))).collect();
     writeln!(
         s,
-        "| initial performance grows with the fraction of tasks observed | {} ({}) |",
+        "| initial performance grows with the fraction of tasks observed | {} ({}) | differences {} |",
         if increasing { "yes" } else { "no" },
-        values.join(" → ")
+        values.join(" → "),
+        differences.join(" → ")
     )
     .unwrap();
+    writeln!(
+        s,
+        "\nThe claims' verdicts ask for non-overlapping 95% intervals of the two curves. The paired column compares \
+         each PG-ELLA curve with standard eNAC on the same seed, where both ran on the same tasks, so the spread \
+         between seeds' task draws cancels; it is the sharper test, reported beside the verdict, not in its place.\n"
+    )
+    .unwrap();
+    writeln!(
+        s,
+        "| PG-ELLA − standard eNAC, per seed | initial | final | area under curve |\n| --- | --- | --- | --- |"
+    )
+    .unwrap();
+    for d in &summary.paired {
+        writeln!(
+            s,
+            "| {} | {} | {} | {} |",
+            label(&d.curve),
+            paired_verdict(&d.initial),
+            paired_verdict(&d.r#final),
+            paired_verdict(&d.area)
+        )
+        .unwrap();
+    }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::reproduce::protocol::experiment_path;
+    use dynamics::Domain;
+
+    fn curve(name: &str, seed: usize, start: f64, end: f64) -> Curve {
+        Curve { name: name.to_string(), seed, points: vec![(0, start), (10, end)] }
+    }
+
+    #[test]
+    fn pairing_by_seed_sees_a_jumpstart_that_the_unpaired_intervals_hide() {
+        let (experiment, _) = Experiment::load(&experiment_path(Domain::MassSpring)).expect("sm.toml loads");
+        let names = curve_names(&experiment);
+        // Seeds whose tasks differ a lot (starts −1, −3, −5); every PG-ELLA curve starts
+        // 0.1 ± 0.02 above eNAC on its own seed and ends where eNAC ends. Curves in scrambled
+        // order, so pairing has to go by seed, not by position.
+        let jump = [0.1, 0.12, 0.08];
+        let mut curves = Vec::new();
+        for seed in [2, 0, 1] {
+            let start = -1.0 - 2.0 * seed as f64;
+            for name in names.iter().rev() {
+                let lift = if name == "pg" { 0.0 } else { jump[seed] };
+                curves.push(curve(name, seed, start + lift, -0.5));
+            }
+        }
+        let summary = summarize(&experiment, &curves);
+        assert_eq!(summary.curves.len(), names.len());
+        assert_eq!(summary.paired.len(), names.len() - 1);
+        let (pg, full) = (&summary.curves[0], summary.curves.last().unwrap());
+        assert!((full.initial.mean - pg.initial.mean - 0.1).abs() < 1e-12);
+        assert!(!full.initial.above(&pg.initial), "unpaired: the seeds' spread swamps 0.1");
+        for d in &summary.paired {
+            assert!((d.initial.mean - 0.1).abs() < 1e-12, "{d:?}");
+            // Student's t, 2 degrees of freedom: 4.303 · 0.02 / √3 ≈ 0.0497.
+            assert!((d.initial.high - d.initial.mean - 0.0497).abs() < 1e-3, "{d:?}");
+            assert!(d.initial.low > 0.0);
+            assert_eq!((d.r#final.mean, d.r#final.low, d.r#final.high), (0.0, 0.0, 0.0));
+            // Area of a straight line from start to end: the mean of the two, so half the jump.
+            assert!((d.area.mean - 0.05).abs() < 1e-12, "{d:?}");
+        }
+        let text = report(&experiment, &summary, &Timing::default(), false);
+        assert!(
+            text.contains(
+                "higher mean, but the 95% intervals overlap | +0.1000 [+0.0503, +0.1497], above zero |"
+            ),
+            "{text}"
+        );
+        assert!(text.contains("| PG-ELLA (all tasks observed) beats standard eNAC in final performance | no | +0.0000 [+0.0000, +0.0000], contains zero |"), "{text}");
+    }
 }
