@@ -10,7 +10,7 @@ use dynamics::Domain;
 
 use crate::reproduce::progress::Progress;
 use crate::reproduce::stats::Interval;
-use crate::reproduce::{Experiment, StepKind, evaluate_tasks, experiment_path, seed_tasks};
+use crate::reproduce::{Experiment, Start, StepKind, evaluate_tasks, experiment_path, seed_tasks};
 
 /// Arguments of `baseline`.
 #[derive(Debug, clap::Args)]
@@ -61,10 +61,19 @@ pub fn run(args: &BaselineArgs) -> anyhow::Result<()> {
     let start = Instant::now();
     let (mut initial, mut last, mut best, mut gain) = (vec![], vec![], vec![], vec![]);
     let (mut improved, mut total) = (0, 0);
+    let (mut in_bounds_start, mut in_bounds_end) = (vec![], vec![]);
     for seed_index in 0..experiment.seeds {
         let (seed, tasks, starts) = seed_tasks(&experiment, &ranges, seed_index)?;
         progress.phase(&format!("seed {} of {}", seed_index + 1, experiment.seeds), tasks.len() as u64);
-        let (_, per_task) = evaluate_tasks(&experiment, &tasks, &starts, seed, &progress)?;
+        let (_, evaluations) =
+            evaluate_tasks(&experiment, &tasks, &Start::Parameters(starts), seed, &progress)?;
+        let per_task: Vec<Vec<f64>> =
+            evaluations.iter().map(|v| v.iter().map(|e| e.average_reward).collect()).collect();
+        let share = |i: &dyn Fn(usize) -> usize| {
+            evaluations.iter().map(|v| v[i(v.len())].in_bounds).sum::<f64>() / evaluations.len() as f64
+        };
+        in_bounds_start.push(share(&|_| 0));
+        in_bounds_end.push(share(&|n| n - 1));
         let mean = |f: &dyn Fn(&Vec<f64>) -> f64| per_task.iter().map(f).sum::<f64>() / per_task.len() as f64;
         initial.push(mean(&|v| v[0]));
         last.push(mean(&|v| v[v.len() - 1]));
@@ -83,6 +92,8 @@ pub fn run(args: &BaselineArgs) -> anyhow::Result<()> {
     show("final", &last);
     show("final − initial", &gain);
     show("best along the curve", &best);
+    show("episodes in bounds, initial", &in_bounds_start);
+    show("episodes in bounds, final", &in_bounds_end);
     println!(
         "  tasks whose final performance is above their start: {improved} of {total}; wall time {:.1} s",
         start.elapsed().as_secs_f64()

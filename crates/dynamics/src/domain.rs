@@ -145,4 +145,8 @@ impl Environment for AnyTask {
     fn step(&self, x: &mut [f64], a: &[f64], rk4: &mut Rk4) -> StepOutcome {
         dispatch!(self, t => t.step(x, a, rk4))
     }
+    #[inline]
+    fn worst_reward(&self) -> f64 {
+        dispatch!(self, t => t.worst_reward())
+    }
 }

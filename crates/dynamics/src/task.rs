@@ -40,10 +40,16 @@ pub trait Environment: Send + Sync {
     /// Applies `a_h` for one time step: returns `R(x_h, a_h)` and advances `x` to `x_{h+1}`,
     /// unless that leaves the domain, in which case `x` stays `x_h` and the outcome says why.
     fn step(&self, x: &mut [f64], a: &[f64], rk4: &mut Rk4) -> StepOutcome;
+    /// The reward of every step after a trajectory has left the domain: at most the lowest
+    /// reward any state inside the bounds earns, so that leaving is never better than staying
+    /// (SPEC.md §4). Must be finite.
+    fn worst_reward(&self) -> f64;
 }
 
 /// One task: a system with its goal, initial-state distribution `N(μ_0, diag(σ_0²))`, time
-/// step and bounds. The reward is `R(x, a) = −‖x − g‖`.
+/// step and bounds. The reward is `R(x, a) = −‖x − g‖`; once a trajectory has left the bounds,
+/// each remaining step earns [`Task::worst_reward`], `−‖bounds‖`, the reward of the farthest
+/// corner of the box the bounds allow.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Task<S> {
     /// The system and its parameters.
@@ -68,6 +74,14 @@ impl<S: System> Task<S> {
     #[inline]
     pub fn reward(&self, x: &[f64]) -> f64 {
         -x.iter().zip(&self.goal).map(|(xi, gi)| (xi - gi) * (xi - gi)).sum::<f64>().sqrt()
+    }
+
+    /// `−‖bounds‖`: the lowest reward a state inside the bounds can earn (the box's corner is
+    /// its farthest point from the goal), earned by every step after leaving. Infinite if a
+    /// bound is infinite; every system of this crate has finite bounds.
+    #[inline]
+    pub fn worst_reward(&self) -> f64 {
+        -self.bounds.iter().map(|b| b * b).sum::<f64>().sqrt()
     }
 
     #[inline]
@@ -117,5 +131,10 @@ impl<S: System> Environment for Task<S> {
             x.copy_from_slice(&rk4.saved);
         }
         StepOutcome { reward, terminated }
+    }
+
+    #[inline]
+    fn worst_reward(&self) -> f64 {
+        Task::worst_reward(self)
     }
 }

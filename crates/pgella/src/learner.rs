@@ -64,6 +64,43 @@ pub(crate) fn task_hash(key: &str) -> u64 {
     key.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
 }
 
+/// The lasso tolerance of the coefficient step: the duality gap is certified to this fraction of
+/// the objective at `s = 0`.
+const LASSO_TOLERANCE: f64 = 1e-10;
+/// The coefficient step's iteration cap (coordinate-descent sweeps).
+const LASSO_MAX_ITERATIONS: usize = 100_000;
+
+/// The coefficient step of Algorithm 1 for any basis: `s = argmin_s μ‖s‖₁ + (α − Ls)ᵀΓ(α − Ls)`,
+/// solved as a Gram-form lasso with `Q = LᵀΓL`, `c = LᵀΓα` (no matrix square root), from
+/// `warm` (or zero), with the duality gap certified to 1e-10 of the objective at `s = 0`.
+/// Also fits the coefficients of a basis the learner did not learn, such as a random one.
+///
+/// # Errors
+/// [`lasso::Error`] if the problem is invalid (sizes, non-finite entries) or does not converge.
+pub fn fit_coefficients(
+    basis: MatRef<'_, f64>,
+    alpha: &[f64],
+    gamma: MatRef<'_, f64>,
+    mu: f64,
+    warm: Option<&[f64]>,
+) -> std::result::Result<Vec<f64>, lasso::Error> {
+    let (d, k) = (basis.nrows(), basis.ncols());
+    let lg = basis.transpose() * gamma;
+    let q = &lg * basis;
+    let alpha_col = MatRef::from_column_major_slice(alpha, d, 1);
+    let cvec = &lg * alpha_col;
+    let y_sq = (alpha_col.transpose() * gamma * alpha_col)[(0, 0)];
+    let q_flat: Vec<f64> = (0..k * k).map(|i| q[(i % k, i / k)]).collect();
+    let c_flat: Vec<f64> = (0..k).map(|i| cvec[(i, 0)]).collect();
+    let problem = GramLasso::new(&q_flat, &c_flat, y_sq.max(0.0), mu)?;
+    let options = Options { tolerance: LASSO_TOLERANCE, max_iterations: LASSO_MAX_ITERATIONS };
+    let zeros = vec![0.0; k];
+    Ok(problem
+        .solve_warm(warm.unwrap_or(&zeros), &options)
+        .and_then(|sol| sol.into_converged(&options))?
+        .coefficients)
+}
+
 impl Learner {
     /// An empty learner for policies with `d` parameters.
     ///
@@ -175,24 +212,9 @@ impl Learner {
         let reinitialized = self.reinitialize_zero_columns(&mut basis);
 
         // s(t) ← argmin_s μ‖s‖₁ + (α − Ls)ᵀΓ(α − Ls), a Gram-form lasso.
-        let lg = basis.transpose() * gamma;
-        let q = &lg * &basis;
-        let alpha_col = MatRef::from_column_major_slice(alpha, self.d, 1);
-        let cvec = &lg * alpha_col;
-        let y_sq = (alpha_col.transpose() * gamma * alpha_col)[(0, 0)];
-        let k = c.k;
-        let q_flat: Vec<f64> = (0..k * k).map(|i| q[(i % k, i / k)]).collect();
-        let c_flat: Vec<f64> = (0..k).map(|i| cvec[(i, 0)]).collect();
-        let fail_lasso = |source| Error::Lasso { task: key.into(), source };
-        let problem = GramLasso::new(&q_flat, &c_flat, y_sq.max(0.0), c.mu).map_err(fail_lasso)?;
-        // The gap is certified to 1e-10 of the objective at s = 0.
-        let options = Options { tolerance: 1e-10, max_iterations: 100_000 };
-        let warm = previous.map_or_else(|| vec![0.0; k], |p| p.coefficients.clone());
-        let s = problem
-            .solve_warm(&warm, &options)
-            .and_then(|sol| sol.into_converged(&options))
-            .map_err(fail_lasso)?
-            .coefficients;
+        let warm = previous.map(|p| p.coefficients.as_slice());
+        let s = fit_coefficients(basis.as_ref(), alpha, gamma, c.mu, warm)
+            .map_err(|source| Error::Lasso { task: key.into(), source })?;
 
         // A ← A + (s sᵀ) ⊗ Γ, b ← b + s ⊗ Γα, vec(L) ← (A/T + λI)⁻¹ b/T.
         let contribution = Contribution::new(&s, gamma, alpha).map_err(fail_basis)?;

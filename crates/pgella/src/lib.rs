@@ -8,6 +8,6 @@ mod learner;
 pub use checkpoint::FORMAT_VERSION;
 pub use config::{Config, FirstVisit, ValidConfig};
 pub use error::{Error, Result};
-pub use learner::{Learner, SessionReport, TaskState};
+pub use learner::{Learner, SessionReport, TaskState, fit_coefficients};
 
 pub(crate) use policy_gradient::derive_seed as mix;

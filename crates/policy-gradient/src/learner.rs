@@ -65,6 +65,89 @@ impl<E: Estimator> PolicyGradient<E> {
     }
 }
 
+/// Scratch for [`PolicyGradient::iterate_coefficients`]: the rollout's batch and its
+/// projection onto the basis.
+#[derive(Debug, Clone)]
+pub struct CoefficientBatch {
+    /// The trajectories, with scores in the parameters `θ`.
+    pub batch: Batch,
+    projected: Batch,
+}
+
+impl<E: Estimator> PolicyGradient<E> {
+    /// Buffers for [`PolicyGradient::iterate_coefficients`].
+    pub fn coefficient_batch(&self) -> CoefficientBatch {
+        CoefficientBatch { batch: self.batch(), projected: self.batch() }
+    }
+
+    /// One iteration in the coefficients `s` of a fixed basis `L` (`d × k`, column-major in
+    /// `basis`): the policy acts with `θ = L s`, the scores become `∂ log π/∂s = Lᵀψ`, so the
+    /// estimator's regression, its Fisher `LᵀF̂L` and the step rule all work in `s`; then
+    /// `s` moves by the step and `policy.theta` is set to the new `L s`.
+    ///
+    /// # Errors
+    /// [`crate::Error::InvalidPolicy`] if the sizes do not fit, and the estimator's or step
+    /// rule's errors; `policy` and `coefficients` are unchanged then.
+    pub fn iterate_coefficients<Env: Environment + ?Sized>(
+        &self,
+        env: &Env,
+        policy: &mut LinearGaussianPolicy,
+        basis: &[f64],
+        coefficients: &mut [f64],
+        stream: Stream,
+        buffers: &mut CoefficientBatch,
+    ) -> Result<Iteration> {
+        let (d, k) = (policy.dim(), coefficients.len());
+        if k == 0 || basis.len() != d * k {
+            return Err(crate::Error::InvalidPolicy { what: "the basis must be d × k for k coefficients" });
+        }
+        let combine = |s: &[f64], theta: &mut [f64]| {
+            for (i, t) in theta.iter_mut().enumerate() {
+                *t = (0..k).map(|j| basis[i + j * d] * s[j]).sum();
+            }
+        };
+        combine(coefficients, &mut policy.theta);
+        policy.check()?;
+        rollout(env, policy, stream, self.trajectories, &mut buffers.batch);
+        let project = |v: &[f64], out: &mut Vec<f64>| {
+            out.clear();
+            out.extend((0..k).map(|j| (0..d).map(|i| basis[i + j * d] * v[i]).sum::<f64>()));
+        };
+        let projected = &mut buffers.projected;
+        projected.horizon = buffers.batch.horizon;
+        projected.gamma = buffers.batch.gamma;
+        projected.trajectories.resize_with(buffers.batch.len(), || buffers.batch.trajectories[0].clone());
+        for (p, t) in projected.trajectories.iter_mut().zip(&buffers.batch.trajectories) {
+            project(&t.score_sum, &mut p.score_sum);
+            project(&t.discounted_score_sum, &mut p.discounted_score_sum);
+            p.feature_outer.clone_from(&t.feature_outer);
+            p.discounted_return = t.discounted_return;
+            p.average_reward = t.average_reward;
+            p.steps = t.steps;
+            p.terminated = t.terminated;
+        }
+        // The estimators read only the parameter count of the sampling policy; in coefficient
+        // space that is k.
+        let proxy = LinearGaussianPolicy {
+            features: policy.features,
+            n: k,
+            m: 1,
+            theta: coefficients.to_vec(),
+            sigma: vec![1.0],
+        };
+        let estimate = self.estimator.estimate(projected, &proxy)?;
+        let delta = self.step.step(&estimate)?;
+        for (s, ds) in coefficients.iter_mut().zip(&delta) {
+            *s += ds;
+        }
+        combine(coefficients, &mut policy.theta);
+        Ok(Iteration {
+            average_reward: buffers.batch.mean_average_reward(),
+            step_norm: delta.iter().map(|v| v * v).sum::<f64>().sqrt(),
+        })
+    }
+}
+
 /// The paper's performance measure: the mean over `episodes` episodes of the average reward
 /// `R(τ)`, with the (stochastic) policy, from its own random stream.
 pub fn evaluate<Env: Environment + ?Sized>(
@@ -74,9 +157,31 @@ pub fn evaluate<Env: Environment + ?Sized>(
     episodes: usize,
     horizon: usize,
 ) -> f64 {
+    evaluate_detailed(env, policy, stream, episodes, horizon).average_reward
+}
+
+/// The paper's performance and how many episodes stayed in the domain, from one set of
+/// evaluation episodes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Evaluation {
+    /// The mean over episodes of the average reward `R(τ)`, as [`evaluate`] returns it.
+    pub average_reward: f64,
+    /// The fraction of episodes that reached the horizon without leaving the domain.
+    pub in_bounds: f64,
+}
+
+/// [`evaluate`] together with the fraction of episodes that stayed in bounds, from the same
+/// episodes.
+pub fn evaluate_detailed<Env: Environment + ?Sized>(
+    env: &Env,
+    policy: &LinearGaussianPolicy,
+    stream: Stream,
+    episodes: usize,
+    horizon: usize,
+) -> Evaluation {
     let mut batch = Batch::new(episodes, horizon, 1.0);
     rollout(env, policy, stream, episodes, &mut batch);
-    batch.mean_average_reward()
+    Evaluation { average_reward: batch.mean_average_reward(), in_bounds: batch.in_bounds_fraction() }
 }
 
 /// The result of a line search.

@@ -9,7 +9,10 @@ mod step;
 
 pub use error::{Error, Result};
 pub use estimator::{Enac, Estimate, Estimator, HessianForm, Reinforce, hessian};
-pub use learner::{Iteration, LineSearch, PolicyGradient, evaluate, line_search};
+pub use learner::{
+    CoefficientBatch, Evaluation, Iteration, LineSearch, PolicyGradient, evaluate, evaluate_detailed,
+    line_search,
+};
 pub use policy::{Features, LinearGaussianPolicy};
 pub use rollout::{Batch, Stream, TrajectorySummary, derive_seed, rollout};
 pub use step::StepRule;

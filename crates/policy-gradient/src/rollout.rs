@@ -65,6 +65,8 @@ pub struct TrajectorySummary {
     pub average_reward: f64,
     /// Actions taken (`H` unless the trajectory left the domain).
     pub steps: usize,
+    /// Whether the trajectory left the domain (at its last step taken).
+    pub terminated: bool,
 }
 
 impl TrajectorySummary {
@@ -76,6 +78,7 @@ impl TrajectorySummary {
             discounted_return: 0.0,
             average_reward: 0.0,
             steps: 0,
+            terminated: false,
         }
     }
 }
@@ -110,6 +113,11 @@ impl Batch {
     /// The mean of the trajectories' average rewards, the paper's performance.
     pub fn mean_average_reward(&self) -> f64 {
         self.trajectories.iter().map(|t| t.average_reward).sum::<f64>() / self.len() as f64
+    }
+
+    /// The fraction of trajectories that reached the horizon without leaving the domain.
+    pub fn in_bounds_fraction(&self) -> f64 {
+        self.trajectories.iter().filter(|t| !t.terminated).count() as f64 / self.len() as f64
     }
 }
 
@@ -152,9 +160,9 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// Simulates `count` trajectories of `policy` on `env` into `batch` (reusing its buffers), in
-/// parallel on the current rayon pool. A trajectory that leaves the domain stops acting and
-/// holds its last state: each remaining step earns that state's reward, so leaving early is
-/// never cheaper than staying.
+/// parallel on the current rayon pool. A trajectory that leaves the domain stops acting, and
+/// each of its remaining steps earns the environment's [`Environment::worst_reward`], which is
+/// no more than any state inside the bounds earns: leaving is never better than staying.
 ///
 /// # Panics
 /// If the policy's dimensions do not fit the environment.
@@ -205,7 +213,7 @@ fn run_trajectory<E: Environment + ?Sized>(
     }
     env.reset(&s.noise[..p], &mut s.x);
     let (mut ret, mut total, mut discount) = (0.0, 0.0, 1.0);
-    let mut steps = 0;
+    let (mut steps, mut terminated) = (0, false);
     for h in 0..horizon {
         policy.features.write(&s.x, env.goal(), &mut s.phi);
         for (i, &f) in s.phi.iter().enumerate() {
@@ -227,12 +235,14 @@ fn run_trajectory<E: Environment + ?Sized>(
         discount *= gamma;
         steps += 1;
         if outcome.terminated.is_some() {
-            // The state stays where it left the domain and keeps earning that reward.
+            // The remaining steps earn the worst reward inside the bounds.
+            let worst = env.worst_reward();
             for _ in h + 1..horizon {
-                ret += discount * outcome.reward;
-                total += outcome.reward;
+                ret += discount * worst;
+                total += worst;
                 discount *= gamma;
             }
+            terminated = true;
             break;
         }
     }
@@ -255,4 +265,5 @@ fn run_trajectory<E: Environment + ?Sized>(
     out.discounted_return = ret;
     out.average_reward = total / horizon as f64;
     out.steps = steps;
+    out.terminated = terminated;
 }

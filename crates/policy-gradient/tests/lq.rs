@@ -60,6 +60,10 @@ impl Environment for Lq {
         x.copy_from_slice(&next);
         StepOutcome { reward: -(xq + ar), terminated: None }
     }
+    fn worst_reward(&self) -> f64 {
+        // The system has no bounds and never leaves; the value is never used.
+        f64::MIN
+    }
 }
 
 fn scalar_system() -> Lq {

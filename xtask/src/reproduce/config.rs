@@ -109,6 +109,45 @@ pub struct LearningSection {
     pub first_visit: FirstVisitKind,
     /// Standard deviation of random first-visit parameters.
     pub first_visit_scale: f64,
+    /// Rounds of the learning phase over the tasks: each round draws tasks uniformly with
+    /// repetition until every task has had a session in it (the paper: one).
+    pub passes: usize,
+    /// How a session's `α(t)` comes about: `one_step` (the paper's text: `inner_steps` steps of
+    /// the base learner per session) or `trained` (the first author's code: every task's
+    /// policy is trained before the learning phase, and each session takes one fixed step of
+    /// `visit_rate` times the task's best training rate from it).
+    pub alpha: AlphaKind,
+    /// `trained`: iterations of the training of each task's policy, per candidate rate.
+    pub training_iterations: usize,
+    /// `trained`: trajectories per training iteration.
+    pub training_trajectories: usize,
+    /// `trained`: horizon of the training trajectories.
+    pub training_horizon: usize,
+    /// `trained`: the candidate fixed step sizes along the natural gradient; each task keeps the
+    /// one with the best mean sampled reward over its training iterations.
+    pub training_rates: Vec<f64>,
+    /// `trained`: a session's step is this times the task's training rate.
+    pub visit_rate: f64,
+}
+
+/// How a session's `α(t)` comes about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AlphaKind {
+    /// The paper's text: `inner_steps` base-learner steps per session from the task's last `α`.
+    OneStep,
+    /// The first author's code: trained policies, then one small fixed step per session.
+    Trained,
+}
+
+/// Where the evaluation's eNAC runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SpaceKind {
+    /// In the parameters `θ`, from `θ = L s(t)` (the paper's text).
+    Parameters,
+    /// In the coefficients `s` of the fixed basis `L` (`θ = L s`), unobserved tasks from `s = 0`.
+    Coefficients,
 }
 
 /// `Γ` forms.
@@ -147,6 +186,27 @@ pub struct EvaluationSection {
     pub every: usize,
     /// Fractions of the tasks observed when the bases are taken (paper: 0.1, 0.3, 0.5, 1).
     pub fractions: Vec<f64>,
+    /// `parameters` (eNAC on `θ` from `L s(t)`) or `coefficients` (eNAC on `s` with `L` fixed).
+    pub space: SpaceKind,
+    /// Whether to run the controls `own_alpha` and `random_basis` beside the curves.
+    pub controls: bool,
+}
+
+/// The most rounds of the learning phase a config may ask for.
+pub const MAX_PASSES: usize = 1000;
+
+/// The curve name of each fraction: `pgella_<percent>`, the percentage to at most six decimals
+/// without trailing zeros (`pgella_50`, `pgella_50.4`), so that fractions that differ by more
+/// than 1e-8 get different names.
+pub fn fraction_names(fractions: &[f64]) -> Vec<String> {
+    fractions
+        .iter()
+        .map(|f| {
+            let percent = format!("{:.6}", f * 100.0);
+            let percent = percent.trim_end_matches('0').trim_end_matches('.');
+            format!("pgella_{percent}")
+        })
+        .collect()
 }
 
 /// A domain's ranges, typed.
@@ -202,6 +262,9 @@ impl Experiment {
         let at_least = |key: &str, v: usize, min: usize| -> anyhow::Result<()> {
             if v >= min { Ok(()) } else { bail!("key `{key}` = {v}: must be at least {min}") }
         };
+        let at_most = |key: &str, v: usize, max: usize| -> anyhow::Result<()> {
+            if v <= max { Ok(()) } else { bail!("key `{key}` = {v}: must be at most {max}") }
+        };
         at_least("tasks", self.tasks, 1)?;
         at_least("seeds", self.seeds, 1)?;
         if self.policy.sigma.is_empty() {
@@ -227,6 +290,34 @@ impl Experiment {
         non_negative("learning.hessian_ridge", self.learning.hessian_ridge)?;
         at_least("learning.inner_steps", self.learning.inner_steps, 1)?;
         non_negative("learning.first_visit_scale", self.learning.first_visit_scale)?;
+        at_least("learning.passes", self.learning.passes, 1)?;
+        at_most("learning.passes", self.learning.passes, MAX_PASSES)?;
+        at_least("learning.training_iterations", self.learning.training_iterations, 1)?;
+        at_least("learning.training_trajectories", self.learning.training_trajectories, 1)?;
+        at_least("learning.training_horizon", self.learning.training_horizon, 1)?;
+        if self.learning.training_rates.is_empty() {
+            bail!("key `learning.training_rates` = []: needs at least one rate");
+        }
+        for (i, &r) in self.learning.training_rates.iter().enumerate() {
+            positive(&format!("learning.training_rates[{i}]"), r)?;
+        }
+        positive("learning.visit_rate", self.learning.visit_rate)?;
+        if self.learning.alpha == AlphaKind::Trained && self.learning.inner_steps != 1 {
+            bail!(
+                "key `learning.inner_steps` = {}: with `learning.alpha` = \"trained\" a session takes one step",
+                self.learning.inner_steps
+            );
+        }
+        if self.learning.alpha == AlphaKind::Trained
+            && self.base.ridge == 0.0
+            && self.learning.training_trajectories < self.dim() + 1
+        {
+            bail!(
+                "key `learning.training_trajectories` = {}: eNAC without a ridge needs at least d + 1 = {}",
+                self.learning.training_trajectories,
+                self.dim() + 1
+            );
+        }
         at_least("evaluation.iterations", self.evaluation.iterations, 1)?;
         at_least("evaluation.trajectories", self.evaluation.trajectories, 1)?;
         at_least("evaluation.horizon", self.evaluation.horizon, 1)?;
@@ -238,6 +329,16 @@ impl Experiment {
         for (i, &f) in self.evaluation.fractions.iter().enumerate() {
             if !(f > 0.0 && f <= 1.0) {
                 bail!("key `evaluation.fractions[{i}]` = {f}: must lie in (0, 1]");
+            }
+        }
+        let names = fraction_names(&self.evaluation.fractions);
+        for (i, name) in names.iter().enumerate() {
+            if let Some(j) = names[..i].iter().position(|n| n == name) {
+                bail!(
+                    "key `evaluation.fractions`: entries {j} and {i} ({} and {}) both name the curve `{name}`; fractions must differ by at least 1e-8",
+                    self.evaluation.fractions[j],
+                    self.evaluation.fractions[i]
+                );
             }
         }
         if self.base.ridge == 0.0 && self.evaluation.trajectories < self.dim() + 1 {

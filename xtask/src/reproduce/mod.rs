@@ -13,7 +13,7 @@ use dynamics::Domain;
 
 pub use config::Experiment;
 pub use config::StepKind;
-pub use protocol::{evaluate_tasks, experiment_path, initial_policy, mix, seed_tasks};
+pub use protocol::{Start, evaluate_tasks, experiment_path, initial_policy, mix, seed_tasks};
 
 /// Which experiment to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -112,10 +112,10 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             experiment.seeds,
             out.display()
         ));
-        let protocol::Outcome { curves, timing } =
+        let protocol::Outcome { curves, timing, learning } =
             protocol::run(&experiment, &ranges, &out, args.resume, &progress)?;
         progress.finish();
-        let summary = outputs::summarize(&experiment, &curves);
+        let summary = outputs::summarize(&experiment, &curves, &learning);
         outputs::write_curves(&out, &curves)?;
         outputs::write_summary(&out, &experiment, &summary, &timing, args.quick)?;
         outputs::write_figure(&out, &experiment, &curves)?;

@@ -7,8 +7,8 @@ use anyhow::Context;
 use plotters::prelude::*;
 use serde::Serialize;
 
-use super::config::Experiment;
-use super::protocol::{Curve, Timing, curve_names};
+use super::config::{AlphaKind, Experiment, SpaceKind, fraction_names};
+use super::protocol::{Curve, LearningSummary, OWN_ALPHA, RANDOM_BASIS_CURVE, Timing, curve_names};
 use super::stats::Interval;
 use crate::io::write_atomic;
 
@@ -33,16 +33,39 @@ fn area(points: &[(usize, f64)]) -> f64 {
     points.windows(2).map(|w| 0.5 * (w[0].1 + w[1].1) * (w[1].0 - w[0].0) as f64).sum::<f64>() / span
 }
 
+/// The fraction of evaluation episodes in bounds at a curve's start and end, over seeds.
+#[derive(Debug, Clone, Serialize)]
+pub struct InBounds {
+    /// The curve's name.
+    pub curve: String,
+    /// Before any eNAC iteration.
+    pub initial: Interval,
+    /// After the last iteration.
+    pub r#final: Interval,
+}
+
 /// What a run found: each curve over seeds, and each PG-ELLA curve paired with standard eNAC.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
     /// Per-curve summaries, in curve order.
     pub curves: Vec<CurveSummary>,
-    /// For each PG-ELLA curve, in curve order: its initial, final and area performance minus
-    /// standard eNAC's on the same seed (the same tasks), as mean and 95% interval over seeds.
-    /// Pairing removes the spread between seeds' task draws, which the unpaired intervals of
-    /// `curves` carry in full.
+    /// For each curve but standard eNAC, in curve order: its initial, final and area
+    /// performance minus standard eNAC's on the same seed (the same tasks), as mean and 95%
+    /// interval over seeds. Pairing removes the spread between seeds' task draws, which the
+    /// unpaired intervals of `curves` carry in full.
     pub paired: Vec<CurveSummary>,
+    /// With the controls: the PG-ELLA curve of the largest fraction minus `own_alpha`
+    /// (`beyond_own_alpha`: transfer beyond the task's own learning) and minus `random_basis`
+    /// (`beyond_random_basis`), per seed.
+    pub transfer: Vec<CurveSummary>,
+    /// The PG-ELLA curve the transfer rows compare.
+    pub transfer_curve: String,
+    /// Per curve, the fraction of evaluation episodes that stayed in bounds.
+    pub in_bounds: Vec<InBounds>,
+    /// Trajectories each seed's learning phase sampled.
+    pub learning_trajectories: Interval,
+    /// Sessions of each seed's learning phase.
+    pub learning_sessions: Interval,
 }
 
 /// A seed's initial, final and area-under-curve performance on one curve.
@@ -60,35 +83,76 @@ fn named<'a>(curves: &'a [Curve], name: &'a str) -> impl Iterator<Item = &'a Cur
     curves.iter().filter(move |c| c.name == name)
 }
 
+/// Curve `name` minus curve `base`, per seed, summarized over seeds.
+fn paired_difference(curves: &[Curve], name: &str, base: &str, label: &str) -> CurveSummary {
+    let differences: Vec<[f64; 3]> = named(curves, name)
+        .map(|c| {
+            let b = named(curves, base).find(|b| b.seed == c.seed).expect("every seed has every curve");
+            let (a, b) = (measures(c), measures(b));
+            [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+        })
+        .collect();
+    over_seeds(label.to_string(), &differences)
+}
+
+/// The PG-ELLA curve of the largest fraction.
+fn largest_fraction_curve(experiment: &Experiment) -> String {
+    let fractions = &experiment.evaluation.fractions;
+    let names = fraction_names(fractions);
+    let largest =
+        (0..fractions.len()).max_by(|&a, &b| fractions[a].total_cmp(&fractions[b])).expect("a fraction");
+    names[largest].clone()
+}
+
 /// Summarizes the curves of every seed (as [`run`](super::protocol::run) returns them: every
-/// curve for every seed).
-pub fn summarize(experiment: &Experiment, curves: &[Curve]) -> Summary {
+/// curve for every seed) and the seeds' learning phases.
+pub fn summarize(experiment: &Experiment, curves: &[Curve], learning: &[LearningSummary]) -> Summary {
     let names = curve_names(experiment);
     let summaries = names
         .iter()
         .map(|name| over_seeds(name.clone(), &named(curves, name).map(measures).collect::<Vec<_>>()));
-    let (pg, ella) = names.split_first().expect("the protocol has a standard eNAC curve");
-    let paired = ella.iter().map(|name| {
-        let differences: Vec<[f64; 3]> = named(curves, name)
-            .map(|c| {
-                let base = named(curves, pg)
-                    .find(|b| b.seed == c.seed)
-                    .expect("every seed has a standard eNAC curve");
-                let (a, b) = (measures(c), measures(base));
-                [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-            })
-            .collect();
-        over_seeds(name.clone(), &differences)
-    });
-    Summary { curves: summaries.collect(), paired: paired.collect() }
+    let (pg, others) = names.split_first().expect("the protocol has a standard eNAC curve");
+    let paired = others.iter().map(|name| paired_difference(curves, name, pg, name)).collect();
+    let transfer_curve = largest_fraction_curve(experiment);
+    let transfer = if experiment.evaluation.controls {
+        vec![
+            paired_difference(curves, &transfer_curve, OWN_ALPHA, "beyond_own_alpha"),
+            paired_difference(curves, &transfer_curve, RANDOM_BASIS_CURVE, "beyond_random_basis"),
+        ]
+    } else {
+        Vec::new()
+    };
+    let in_bounds = names
+        .iter()
+        .map(|name| {
+            let of =
+                |i: &dyn Fn(&Curve) -> f64| Interval::of(&named(curves, name).map(i).collect::<Vec<_>>());
+            InBounds {
+                curve: name.clone(),
+                initial: of(&|c| c.in_bounds[0]),
+                r#final: of(&|c| c.in_bounds[c.in_bounds.len() - 1]),
+            }
+        })
+        .collect();
+    Summary {
+        curves: summaries.collect(),
+        paired,
+        transfer,
+        transfer_curve,
+        in_bounds,
+        learning_trajectories: Interval::of(
+            &learning.iter().map(|l| l.trajectories as f64).collect::<Vec<_>>(),
+        ),
+        learning_sessions: Interval::of(&learning.iter().map(|l| l.sessions as f64).collect::<Vec<_>>()),
+    }
 }
 
-/// Writes `curves.csv` (`curve,seed,iteration,avg_reward`).
+/// Writes `curves.csv` (`curve,seed,iteration,avg_reward,in_bounds`).
 pub fn write_curves(dir: &Path, curves: &[Curve]) -> anyhow::Result<()> {
-    let mut csv = String::from("curve,seed,iteration,avg_reward\n");
+    let mut csv = String::from("curve,seed,iteration,avg_reward,in_bounds\n");
     for c in curves {
-        for (it, v) in &c.points {
-            writeln!(csv, "{},{},{it},{v}", c.name, c.seed).unwrap();
+        for ((it, v), b) in c.points.iter().zip(&c.in_bounds) {
+            writeln!(csv, "{},{},{it},{v},{b}", c.name, c.seed).unwrap();
         }
     }
     write_atomic(&dir.join("curves.csv"), csv.as_bytes())
@@ -105,8 +169,16 @@ pub fn write_summary(
     let json = serde_json::json!({
         "domain": experiment.domain.name(),
         "quick": quick,
+        "reading": reading(experiment),
         "curves": summary.curves,
         "paired_differences": summary.paired,
+        "transfer_curve": summary.transfer_curve,
+        "transfer": summary.transfer,
+        "in_bounds": summary.in_bounds,
+        "learning_phase": {
+            "trajectories": summary.learning_trajectories,
+            "sessions": summary.learning_sessions,
+        },
         "configuration": experiment,
         "wall_time_seconds": timing.seconds,
         "wall_time": "summed over the protocol's units (each seed's learning phase and each curve of each seed), over every invocation that computed them",
@@ -117,7 +189,7 @@ pub fn write_summary(
             "rustc": option_env!("RUSTC_VERSION").unwrap_or("see `rustc --version`"),
             "git": git_revision(),
         },
-        "statistics": "mean and 95% confidence interval (Student's t) over seeds; performance is the mean over tasks of the average reward over episodes; paired_differences are, per seed, a PG-ELLA curve's value minus standard eNAC's on the same tasks",
+        "statistics": "mean and 95% confidence interval (Student's t) over seeds; performance is the mean over tasks of the average reward over episodes; paired_differences are, per seed, a curve's value minus standard eNAC's on the same tasks; transfer rows are, per seed, transfer_curve's value minus own_alpha's (beyond_own_alpha) and minus random_basis's (beyond_random_basis); in_bounds is the mean over tasks of the fraction of evaluation episodes that reached the horizon without leaving the domain",
     });
     write_atomic(&dir.join("summary.json"), serde_json::to_string_pretty(&json)?.as_bytes())
 }
@@ -127,12 +199,14 @@ fn git_revision() -> Option<String> {
     out.status.success().then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
 }
 
-const COLORS: [RGBColor; 5] = [
+const COLORS: [RGBColor; 7] = [
     RGBColor(0, 0, 0),
     RGBColor(31, 119, 180),
     RGBColor(44, 160, 44),
     RGBColor(255, 127, 14),
     RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
 ];
 
 /// Writes `figure.svg`: the mean performance of each curve with a shaded 95% band.
@@ -198,10 +272,56 @@ pub fn write_figure(dir: &Path, experiment: &Experiment, curves: &[Curve]) -> an
 }
 
 fn label(name: &str) -> String {
-    match name.strip_prefix("pgella_") {
-        Some(pct) => format!("PG-ELLA ({pct}% tasks observed)"),
-        None => "Standard eNAC".to_string(),
+    match (name, name.strip_prefix("pgella_")) {
+        (_, Some(pct)) => format!("PG-ELLA ({pct}% tasks observed)"),
+        (OWN_ALPHA, _) => "control: eNAC from own α(t)".to_string(),
+        (RANDOM_BASIS_CURVE, _) => "control: random basis".to_string(),
+        _ => "Standard eNAC".to_string(),
     }
+}
+
+/// Which reading of the protocol ran, in words and as keys.
+fn reading(experiment: &Experiment) -> serde_json::Value {
+    let l = &experiment.learning;
+    serde_json::json!({
+        "alpha": l.alpha,
+        "passes": l.passes,
+        "inner_steps": l.inner_steps,
+        "space": experiment.evaluation.space,
+        "controls": experiment.evaluation.controls,
+        "description": reading_text(experiment),
+    })
+}
+
+fn reading_text(experiment: &Experiment) -> String {
+    let l = &experiment.learning;
+    let alpha = match l.alpha {
+        AlphaKind::OneStep => format!(
+            "α(t) is {} eNAC step{} per session from the task's last α (the paper's text)",
+            l.inner_steps,
+            if l.inner_steps == 1 { "" } else { "s" }
+        ),
+        AlphaKind::Trained => format!(
+            "α(t) from trained policies (the first author's code): each task trained first for {} iterations of {} trajectories × {} steps at the best of the fixed rates {:?}, then one fixed step of {} × that rate per session",
+            l.training_iterations,
+            l.training_trajectories,
+            l.training_horizon,
+            l.training_rates,
+            l.visit_rate
+        ),
+    };
+    let passes = if l.passes == 1 {
+        "one pass over the tasks (the paper's text)".to_string()
+    } else {
+        format!("{} passes over the tasks", l.passes)
+    };
+    let space = match experiment.evaluation.space {
+        SpaceKind::Parameters => "eNAC evaluated in the parameters θ from L s(t) (the paper's text)",
+        SpaceKind::Coefficients => {
+            "eNAC evaluated in the coefficients s with L fixed, unobserved tasks from s = 0"
+        }
+    };
+    format!("{alpha}; {passes}; {space}")
 }
 
 /// Writes `report.md`: what this run found for each of the paper's claims.
@@ -302,9 +422,19 @@ pub fn report(experiment: &Experiment, summary: &Summary, timing: &Timing, quick
             .unwrap();
     }
     writeln!(s, "\nMean and 95% confidence interval over seeds of the mean average reward over tasks (higher is better).\n").unwrap();
+    writeln!(
+        s,
+        "**Reading**: {}.\n\n**Learning phase**: {} sessions and {} trajectories per seed (mean over seeds).\n",
+        reading_text(experiment),
+        summary.learning_sessions.mean,
+        summary.learning_trajectories.mean
+    )
+    .unwrap();
     let pg = &summary.curves[0];
-    let full = summary.curves.last().expect("at least one PG-ELLA curve");
-    let paired = summary.paired.last().expect("at least one PG-ELLA curve");
+    let position = |name: &str| summary.curves.iter().position(|c| c.curve == name);
+    let full_at = position(&summary.transfer_curve).expect("the largest fraction's curve");
+    let full = &summary.curves[full_at];
+    let paired = &summary.paired[full_at - 1];
     writeln!(
         s,
         "| the paper's claim | this run (95% intervals of the two curves) | paired per seed (PG-ELLA − eNAC, same tasks) |\n| --- | --- | --- |"
@@ -317,17 +447,21 @@ pub fn report(experiment: &Experiment, summary: &Summary, timing: &Timing, quick
     ] {
         writeln!(
             s,
-            "| PG-ELLA (all tasks observed) {claim} | {} | {} |",
+            "| {} {claim} | {} | {} |",
+            label(&full.curve),
             verdict(ella, base),
             paired_verdict(difference)
         )
         .unwrap();
     }
-    let ella = &summary.curves[1..];
+    let fractions = experiment.evaluation.fractions.len();
+    let ella = &summary.curves[1..=fractions];
     let increasing = ella.windows(2).all(|w| w[1].initial.mean >= w[0].initial.mean);
     let values: Vec<String> = ella.iter().map(|c| format!("{:.4}", c.initial.mean)).collect();
-    let differences: Vec<String> =
-        summary.paired.iter().map(|d| format!("{:+.p$}", d.initial.mean, p = decimals(&d.initial))).collect();
+    let differences: Vec<String> = summary.paired[..fractions]
+        .iter()
+        .map(|d| format!("{:+.p$}", d.initial.mean, p = decimals(&d.initial)))
+        .collect();
     writeln!(
         s,
         "| initial performance grows with the fraction of tasks observed | {} ({}) | differences {} |",
@@ -345,7 +479,7 @@ pub fn report(experiment: &Experiment, summary: &Summary, timing: &Timing, quick
     .unwrap();
     writeln!(
         s,
-        "| PG-ELLA − standard eNAC, per seed | initial | final | area under curve |\n| --- | --- | --- | --- |"
+        "| minus standard eNAC, per seed | initial | final | area under curve |\n| --- | --- | --- | --- |"
     )
     .unwrap();
     for d in &summary.paired {
@@ -359,7 +493,73 @@ pub fn report(experiment: &Experiment, summary: &Summary, timing: &Timing, quick
         )
         .unwrap();
     }
+    if !summary.transfer.is_empty() {
+        writeln!(
+            s,
+            "\n## Transfer or single-task learning?\n\n{} minus each control, per seed (same tasks, same random streams). \
+             `own_alpha` runs eNAC from each task's own α(t) as the final learner holds it: what the task learned alone. \
+             `random_basis` runs it from a random basis of the same k (unit-length Gaussian columns), s fitted to the same \
+             α(t), Γ(t) by the same lasso. Transfer is claimed only where an interval lies above zero.\n",
+            label(&summary.transfer_curve)
+        )
+        .unwrap();
+        writeln!(s, "| difference | initial | final | area under curve |\n| --- | --- | --- | --- |")
+            .unwrap();
+        for (d, what) in summary
+            .transfer
+            .iter()
+            .zip(["beyond own α (transfer beyond the task's own learning)", "beyond a random basis"])
+        {
+            writeln!(
+                s,
+                "| {what} | {} | {} | {} |",
+                paired_verdict(&d.initial),
+                paired_verdict(&d.r#final),
+                paired_verdict(&d.area)
+            )
+            .unwrap();
+        }
+        let beyond = &summary.transfer[0].initial;
+        let verdict = if beyond.n < 2 {
+            "one seed: no verdict"
+        } else if beyond.low > 0.0 && summary.transfer[1].initial.low > 0.0 {
+            "the start carries transfer: above both controls"
+        } else if beyond.low > 0.0 {
+            "the start is above the task's own α but not above a random basis: confinement to a subspace, not knowledge"
+        } else {
+            "no transfer beyond the task's own learning at the start"
+        };
+        writeln!(s, "\nVerdict on the start: {verdict}.").unwrap();
+    }
+    writeln!(s, "\n## Can the domain tell learners apart?\n").unwrap();
+    let gain = pg.r#final.mean - pg.initial.mean;
+    writeln!(
+        s,
+        "Standard eNAC moves from {:.4} to {:.4} (gain {gain:+.4}) over {} iterations.",
+        pg.initial.mean, pg.r#final.mean, experiment.evaluation.iterations
+    )
+    .unwrap();
+    writeln!(s, "\n| curve | episodes in bounds, initial | episodes in bounds, final |\n| --- | --- | --- |")
+        .unwrap();
+    for b in &summary.in_bounds {
+        writeln!(s, "| {} | {} | {} |", label(&b.curve), fmt_share(&b.initial), fmt_share(&b.r#final))
+            .unwrap();
+    }
+    writeln!(
+        s,
+        "\nThe share of evaluation episodes that reach the horizon without leaving the domain, mean over tasks, then \
+         mean and 95% interval over seeds. A trajectory that leaves earns the worst reward inside the bounds on every \
+         remaining step (SPEC.md §4), so leaving never pays."
+    )
+    .unwrap();
     s
+}
+
+fn fmt_share(iv: &Interval) -> String {
+    if iv.n < 2 {
+        return format!("{:.1}% (one seed)", 100.0 * iv.mean);
+    }
+    format!("{:.1}% [{:.1}, {:.1}]", 100.0 * iv.mean, 100.0 * iv.low, 100.0 * iv.high)
 }
 
 #[cfg(test)]
@@ -369,7 +569,7 @@ mod tests {
     use dynamics::Domain;
 
     fn curve(name: &str, seed: usize, start: f64, end: f64) -> Curve {
-        Curve { name: name.to_string(), seed, points: vec![(0, start), (10, end)] }
+        Curve { name: name.to_string(), seed, points: vec![(0, start), (10, end)], in_bounds: vec![1.0, 1.0] }
     }
 
     #[test]
@@ -384,17 +584,24 @@ mod tests {
         for seed in [2, 0, 1] {
             let start = -1.0 - 2.0 * seed as f64;
             for name in names.iter().rev() {
-                let lift = if name == "pg" { 0.0 } else { jump[seed] };
+                // The random basis starts where eNAC does; every other curve 0.1 ± 0.02 above.
+                let lift = if name == "pg" || name == RANDOM_BASIS_CURVE { 0.0 } else { jump[seed] };
                 curves.push(curve(name, seed, start + lift, -0.5));
             }
         }
-        let summary = summarize(&experiment, &curves);
+        let summary = summarize(&experiment, &curves, &[]);
         assert_eq!(summary.curves.len(), names.len());
         assert_eq!(summary.paired.len(), names.len() - 1);
-        let (pg, full) = (&summary.curves[0], summary.curves.last().unwrap());
+        let (pg, full) = (&summary.curves[0], &summary.curves[names.len() - 3]);
+        assert_eq!(full.curve, "pgella_100");
+        assert_eq!(summary.transfer_curve, "pgella_100");
+        // Beyond own α: the same lift on both, so exactly zero; beyond the random basis: 0.1.
+        let (own, random) = (&summary.transfer[0], &summary.transfer[1]);
+        assert_eq!((own.initial.mean, own.initial.low, own.initial.high), (0.0, 0.0, 0.0));
+        assert!((random.initial.mean - 0.1).abs() < 1e-12 && random.initial.low > 0.0, "{random:?}");
         assert!((full.initial.mean - pg.initial.mean - 0.1).abs() < 1e-12);
         assert!(!full.initial.above(&pg.initial), "unpaired: the seeds' spread swamps 0.1");
-        for d in &summary.paired {
+        for d in summary.paired.iter().filter(|d| d.curve != RANDOM_BASIS_CURVE) {
             assert!((d.initial.mean - 0.1).abs() < 1e-12, "{d:?}");
             // Student's t, 2 degrees of freedom: 4.303 · 0.02 / √3 ≈ 0.0497.
             assert!((d.initial.high - d.initial.mean - 0.0497).abs() < 1e-3, "{d:?}");
@@ -410,6 +617,10 @@ mod tests {
             ),
             "{text}"
         );
-        assert!(text.contains("| PG-ELLA (all tasks observed) beats standard eNAC in final performance | no | +0.0000 [+0.0000, +0.0000], contains zero |"), "{text}");
+        assert!(text.contains("| PG-ELLA (100% tasks observed) beats standard eNAC in final performance | no | +0.0000 [+0.0000, +0.0000], contains zero |"), "{text}");
+        assert!(
+            text.contains("Verdict on the start: no transfer beyond the task's own learning at the start."),
+            "{text}"
+        );
     }
 }

@@ -9,12 +9,19 @@ use anyhow::{Context, bail};
 use dynamics::lqr::dlqr;
 use dynamics::{AnyTask, Domain, Environment, discretize};
 use faer::Mat;
-use pgella::{Config, FirstVisit, Learner};
-use policy_gradient::{Enac, Features, LinearGaussianPolicy, PolicyGradient, Stream, evaluate};
+use pgella::{Config, FirstVisit, Learner, fit_coefficients};
+use policy_gradient::{
+    Enac, Features, LinearGaussianPolicy, PolicyGradient, StepRule, Stream, evaluate_detailed,
+};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::config::{Experiment, FirstVisitKind, InitialPolicy, Ranges};
+use super::config::{
+    AlphaKind, Experiment, FirstVisitKind, InitialPolicy, Ranges, SpaceKind, fraction_names,
+};
 use super::progress::Progress;
 use crate::io::write_atomic;
 
@@ -25,22 +32,36 @@ const SESSION_ORDER: u64 = 2;
 const LEARNING: u64 = 3;
 const TRAINING: u64 = 4;
 const EVALUATION: u64 = 5;
+const PRETRAINING: u64 = 6;
+const RANDOM_BASIS: u64 = 7;
+
+/// The control curve of eNAC from each task's own `α(t)`.
+pub const OWN_ALPHA: &str = "own_alpha";
+/// The control curve of eNAC from a random basis of the same `k`.
+pub const RANDOM_BASIS_CURVE: &str = "random_basis";
 
 /// One curve of one seed: performance (mean over tasks of the average reward) at iterations.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Curve {
-    /// `pg` or `pgella_<percent>`.
+    /// `pg`, `pgella_<percent>`, `own_alpha` or `random_basis`.
     pub name: String,
     /// Seed index.
     pub seed: usize,
     /// `(iteration, performance)`.
     pub points: Vec<(usize, f64)>,
+    /// At each point, the mean over tasks of the fraction of evaluation episodes that reached
+    /// the horizon in bounds.
+    pub in_bounds: Vec<f64>,
 }
 
-/// The curve names, in order: standard eNAC, then PG-ELLA per fraction.
+/// The curve names, in order: standard eNAC, PG-ELLA per fraction, then the controls.
 pub fn curve_names(experiment: &Experiment) -> Vec<String> {
     let mut names = vec!["pg".to_string()];
-    names.extend(experiment.evaluation.fractions.iter().map(|f| format!("pgella_{}", (f * 100.0).round())));
+    names.extend(fraction_names(&experiment.evaluation.fractions));
+    if experiment.evaluation.controls {
+        names.push(OWN_ALPHA.to_string());
+        names.push(RANDOM_BASIS_CURVE.to_string());
+    }
     names
 }
 
@@ -87,6 +108,67 @@ fn base_learner(experiment: &Experiment, trajectories: usize, horizon: usize) ->
     }
 }
 
+/// Where a curve's eNAC starts, and in which space it runs.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Start {
+    /// eNAC on `θ` from these parameters, one vector per task.
+    Parameters(Vec<Vec<f64>>),
+    /// eNAC on the coefficients `s` of a fixed basis (`d × k`, column-major), from these
+    /// coefficients, one vector per task.
+    Coefficients { basis: Vec<f64>, coefficients: Vec<Vec<f64>> },
+}
+
+/// A basis and every task's coefficients on it (`None`: the task was not observed yet).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BasisSnapshot {
+    /// The fraction of tasks observed when it was taken (1 for the random basis).
+    pub fraction: f64,
+    /// `L`, `d × k`, column-major.
+    pub basis: Vec<f64>,
+    /// `s(t)` per task.
+    pub coefficients: Vec<Option<Vec<f64>>>,
+}
+
+impl BasisSnapshot {
+    fn k(&self) -> usize {
+        self.coefficients.iter().flatten().next().map_or(0, Vec::len)
+    }
+
+    /// `θ(t) = L s(t)` per task, and `initial[t]` for a task not observed.
+    fn parameters(&self, initial: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        let d = initial.first().map_or(0, Vec::len);
+        self.coefficients
+            .iter()
+            .zip(initial)
+            .map(|(s, init)| match s {
+                Some(s) => (0..d).map(|i| (0..s.len()).map(|j| self.basis[i + j * d] * s[j]).sum()).collect(),
+                None => init.clone(),
+            })
+            .collect()
+    }
+
+    /// The start of eNAC in this basis's coefficients: `s(t)`, or `s = 0` for a task not
+    /// observed (the paper's "the recent L with a zero initialization of s(t)").
+    fn coefficient_start(&self) -> Start {
+        let k = self.k();
+        Start::Coefficients {
+            basis: self.basis.clone(),
+            coefficients: self
+                .coefficients
+                .iter()
+                .map(|s| s.clone().unwrap_or_else(|| vec![0.0; k]))
+                .collect(),
+        }
+    }
+
+    fn start(&self, space: SpaceKind, initial: &[Vec<f64>]) -> Start {
+        match space {
+            SpaceKind::Parameters => Start::Parameters(self.parameters(initial)),
+            SpaceKind::Coefficients => self.coefficient_start(),
+        }
+    }
+}
+
 /// The wall time a unit of the protocol took to compute, and on how many worker threads. A unit
 /// interrupted and resumed adds up the time of each invocation that worked on it. `None` in
 /// state files written before units recorded their time.
@@ -127,17 +209,46 @@ impl Timing {
 pub struct Outcome {
     pub curves: Vec<Curve>,
     pub timing: Timing,
+    /// Each seed's learning phase.
+    pub learning: Vec<LearningSummary>,
 }
 
-/// The learning phase's result: for each fraction, every task's initial policy.
+/// What one seed's learning phase did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LearningSummary {
+    /// Learning sessions.
+    pub sessions: usize,
+    /// Trajectories sampled, the training of `alpha = "trained"` included.
+    pub trajectories: u64,
+}
+
+/// The learning phase's result: the basis and coefficients at each fraction, what the final
+/// learner holds of each task, and the random basis of the control.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-struct Snapshots {
+pub struct Snapshots {
     config: u64,
-    /// `(fraction, policies per task)`.
-    bases: Vec<(f64, Vec<Vec<f64>>)>,
-    sessions: usize,
+    /// One per fraction, in the experiment's order.
+    pub bases: Vec<BasisSnapshot>,
+    /// `α(t)` of every task as the final learner holds it.
+    pub own_alpha: Vec<Vec<f64>>,
+    /// The random basis `L_r` with each task's `s_r(t)` fitted to its `α(t)`, `Γ(t)`.
+    pub random: BasisSnapshot,
+    /// Learning sessions.
+    pub sessions: usize,
+    /// Trajectories the learning phase sampled, the training of `alpha = "trained"` included.
+    pub trajectories: u64,
     #[serde(default)]
     time: Option<UnitTime>,
+}
+
+/// Each task's trained policy and training rate (`alpha = "trained"`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Pretraining {
+    config: u64,
+    policies: Vec<Vec<f64>>,
+    rates: Vec<f64>,
+    trajectories: u64,
+    seconds: f64,
 }
 
 /// Progress of a learning phase, saved beside the learner's checkpoint.
@@ -145,7 +256,7 @@ struct Snapshots {
 struct LearningProgress {
     config: u64,
     done: usize,
-    bases: Vec<(f64, Vec<Vec<f64>>)>,
+    bases: Vec<BasisSnapshot>,
     /// Wall time spent on the sessions done so far.
     #[serde(default)]
     seconds: f64,
@@ -177,22 +288,30 @@ pub fn run(
     let names = curve_names(experiment);
     let mut curves = Vec::new();
     let mut timing = Timing::default();
+    let mut learning = Vec::new();
     for seed_index in 0..experiment.seeds {
         let (seed, tasks, initial) = seed_tasks(experiment, ranges, seed_index)?;
-        let snapshots = learning_phase(
+        let snapshots = learning_phase(&Phase {
             experiment,
-            &tasks,
-            &initial,
+            tasks: &tasks,
+            initial: &initial,
             seed,
-            &state.join(format!("seed{seed_index}-learning")),
+            prefix: state.join(format!("seed{seed_index}-learning")),
             fingerprint,
             resume,
             progress,
-        )?;
+        })?;
         timing.add(snapshots.time);
+        learning.push(LearningSummary { sessions: snapshots.sessions, trajectories: snapshots.trajectories });
+        let space = experiment.evaluation.space;
         for (index, name) in names.iter().enumerate() {
             let path = state.join(format!("seed{seed_index}-{name}.json"));
-            let starts = if index == 0 { initial.clone() } else { snapshots.bases[index - 1].1.clone() };
+            let starts = match name.as_str() {
+                "pg" => Start::Parameters(initial.clone()),
+                OWN_ALPHA => Start::Parameters(snapshots.own_alpha.clone()),
+                RANDOM_BASIS_CURVE => snapshots.random.start(space, &initial),
+                _ => snapshots.bases[index - 1].start(space, &initial),
+            };
             let saved = match load::<SavedCurve>(&path, resume, fingerprint)? {
                 Some(saved) => saved,
                 None => {
@@ -201,10 +320,10 @@ pub fn run(
                         experiment.tasks as u64,
                     );
                     let clock = Instant::now();
-                    let points = evaluate_curve(experiment, &tasks, &starts, seed, progress)?;
+                    let (points, in_bounds) = evaluate_curve(experiment, &tasks, &starts, seed, progress)?;
                     let saved = SavedCurve {
                         config: fingerprint,
-                        curve: Curve { name: name.clone(), seed: seed_index, points },
+                        curve: Curve { name: name.clone(), seed: seed_index, points, in_bounds },
                         time: Some(unit_time(clock.elapsed().as_secs_f64())),
                     };
                     save(&path, &saved)?;
@@ -215,7 +334,7 @@ pub fn run(
             curves.push(saved.curve);
         }
     }
-    Ok(Outcome { curves, timing })
+    Ok(Outcome { curves, timing, learning })
 }
 
 fn fingerprint(experiment: &Experiment) -> u64 {
@@ -253,6 +372,11 @@ impl HasFingerprint for Snapshots {
         self.config
     }
 }
+impl HasFingerprint for Pretraining {
+    fn fingerprint(&self) -> u64 {
+        self.config
+    }
+}
 impl HasFingerprint for LearningProgress {
     fn fingerprint(&self) -> u64 {
         self.config
@@ -263,70 +387,201 @@ fn save<T: Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
     write_atomic(path, serde_json::to_string(value)?.as_bytes())
 }
 
-/// The session order: tasks drawn uniformly with repetition until every task has had one.
-fn session_order(tasks: usize, seed: u64) -> Vec<usize> {
-    use rand::{RngExt, SeedableRng};
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(mix(seed, SESSION_ORDER, 0));
-    let mut seen = vec![false; tasks];
-    let (mut order, mut count) = (Vec::new(), 0);
-    while count < tasks {
-        let t = rng.random_range(0..tasks);
-        if !seen[t] {
-            seen[t] = true;
-            count += 1;
+/// The session order: `passes` rounds, each drawing tasks uniformly with repetition until every
+/// task has had a session in it (round 0 is the paper's whole learning phase).
+fn session_order(tasks: usize, seed: u64, passes: usize) -> Vec<usize> {
+    use rand::RngExt;
+    let mut order = Vec::new();
+    for pass in 0..passes {
+        let mut rng = ChaCha8Rng::seed_from_u64(mix(seed, SESSION_ORDER, pass as u64));
+        let mut seen = vec![false; tasks];
+        let mut count = 0;
+        while count < tasks {
+            let t = rng.random_range(0..tasks);
+            if !seen[t] {
+                seen[t] = true;
+                count += 1;
+            }
+            order.push(t);
         }
-        order.push(t);
     }
     order
 }
 
-#[allow(clippy::too_many_arguments)]
-fn learning_phase(
-    experiment: &Experiment,
-    tasks: &[AnyTask],
-    initial: &[Vec<f64>],
+/// A random basis of `k` columns for `d` parameters: each column an independent standard
+/// normal vector scaled to unit length (uniform on the sphere, like the learner's own
+/// reinitialized columns), seeded by the run seed.
+pub fn random_basis(d: usize, k: usize, seed: u64) -> Vec<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(mix(seed, RANDOM_BASIS, 0));
+    let mut basis = Vec::with_capacity(d * k);
+    for _ in 0..k {
+        let column: Vec<f64> = (0..d).map(|_| StandardNormal.sample(&mut rng)).collect();
+        let norm = column.iter().map(|v| v * v).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
+        basis.extend(column.iter().map(|v| v / norm));
+    }
+    basis
+}
+
+/// The setup shared by a seed's learning phase: the experiment, the tasks and their default
+/// initial policies, the seed, and where its state lives.
+struct Phase<'a> {
+    experiment: &'a Experiment,
+    tasks: &'a [AnyTask],
+    initial: &'a [Vec<f64>],
     seed: u64,
-    prefix: &Path,
+    prefix: PathBuf,
     fingerprint: u64,
     resume: bool,
-    progress: &Progress,
-) -> anyhow::Result<Snapshots> {
-    let done_path = with_suffix(prefix, ".json");
-    if let Some(s) = load::<Snapshots>(&done_path, resume, fingerprint)? {
-        return Ok(s);
+    progress: &'a Progress,
+}
+
+/// `alpha = "trained"`, as the first author's code does it: for every task and every candidate
+/// rate, `training_iterations` eNAC iterations with that fixed step from the task's default
+/// initial policy (every rate on the same random streams); the task keeps the rate with the
+/// best mean sampled reward over the iterations, and the policy that rate reached.
+fn pretrain(phase: &Phase<'_>) -> anyhow::Result<Pretraining> {
+    let path = with_suffix(&phase.prefix, "-pretraining.json");
+    if let Some(p) = load::<Pretraining>(&path, phase.resume, phase.fingerprint)? {
+        return Ok(p);
     }
+    let experiment = phase.experiment;
     let learning = &experiment.learning;
-    let config = Config {
+    let clock = Instant::now();
+    let template = template(experiment, &phase.tasks[0])?;
+    phase.progress.phase("training every task's policy (alpha = trained)", phase.tasks.len() as u64);
+    let trained: Vec<(Vec<f64>, f64)> = phase
+        .tasks
+        .par_iter()
+        .enumerate()
+        .map(|(t, task)| -> anyhow::Result<(Vec<f64>, f64)> {
+            let mut best: Option<(f64, Vec<f64>, f64)> = None;
+            for &rate in &learning.training_rates {
+                let pg = PolicyGradient {
+                    step: StepRule::Fixed { size: rate },
+                    ..base_learner(experiment, learning.training_trajectories, learning.training_horizon)
+                };
+                let mut policy = template.clone();
+                policy.theta.clone_from(&phase.initial[t]);
+                let mut batch = pg.batch();
+                let mut total = 0.0;
+                let mut failed = false;
+                for it in 0..learning.training_iterations {
+                    let stream = Stream {
+                        seed: mix(phase.seed, PRETRAINING, 0),
+                        task: t as u64,
+                        iteration: it as u64,
+                    };
+                    match pg.iterate(task, &mut policy, stream, &mut batch) {
+                        Ok(iteration) => total += iteration.average_reward,
+                        Err(_) => {
+                            failed = true;
+                            break;
+                        }
+                    }
+                }
+                let score = total / learning.training_iterations as f64;
+                if !failed && best.as_ref().is_none_or(|b| score > b.0) {
+                    best = Some((score, policy.theta, rate));
+                }
+            }
+            phase.progress.advance(1);
+            let (_, theta, rate) =
+                best.with_context(|| format!("task {t}: training failed at every rate"))?;
+            Ok((theta, rate))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let (policies, rates) = trained.into_iter().unzip();
+    let trajectories = (phase.tasks.len()
+        * learning.training_rates.len()
+        * learning.training_iterations
+        * learning.training_trajectories) as u64;
+    let result = Pretraining {
+        config: phase.fingerprint,
+        policies,
+        rates,
+        trajectories,
+        seconds: clock.elapsed().as_secs_f64(),
+    };
+    save(&path, &result)?;
+    Ok(result)
+}
+
+/// The learner's options from the experiment.
+fn pgella_config(experiment: &Experiment, seed: u64) -> anyhow::Result<pgella::ValidConfig> {
+    let learning = &experiment.learning;
+    let first_visit = match (learning.alpha, learning.first_visit) {
+        // Trained policies are the first visit's sampling policy.
+        (AlphaKind::Trained, _) | (AlphaKind::OneStep, FirstVisitKind::Initial) => FirstVisit::Initial,
+        (AlphaKind::OneStep, FirstVisitKind::Random) => {
+            FirstVisit::Random { scale: learning.first_visit_scale }
+        }
+    };
+    Ok(Config {
         k: learning.k,
         mu: learning.mu,
         lambda: learning.lambda,
         hessian: experiment.hessian_form(),
         hessian_ridge: learning.hessian_ridge,
         inner_steps: learning.inner_steps,
-        first_visit: match learning.first_visit {
-            FirstVisitKind::Random => FirstVisit::Random { scale: learning.first_visit_scale },
-            FirstVisitKind::Initial => FirstVisit::Initial,
-        },
+        first_visit,
         reinit_tolerance: 1e-12,
         seed: mix(seed, LEARNING, 0),
     }
-    .check()?;
+    .check()?)
+}
+
+/// The basis, and every task's coefficients, as the learner holds them now.
+fn snapshot(learner: &Learner, fraction: f64, tasks: usize) -> BasisSnapshot {
+    let l = learner.basis();
+    let basis = (0..l.ncols()).flat_map(|j| (0..l.nrows()).map(move |i| l[(i, j)])).collect();
+    let coefficients =
+        (0..tasks).map(|t| learner.task(&format!("task{t}")).map(|s| s.coefficients.clone())).collect();
+    BasisSnapshot { fraction, basis, coefficients }
+}
+
+fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
+    let (experiment, tasks, seed) = (phase.experiment, phase.tasks, phase.seed);
+    let done_path = with_suffix(&phase.prefix, ".json");
+    if let Some(s) = load::<Snapshots>(&done_path, phase.resume, phase.fingerprint)? {
+        return Ok(s);
+    }
+    let learning = &experiment.learning;
+    let pretraining = match learning.alpha {
+        AlphaKind::OneStep => None,
+        AlphaKind::Trained => Some(pretrain(phase)?),
+    };
+    let config = pgella_config(experiment, seed)?;
     let base = base_learner(experiment, learning.trajectories, learning.horizon);
+    // Per task: the base learner of its sessions and its first visit's sampling policy.
+    let visit_base: Vec<PolicyGradient<Enac>> = match &pretraining {
+        None => vec![base.clone(); tasks.len()],
+        Some(p) => p
+            .rates
+            .iter()
+            .map(|rate| PolicyGradient {
+                step: StepRule::Fixed { size: learning.visit_rate * rate },
+                ..base.clone()
+            })
+            .collect(),
+    };
+    let first_policies: &[Vec<f64>] = pretraining.as_ref().map_or(phase.initial, |p| &p.policies);
     let template = template(experiment, &tasks[0])?;
-    let order = session_order(tasks.len(), seed);
+    let order = session_order(tasks.len(), seed, learning.passes);
+    // A fraction of all tasks is taken at the end of the phase (after every pass); the others
+    // when their share of tasks has first been observed.
     let thresholds: Vec<(f64, usize)> = experiment
         .evaluation
         .fractions
         .iter()
-        .map(|&f| (f, ((f * tasks.len() as f64).ceil() as usize).max(1)))
+        .map(|&f| (f, ((f * tasks.len() as f64).ceil() as usize).clamp(1, tasks.len())))
         .collect();
 
-    let checkpoint = with_suffix(prefix, ".ckpt");
-    let progress_path = with_suffix(prefix, "-progress.json");
+    let checkpoint = with_suffix(&phase.prefix, ".ckpt");
+    let progress_path = with_suffix(&phase.prefix, "-progress.json");
     // The learner's checkpoint and the progress file are written one after the other; resume
     // from them only if they describe the same session (an interruption between the two
     // writes leaves them apart, and then the phase restarts, which gives the same result).
-    let saved = match load::<LearningProgress>(&progress_path, resume, fingerprint)? {
+    let saved = match load::<LearningProgress>(&progress_path, phase.resume, phase.fingerprint)? {
         Some(p) if checkpoint.exists() => {
             let learner = Learner::restore(&checkpoint)?;
             (usize::try_from(learner.sessions()).ok() == Some(p.done))
@@ -340,30 +595,24 @@ fn learning_phase(
         None => (Learner::new(config, experiment.dim())?, 0, Vec::new(), 0.0),
     };
     let seconds = || earlier + clock.elapsed().as_secs_f64();
+    let progress = phase.progress;
     progress.phase(&format!("learning phase: {} sessions", order.len()), order.len() as u64);
     progress.advance(start as u64);
-    let take_snapshot = |learner: &Learner| -> Vec<Vec<f64>> {
-        (0..tasks.len())
-            .map(|t| {
-                let key = format!("task{t}");
-                // Observed tasks start from θ = L s(t); unobserved ones from the default policy
-                // (which for a zero default is exactly L·0).
-                if learner.task(&key).is_some() { learner.policy(&key) } else { initial[t].clone() }
-            })
-            .collect()
-    };
     while start < order.len() {
         let t = order[start];
         let key = format!("task{t}");
-        let init = (learning.first_visit == FirstVisitKind::Initial).then_some(initial[t].as_slice());
+        let first_visit_is_given =
+            learning.alpha == AlphaKind::Trained || learning.first_visit == FirstVisitKind::Initial;
+        let init = first_visit_is_given.then_some(first_policies[t].as_slice());
         learner
-            .session(&key, &tasks[t], &base, &template, init)
+            .session(&key, &tasks[t], &visit_base[t], &template, init)
             .with_context(|| format!("learning session {start}"))?;
         start += 1;
         let observed = learner.task_count();
         for &(fraction, needed) in &thresholds {
-            if observed >= needed && !bases.iter().any(|(f, _)| *f == fraction) {
-                bases.push((fraction, take_snapshot(&learner)));
+            let reached = if needed == tasks.len() { start == order.len() } else { observed >= needed };
+            if reached && !bases.iter().any(|b: &BasisSnapshot| b.fraction == fraction) {
+                bases.push(snapshot(&learner, fraction, tasks.len()));
             }
         }
         progress.advance(1);
@@ -372,7 +621,7 @@ fn learning_phase(
             save(
                 &progress_path,
                 &LearningProgress {
-                    config: fingerprint,
+                    config: phase.fingerprint,
                     done: start,
                     bases: bases.clone(),
                     seconds: seconds(),
@@ -380,18 +629,40 @@ fn learning_phase(
             )?;
         }
     }
-    // Every threshold is reached once all tasks are observed.
-    bases.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut ordered = Vec::new();
     for &f in &experiment.evaluation.fractions {
-        let (_, policies) = bases.iter().find(|(g, _)| *g == f).context("a fraction was never reached")?;
-        ordered.push((f, policies.clone()));
+        let basis = bases.iter().find(|b| b.fraction == f).context("a fraction was never reached")?;
+        ordered.push(basis.clone());
     }
+    // The controls: each task's own α(t), and a random basis fitted to the same α(t), Γ(t).
+    let d = experiment.dim();
+    let k = learning.k;
+    let mut own_alpha = Vec::with_capacity(tasks.len());
+    let basis_r = random_basis(d, k, seed);
+    let mut coefficients_r = Vec::with_capacity(tasks.len());
+    for t in 0..tasks.len() {
+        let state = learner.task(&format!("task{t}")).context("every task is observed by the end")?;
+        own_alpha.push(state.alpha.clone());
+        let s = fit_coefficients(
+            faer::MatRef::from_column_major_slice(&basis_r, d, k),
+            &state.alpha,
+            faer::MatRef::from_column_major_slice(&state.hessian, d, d),
+            learning.mu,
+            None,
+        )
+        .with_context(|| format!("fitting task {t} to the random basis"))?;
+        coefficients_r.push(Some(s));
+    }
+    let trajectories = (order.len() * learning.inner_steps * learning.trajectories) as u64
+        + pretraining.as_ref().map_or(0, |p| p.trajectories);
     let snapshots = Snapshots {
-        config: fingerprint,
+        config: phase.fingerprint,
         bases: ordered,
+        own_alpha,
+        random: BasisSnapshot { fraction: 1.0, basis: basis_r, coefficients: coefficients_r },
         sessions: order.len(),
-        time: Some(unit_time(seconds())),
+        trajectories,
+        time: Some(unit_time(seconds() + pretraining.as_ref().map_or(0.0, |p| p.seconds))),
     };
     save(&done_path, &snapshots)?;
     let _ = std::fs::remove_file(&checkpoint);
@@ -418,57 +689,82 @@ pub fn seed_tasks(
     Ok((seed, tasks, initial))
 }
 
-/// eNAC on every task from `starts`, measuring the mean average reward over tasks every
-/// `every` iterations. All curves of a seed share the same random streams, so they differ only
-/// by their starting policies.
+/// A curve's `(iteration, performance)` points and the share of episodes in bounds at each.
+type CurvePoints = (Vec<(usize, f64)>, Vec<f64>);
+
+/// eNAC on every task from `starts`, measuring the mean over tasks of the average reward and
+/// of the fraction of episodes in bounds every `every` iterations. All curves of a seed share
+/// the same random streams, so they differ only by their starts (and the space eNAC runs in).
 fn evaluate_curve(
     experiment: &Experiment,
     tasks: &[AnyTask],
-    starts: &[Vec<f64>],
+    starts: &Start,
     seed: u64,
     progress: &Progress,
-) -> anyhow::Result<Vec<(usize, f64)>> {
+) -> anyhow::Result<CurvePoints> {
     let (checkpoints, per_task) = evaluate_tasks(experiment, tasks, starts, seed, progress)?;
-    Ok(checkpoints
-        .iter()
-        .enumerate()
-        .map(|(i, &it)| (it, per_task.iter().map(|v| v[i]).sum::<f64>() / tasks.len() as f64))
-        .collect())
+    let mean = |f: &dyn Fn(&policy_gradient::Evaluation) -> f64, i: usize| {
+        per_task.iter().map(|v| f(&v[i])).sum::<f64>() / tasks.len() as f64
+    };
+    let points =
+        checkpoints.iter().enumerate().map(|(i, &it)| (it, mean(&|e| e.average_reward, i))).collect();
+    let in_bounds = (0..checkpoints.len()).map(|i| mean(&|e| e.in_bounds, i)).collect();
+    Ok((points, in_bounds))
 }
 
 /// The per-task values behind [`evaluate_curve`]: the checkpoint iterations and, for each
-/// task, its performance at each of them.
+/// task, its evaluation at each of them.
 pub fn evaluate_tasks(
     experiment: &Experiment,
     tasks: &[AnyTask],
-    starts: &[Vec<f64>],
+    starts: &Start,
     seed: u64,
     progress: &Progress,
-) -> anyhow::Result<(Vec<usize>, Vec<Vec<f64>>)> {
+) -> anyhow::Result<(Vec<usize>, Vec<Vec<policy_gradient::Evaluation>>)> {
     let ev = &experiment.evaluation;
     let base = base_learner(experiment, ev.trajectories, ev.horizon);
     let template = template(experiment, &tasks[0])?;
     let checkpoints: Vec<usize> =
         (0..=ev.iterations).filter(|i| i % ev.every == 0 || *i == ev.iterations).collect();
-    let per_task: Vec<Vec<f64>> = tasks
+    let per_task: Vec<Vec<policy_gradient::Evaluation>> = tasks
         .par_iter()
         .enumerate()
-        .map(|(t, task)| -> anyhow::Result<Vec<f64>> {
+        .map(|(t, task)| -> anyhow::Result<Vec<policy_gradient::Evaluation>> {
             let mut policy = template.clone();
-            policy.theta.clone_from(&starts[t]);
+            // In coefficient space: the basis and this task's coefficients.
+            let mut coefficients = match starts {
+                Start::Parameters(theta) => {
+                    policy.theta.clone_from(&theta[t]);
+                    None
+                }
+                Start::Coefficients { basis, coefficients } => {
+                    let s = coefficients[t].clone();
+                    let d = policy.theta.len();
+                    for (i, v) in policy.theta.iter_mut().enumerate() {
+                        *v = (0..s.len()).map(|j| basis[i + j * d] * s[j]).sum();
+                    }
+                    Some((basis.as_slice(), s))
+                }
+            };
             let mut batch = base.batch();
+            let mut buffers = base.coefficient_batch();
             let mut values = Vec::with_capacity(checkpoints.len());
             for it in 0..=ev.iterations {
                 if checkpoints.contains(&it) {
                     let stream =
                         Stream { seed: mix(seed, EVALUATION, it as u64), task: t as u64, iteration: 0 };
-                    values.push(evaluate(task, &policy, stream, ev.episodes, ev.horizon));
+                    values.push(evaluate_detailed(task, &policy, stream, ev.episodes, ev.horizon));
                 }
                 if it < ev.iterations {
                     let stream =
                         Stream { seed: mix(seed, TRAINING, 0), task: t as u64, iteration: it as u64 };
-                    base.iterate(task, &mut policy, stream, &mut batch)
-                        .with_context(|| format!("task {t}, iteration {it}"))?;
+                    match &mut coefficients {
+                        None => base.iterate(task, &mut policy, stream, &mut batch).map(|_| ()),
+                        Some((basis, s)) => base
+                            .iterate_coefficients(task, &mut policy, basis, s, stream, &mut buffers)
+                            .map(|_| ()),
+                    }
+                    .with_context(|| format!("task {t}, iteration {it}"))?;
                 }
             }
             progress.advance(1);
