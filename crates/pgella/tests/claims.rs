@@ -122,19 +122,41 @@ fn slope(xs: &[f64], ys: &[f64]) -> f64 {
 
 #[test]
 fn proposition_1_the_basis_changes_like_one_over_t() {
-    // A stream of i.i.d. tasks from a compact distribution, each seen once.
+    // A stream of i.i.d. tasks from a compact distribution; a third of the sessions revisit an
+    // earlier task with fresh estimates. Prop. 1 is about T, the number of distinct tasks: the
+    // change of L at each new task falls like 1/T, revisits do not count as tasks, and L stays
+    // the minimizer of Eq. 6 normalized by that T (with a ridge λ large enough that holding T
+    // at 1 moves the minimizer by far more than the tolerance).
     let (d, k) = (4, 2);
-    let mut l = learner(d, k, 1e-2, 1e-2);
+    let mut l = learner(d, k, 1e-2, 0.5);
     let mut world = Planted::new(d, k, 0.3, 2);
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
     let (mut ts, mut changes) = (Vec::new(), Vec::new());
-    for t in 1..=1000usize {
+    let (mut tasks, mut revisits) = (0usize, 0usize);
+    while tasks < 1000 {
         let (alpha, gamma) = world.task();
-        let report = l.update(&format!("t{t}"), &alpha, gamma.as_ref()).unwrap();
-        if t >= 10 {
-            ts.push(t as f64);
-            changes.push(report.basis_change);
+        let revisit = tasks > 0 && rng.random_range(0.0..1.0) < 1.0 / 3.0;
+        let key =
+            if revisit { format!("t{}", rng.random_range(1..=tasks)) } else { format!("t{}", tasks + 1) };
+        let report = l.update(&key, &alpha, gamma.as_ref()).unwrap();
+        assert_eq!(report.new_task, !revisit);
+        if revisit {
+            revisits += 1;
+        } else {
+            tasks += 1;
+            if tasks >= 10 {
+                ts.push(tasks as f64);
+                changes.push(report.basis_change);
+            }
+        }
+        assert_eq!(l.task_count(), tasks);
+        if (tasks % 250 == 0 && !revisit) || (revisit && revisits % 200 == 0) {
+            let want = dense_minimizer(&l);
+            let err = (l.basis() - &want).norm_l2() / want.norm_l2();
+            assert!(err < 1e-9, "T = {tasks}: relative difference from Eq. 6's minimizer {err:e}");
         }
     }
+    assert!(revisits > 300, "{revisits} revisits");
     let fitted = slope(&ts, &changes);
     assert!((-1.3..=-0.7).contains(&fitted), "log-log slope of ‖L_(T+1) − L_T‖ is {fitted}");
 }

@@ -134,3 +134,70 @@ fn bounds_of(task: &AnyTask) -> Vec<f64> {
         AnyTask::Linear(t) => t.bounds.clone(),
     }
 }
+
+/// eNAC in the coefficients of a basis: with `L = I` it is eNAC on `θ`, bit for bit; with a
+/// thinner basis `θ` never leaves the basis's span and the step is the natural gradient of the
+/// projected scores.
+#[test]
+fn coefficient_space_iterations_are_enac_on_the_projected_scores() {
+    use policy_gradient::{Enac, Estimator, PolicyGradient, StepRule};
+    let task = Domain::CartPole.sample(3);
+    let pg = PolicyGradient {
+        estimator: Enac { ridge: 1e-6 },
+        step: StepRule::KlBounded { epsilon: 0.05 },
+        trajectories: 20,
+        horizon: 100,
+        gamma: 0.99,
+    };
+    let template = LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, 4, vec![1.0]).unwrap();
+    let d = template.dim();
+    let identity: Vec<f64> = (0..d * d).map(|i| if i % d == i / d { 1.0 } else { 0.0 }).collect();
+    let (mut direct, mut projected) = (template.clone(), template.clone());
+    let mut s = vec![0.0; d];
+    let (mut batch, mut buffers) = (pg.batch(), pg.coefficient_batch());
+    for it in 0..5 {
+        let stream = Stream { seed: 4, task: 0, iteration: it };
+        pg.iterate(&task, &mut direct, stream, &mut batch).unwrap();
+        pg.iterate_coefficients(&task, &mut projected, &identity, &mut s, stream, &mut buffers).unwrap();
+        assert_eq!(direct.theta, projected.theta, "iteration {it}");
+        assert_eq!(s, projected.theta);
+    }
+
+    // Two columns: θ = L s stays in their span, and the step equals eNAC's on Lᵀψ.
+    let k = 2;
+    let basis: Vec<f64> = (0..d * k).map(|i| ((i * 7 % 5) as f64 - 2.0) / 3.0).collect();
+    let mut policy = template.clone();
+    let mut s = vec![0.1, -0.2];
+    let before = s.clone();
+    let stream = Stream { seed: 5, task: 0, iteration: 0 };
+    pg.iterate_coefficients(&task, &mut policy, &basis, &mut s, stream, &mut buffers).unwrap();
+    for (i, theta) in policy.theta.iter().enumerate() {
+        let want: f64 = (0..k).map(|j| basis[i + j * d] * s[j]).sum();
+        assert!((theta - want).abs() <= 1e-15 * want.abs().max(1.0));
+    }
+    // The same rollout, projected by hand, through the estimator and the step rule.
+    let mut sampled = template.clone();
+    sampled.theta = (0..d).map(|i| (0..k).map(|j| basis[i + j * d] * before[j]).sum()).collect();
+    let mut raw = pg.batch();
+    policy_gradient::rollout(&task, &sampled, stream, pg.trajectories, &mut raw);
+    for t in &mut raw.trajectories {
+        let project = |v: &[f64]| -> Vec<f64> {
+            (0..k).map(|j| (0..d).map(|i| basis[i + j * d] * v[i]).sum()).collect()
+        };
+        t.score_sum = project(&t.score_sum);
+        t.discounted_score_sum = project(&t.discounted_score_sum);
+    }
+    let proxy = LinearGaussianPolicy {
+        features: Features::GoalRelativeWithBias,
+        n: k,
+        m: 1,
+        theta: before.clone(),
+        sigma: vec![1.0],
+    };
+    let estimate = pg.estimator.estimate(&raw, &proxy).unwrap();
+    let step = pg.step.step(&estimate).unwrap();
+    for j in 0..k {
+        assert!((s[j] - before[j] - step[j]).abs() <= 1e-12, "coefficient {j}");
+    }
+    assert!(step.iter().any(|v| v.abs() > 1e-6), "the step moved");
+}

@@ -426,3 +426,49 @@ impl Experiment {
         q
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sm_with(from: &str, to: &str) -> anyhow::Result<(Experiment, Ranges)> {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments/sm.toml");
+        let text = std::fs::read_to_string(path).unwrap();
+        assert!(text.contains(from), "{from}");
+        Experiment::parse(&text.replacen(from, to, 1))
+    }
+
+    #[test]
+    fn the_readings_keys_are_validated_with_the_key_and_value() {
+        let error = |from: &str, to: &str| format!("{:#}", sm_with(from, to).unwrap_err());
+        assert!(error("passes = 1", "passes = 0").contains("key `learning.passes` = 0"));
+        assert!(error("passes = 1", "passes = 1001").contains("must be at most 1000"));
+        assert!(error("alpha = \"one_step\"", "alpha = \"learned\"").contains("learned"));
+        assert!(error("space = \"parameters\"", "space = \"coefficient\"").contains("coefficient"));
+        assert!(error("visit_rate = 0.1", "visit_rate = -1").contains("key `learning.visit_rate` = -1"));
+        assert!(
+            error("training_rates = [0.01, 0.03, 0.1, 0.3, 1.0, 3.0]", "training_rates = [0.01, nan]")
+                .contains("key `learning.training_rates[1]` = NaN")
+        );
+        assert!(error("controls = true", "controls = 1").contains("controls"));
+        let trained_with_inner =
+            sm_with("alpha = \"one_step\"", "alpha = \"trained\"\ninner_steps_unused = 0");
+        assert!(format!("{:#}", trained_with_inner.unwrap_err()).contains("inner_steps_unused"));
+        for (from, to) in [("alpha = \"one_step\"", "alpha = \"trained\""), ("passes = 1", "passes = 10")] {
+            sm_with(from, to).unwrap();
+        }
+    }
+
+    #[test]
+    fn fractions_that_would_share_a_curve_name_are_refused_and_distinct_ones_are_named_apart() {
+        assert_eq!(
+            fraction_names(&[0.1, 0.3, 0.5, 1.0]),
+            ["pgella_10", "pgella_30", "pgella_50", "pgella_100"]
+        );
+        assert_eq!(fraction_names(&[0.5, 0.504]), ["pgella_50", "pgella_50.4"]);
+        let from = "fractions = [0.1, 0.3, 0.5, 1.0]";
+        let message = format!("{:#}", sm_with(from, "fractions = [1.0, 1.0]").unwrap_err());
+        assert!(message.contains("entries 0 and 1 (1 and 1) both name the curve `pgella_100`"), "{message}");
+        sm_with(from, "fractions = [0.5, 0.504]").unwrap();
+    }
+}

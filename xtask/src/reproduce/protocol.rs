@@ -813,6 +813,93 @@ mod tests {
     }
 
     #[test]
+    fn passes_repeat_the_round_and_the_first_round_is_the_papers() {
+        let one = session_order(30, 7, 1);
+        let three = session_order(30, 7, 3);
+        assert_eq!(three[..one.len()], one[..]);
+        // Three rounds, each ending at the session that completes it.
+        let mut rounds = 0;
+        let mut seen = [false; 30];
+        for &t in &three {
+            seen[t] = true;
+            if seen.iter().all(|s| *s) {
+                rounds += 1;
+                seen = [false; 30];
+            }
+        }
+        assert_eq!(rounds, 3);
+        assert!(seen.iter().all(|s| !*s), "the order ends with a completed round");
+    }
+
+    #[test]
+    fn trained_alpha_keeps_each_tasks_best_rate_and_the_policy_it_reached() {
+        let (mut experiment, ranges) = quick_sm();
+        experiment.tasks = 2;
+        experiment.learning.alpha = AlphaKind::Trained;
+        experiment.learning.training_iterations = 4;
+        experiment.learning.training_trajectories = 10;
+        experiment.learning.training_rates = vec![0.01, 0.3, 30.0];
+        let (seed, tasks, initial) = seed_tasks(&experiment, &ranges, 0).unwrap();
+        let dir = scratch("pretrain");
+        let progress = Progress::new();
+        let phase = Phase {
+            experiment: &experiment,
+            tasks: &tasks,
+            initial: &initial,
+            seed,
+            prefix: dir.join("seed0-learning"),
+            fingerprint: fingerprint(&experiment),
+            resume: false,
+            progress: &progress,
+        };
+        let trained = pretrain(&phase).unwrap();
+        assert_eq!(trained.trajectories, 2 * 3 * 4 * 10);
+        // Independently: every rate from the default policy on the same streams, scored by the
+        // mean sampled reward over its iterations.
+        for (t, task) in tasks.iter().enumerate() {
+            let mut results = Vec::new();
+            for &rate in &experiment.learning.training_rates {
+                let pg = PolicyGradient {
+                    estimator: Enac { ridge: experiment.base.ridge },
+                    step: StepRule::Fixed { size: rate },
+                    trajectories: 10,
+                    horizon: experiment.learning.training_horizon,
+                    gamma: experiment.base.gamma,
+                };
+                let mut policy =
+                    LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, 2, vec![1.0]).unwrap();
+                let mut batch = pg.batch();
+                let mut rewards = Vec::new();
+                for it in 0..4 {
+                    let stream = Stream { seed: mix(seed, PRETRAINING, 0), task: t as u64, iteration: it };
+                    rewards.push(pg.iterate(task, &mut policy, stream, &mut batch).unwrap().average_reward);
+                }
+                results.push((rewards.iter().sum::<f64>() / 4.0, policy.theta, rate));
+            }
+            let best = results.iter().max_by(|a, b| a.0.total_cmp(&b.0)).unwrap();
+            assert_eq!(trained.rates[t], best.2, "task {t}");
+            assert_eq!(trained.policies[t], best.1, "task {t}");
+        }
+        // The learning phase then counts the training in its budget, and its first visits
+        // start from the trained policies with one small fixed step.
+        let snapshots = learning_phase(&phase).unwrap();
+        assert_eq!(
+            snapshots.trajectories,
+            trained.trajectories + (snapshots.sessions * experiment.learning.trajectories) as u64
+        );
+        for t in 0..2 {
+            let moved: f64 = snapshots.own_alpha[t]
+                .iter()
+                .zip(&trained.policies[t])
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+                .sqrt();
+            assert!(moved > 0.0, "task {t} did not move from its trained policy");
+        }
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
     fn an_interrupted_run_resumes_to_the_same_curves_and_counts_all_its_time() {
         let (experiment, ranges) = quick_sm();
         let progress = Progress::new();
