@@ -151,6 +151,74 @@ fn closed_form(
     (j, grad, sum_x)
 }
 
+/// What eNAC estimates at discount `γ`, in closed form: regressing `R_γ` on `Ψ_γ = Σ_h γ^h ψ_h`
+/// gives `w* = F_γ⁻¹ g̃` with `F_γ = E[Ψ_γΨ_γᵀ] = blockdiag_j(Σ_t γ^{2t} X_t / σ_j²)` (the
+/// cross terms vanish: `ε_h` is independent of everything before it) and
+/// `g̃ = E[Ψ_γ R_γ] = Σ_h γ^{2h} E[ψ_h Q_γ(x_h, a_h)]`, the closed-form gradient with the state
+/// weights `γ^{2t}` in place of `γ^t`. At `γ = 1` both are the plain natural gradient.
+fn enac_target(env: &Lq, k: &Mat<f64>, sigma: &[f64], gamma: f64, horizon: usize) -> Vec<f64> {
+    let (p, m) = (env.state_dim(), env.action_dim());
+    let cov = Mat::from_fn(m, m, |i, j| if i == j { sigma[i] * sigma[i] } else { 0.0 });
+    let ak = &env.a + &env.b * k;
+    let qk = &env.q + k.transpose() * &env.r * k;
+    let mut xs = Vec::with_capacity(horizon);
+    let mut x = Mat::from_fn(p, p, |i, j| {
+        env.mu0[i] * env.mu0[j] + if i == j { env.std0[i] * env.std0[i] } else { 0.0 }
+    });
+    for _ in 0..horizon {
+        xs.push(x.clone());
+        x = &ak * &x * ak.transpose() + &env.b * &cov * env.b.transpose();
+    }
+    let mut ps = vec![Mat::<f64>::zeros(p, p); horizon + 1];
+    for t in (0..horizon).rev() {
+        ps[t] = &qk + (ak.transpose() * &ps[t + 1] * &ak) * faer::Scale(gamma);
+    }
+    let (mut g_tilde, mut fisher) = (Mat::<f64>::zeros(m, p), Mat::<f64>::zeros(p, p));
+    let mut weight = 1.0;
+    for t in 0..horizon {
+        let pn = &ps[t + 1];
+        let term = ((&env.r + (env.b.transpose() * pn * &env.b) * faer::Scale(gamma)) * k
+            + (env.b.transpose() * pn * &env.a) * faer::Scale(gamma))
+            * &xs[t];
+        g_tilde -= term * faer::Scale(2.0 * weight);
+        fisher += &xs[t] * faer::Scale(weight);
+        weight *= gamma * gamma;
+    }
+    let llt = fisher.llt(Side::Lower).unwrap();
+    let mut natural = vec![0.0; p * m];
+    for j in 0..m {
+        let g = Mat::from_fn(p, 1, |i, _| g_tilde[(j, i)] * sigma[j] * sigma[j]);
+        let v = llt.solve(&g);
+        for i in 0..p {
+            natural[j * p + i] = v[(i, 0)];
+        }
+    }
+    natural
+}
+
+#[test]
+fn enac_equals_its_closed_form_target_in_magnitude_with_and_without_discount() {
+    for (env, k, sigma) in [
+        (scalar_system(), faer::mat![[-0.3, -0.5]], vec![0.3]),
+        (vector_system(), faer::mat![[-0.2, 0.1], [0.0, -0.4]], vec![0.3, 0.2]),
+    ] {
+        for gamma in [1.0, 0.9] {
+            let horizon = 15;
+            let pol = policy(&env, &k, sigma.clone());
+            let batch = sample(&env, &pol, 20_000, horizon, gamma, 17);
+            let w = Enac::default().estimate(&batch, &pol).unwrap().direction;
+            let want = enac_target(&env, &k, &sigma, gamma, horizon);
+            let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let error: Vec<f64> = w.iter().zip(&want).map(|(a, b)| a - b).collect();
+            let relative = norm(&error) / norm(&want);
+            // 20,000 episodes: the measured relative error is 1.5–6.6% over these four cases
+            // (fixed seeds); the target with the other discount (0.9 for 1, 1 for 0.9) differs
+            // from the right one by 38–91%, so 10% separates them.
+            assert!(relative < 0.1, "γ = {gamma}: eNAC {w:?} vs closed form {want:?} ({relative:.3})");
+        }
+    }
+}
+
 /// Two-sided z critical value for a family of `count` tests at total false-failure rate 1e-3
 /// (Bonferroni), from the inverse normal CDF by bisection on erfc.
 fn z_critical(count: usize) -> f64 {
