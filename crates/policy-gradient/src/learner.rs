@@ -87,7 +87,7 @@ impl<E: Estimator> PolicyGradient<E> {
     ///
     /// # Errors
     /// [`crate::Error::InvalidPolicy`] if the sizes do not fit, and the estimator's or step
-    /// rule's errors; `policy` and `coefficients` are unchanged then.
+    /// rule's errors; `coefficients` are unchanged then, and `policy.theta` is their `L s`.
     pub fn iterate_coefficients<Env: Environment + ?Sized>(
         &self,
         env: &Env,
