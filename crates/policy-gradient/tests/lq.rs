@@ -102,8 +102,64 @@ fn policy(env: &Lq, k: &Mat<f64>, sigma: Vec<f64>) -> LinearGaussianPolicy {
     pol
 }
 
-/// `(J, ∇_θ J, Σ_t X_t, Σ_t γ^{2t}... )` by the closed forms: returns J, ∇_θ J (vec of Kᵀ),
-/// and `Σ_{t<H} X_t`.
+/// The second moments `X_t` of the state for `t < H`, and the value matrices `P_t` for
+/// `t ≤ H` (`P_H = 0`), of the closed loop under `K` with noise covariance `Σ = diag(σ²)`.
+fn moments(
+    env: &Lq,
+    k: &Mat<f64>,
+    sigma: &[f64],
+    gamma: f64,
+    horizon: usize,
+) -> (Vec<Mat<f64>>, Vec<Mat<f64>>) {
+    let (p, m) = (env.state_dim(), env.action_dim());
+    let cov = Mat::from_fn(m, m, |i, j| if i == j { sigma[i] * sigma[i] } else { 0.0 });
+    let ak = &env.a + &env.b * k;
+    let qk = &env.q + k.transpose() * &env.r * k;
+    let mut xs = Vec::with_capacity(horizon);
+    let mut x = Mat::from_fn(p, p, |i, j| {
+        env.mu0[i] * env.mu0[j] + if i == j { env.std0[i] * env.std0[i] } else { 0.0 }
+    });
+    for _ in 0..horizon {
+        xs.push(x.clone());
+        x = &ak * &x * ak.transpose() + &env.b * &cov * env.b.transpose();
+    }
+    let mut ps = vec![Mat::<f64>::zeros(p, p); horizon + 1];
+    for t in (0..horizon).rev() {
+        ps[t] = &qk + (ak.transpose() * &ps[t + 1] * &ak) * faer::Scale(gamma);
+    }
+    (xs, ps)
+}
+
+/// Step `t`'s term of `∇_K J`, without its weight: `−2[(R + γBᵀP_{t+1}B)K + γBᵀP_{t+1}A] X_t`.
+fn gradient_term(env: &Lq, k: &Mat<f64>, gamma: f64, p_next: &Mat<f64>, x: &Mat<f64>) -> Mat<f64> {
+    (((&env.r + (env.b.transpose() * p_next * &env.b) * faer::Scale(gamma)) * k
+        + (env.b.transpose() * p_next * &env.a) * faer::Scale(gamma))
+        * x)
+        * faer::Scale(-2.0)
+}
+
+/// `vec` of an `m × p` matrix of gradients `∂/∂K` as `θ = vec(Kᵀ)`.
+fn vec_of_gain(grad_k: &Mat<f64>) -> Vec<f64> {
+    let (m, p) = (grad_k.nrows(), grad_k.ncols());
+    (0..m).flat_map(|j| (0..p).map(move |i| grad_k[(j, i)])).collect()
+}
+
+/// The natural gradient `F⁻¹g` for `F = blockdiag_j(S/σ_j²)`, block by block.
+fn natural_gradient(grad: &[f64], s: &Mat<f64>, sigma: &[f64]) -> Vec<f64> {
+    let p = s.nrows();
+    let llt = s.llt(Side::Lower).unwrap();
+    let mut natural = vec![0.0; grad.len()];
+    for (j, sj) in sigma.iter().enumerate() {
+        let g = Mat::from_fn(p, 1, |i, _| grad[j * p + i] * sj * sj);
+        let v = llt.solve(&g);
+        for i in 0..p {
+            natural[j * p + i] = v[(i, 0)];
+        }
+    }
+    natural
+}
+
+/// The closed forms: `J`, `∇_θ J` (as `vec(Kᵀ)`) and `Σ_{t<H} X_t`.
 fn closed_form(
     env: &Lq,
     k: &Mat<f64>,
@@ -113,20 +169,8 @@ fn closed_form(
 ) -> (f64, Vec<f64>, Mat<f64>) {
     let (p, m) = (env.state_dim(), env.action_dim());
     let cov = Mat::from_fn(m, m, |i, j| if i == j { sigma[i] * sigma[i] } else { 0.0 });
-    let ak = &env.a + &env.b * k;
     let qk = &env.q + k.transpose() * &env.r * k;
-    let mut xs = Vec::with_capacity(horizon);
-    let mut x = Mat::from_fn(p, p, |i, j| {
-        env.mu0[i] * env.mu0[j] + if i == j { env.std0[i] * env.std0[i] } else { 0.0 }
-    });
-    for _ in 0..horizon {
-        xs.push(x.clone());
-        x = &ak * &x * ak.transpose() + &env.b * &cov * env.b.transpose();
-    }
-    let mut ps = vec![Mat::<f64>::zeros(p, p); horizon + 1];
-    for t in (0..horizon).rev() {
-        ps[t] = &qk + (ak.transpose() * &ps[t + 1] * &ak) * faer::Scale(gamma);
-    }
+    let (xs, ps) = moments(env, k, sigma, gamma, horizon);
     let trace = |m: &Mat<f64>| (0..m.nrows()).map(|i| m[(i, i)]).sum::<f64>();
     let mut j = 0.0;
     let mut g = 1.0;
@@ -134,21 +178,11 @@ fn closed_form(
     let mut sum_x = Mat::<f64>::zeros(p, p);
     for t in 0..horizon {
         j -= g * (trace(&(&qk * &xs[t])) + trace(&(&env.r * &cov)));
-        let pn = &ps[t + 1];
-        let term = ((&env.r + (env.b.transpose() * pn * &env.b) * faer::Scale(gamma)) * k
-            + (env.b.transpose() * pn * &env.a) * faer::Scale(gamma))
-            * &xs[t];
-        grad_k -= term * faer::Scale(2.0 * g);
+        grad_k += gradient_term(env, k, gamma, &ps[t + 1], &xs[t]) * faer::Scale(g);
         sum_x += &xs[t];
         g *= gamma;
     }
-    let mut grad = vec![0.0; p * m];
-    for jj in 0..m {
-        for i in 0..p {
-            grad[jj * p + i] = grad_k[(jj, i)];
-        }
-    }
-    (j, grad, sum_x)
+    (j, vec_of_gain(&grad_k), sum_x)
 }
 
 /// What eNAC estimates at discount `γ`, in closed form: regressing `R_γ` on `Ψ_γ = Σ_h γ^h ψ_h`
@@ -158,42 +192,15 @@ fn closed_form(
 /// weights `γ^{2t}` in place of `γ^t`. At `γ = 1` both are the plain natural gradient.
 fn enac_target(env: &Lq, k: &Mat<f64>, sigma: &[f64], gamma: f64, horizon: usize) -> Vec<f64> {
     let (p, m) = (env.state_dim(), env.action_dim());
-    let cov = Mat::from_fn(m, m, |i, j| if i == j { sigma[i] * sigma[i] } else { 0.0 });
-    let ak = &env.a + &env.b * k;
-    let qk = &env.q + k.transpose() * &env.r * k;
-    let mut xs = Vec::with_capacity(horizon);
-    let mut x = Mat::from_fn(p, p, |i, j| {
-        env.mu0[i] * env.mu0[j] + if i == j { env.std0[i] * env.std0[i] } else { 0.0 }
-    });
-    for _ in 0..horizon {
-        xs.push(x.clone());
-        x = &ak * &x * ak.transpose() + &env.b * &cov * env.b.transpose();
-    }
-    let mut ps = vec![Mat::<f64>::zeros(p, p); horizon + 1];
-    for t in (0..horizon).rev() {
-        ps[t] = &qk + (ak.transpose() * &ps[t + 1] * &ak) * faer::Scale(gamma);
-    }
+    let (xs, ps) = moments(env, k, sigma, gamma, horizon);
     let (mut g_tilde, mut fisher) = (Mat::<f64>::zeros(m, p), Mat::<f64>::zeros(p, p));
     let mut weight = 1.0;
     for t in 0..horizon {
-        let pn = &ps[t + 1];
-        let term = ((&env.r + (env.b.transpose() * pn * &env.b) * faer::Scale(gamma)) * k
-            + (env.b.transpose() * pn * &env.a) * faer::Scale(gamma))
-            * &xs[t];
-        g_tilde -= term * faer::Scale(2.0 * weight);
+        g_tilde += gradient_term(env, k, gamma, &ps[t + 1], &xs[t]) * faer::Scale(weight);
         fisher += &xs[t] * faer::Scale(weight);
         weight *= gamma * gamma;
     }
-    let llt = fisher.llt(Side::Lower).unwrap();
-    let mut natural = vec![0.0; p * m];
-    for j in 0..m {
-        let g = Mat::from_fn(p, 1, |i, _| g_tilde[(j, i)] * sigma[j] * sigma[j]);
-        let v = llt.solve(&g);
-        for i in 0..p {
-            natural[j * p + i] = v[(i, 0)];
-        }
-    }
-    natural
+    natural_gradient(&vec_of_gain(&g_tilde), &fisher, sigma)
 }
 
 #[test]
@@ -344,17 +351,8 @@ fn enac_points_along_the_exact_natural_gradient() {
         let batch = sample(&env, &pol, 20_000, horizon, 1.0, 7);
         let w = Enac::default().estimate(&batch, &pol).unwrap().direction;
         let (_, grad, sum_x) = closed_form(&env, &k, &sigma, 1.0, horizon);
-        let (p, m) = (env.state_dim(), env.action_dim());
         // Exact natural gradient F⁻¹∇J with F = blockdiag_j(Σ_t X_t/σ_j²).
-        let mut natural = vec![0.0; p * m];
-        let llt = sum_x.llt(Side::Lower).unwrap();
-        for j in 0..m {
-            let g = Mat::from_fn(p, 1, |i, _| grad[j * p + i] * sigma[j] * sigma[j]);
-            let v = llt.solve(&g);
-            for i in 0..p {
-                natural[j * p + i] = v[(i, 0)];
-            }
-        }
+        let natural = natural_gradient(&grad, &sum_x, &sigma);
         let dot: f64 = w.iter().zip(&natural).map(|(a, b)| a * b).sum();
         let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
         let angle = (dot / (norm(&w) * norm(&natural))).clamp(-1.0, 1.0).acos().to_degrees();
