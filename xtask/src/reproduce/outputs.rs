@@ -209,9 +209,11 @@ const COLORS: [RGBColor; 7] = [
     RGBColor(140, 86, 75),
 ];
 
-/// Writes `figure.svg`: the mean performance of each curve with a shaded 95% band.
+/// Writes `figure.svg`: the mean performance of each curve, with a shaded 95% band for standard
+/// eNAC and for the PG-ELLA curve of the largest fraction.
 pub fn write_figure(dir: &Path, experiment: &Experiment, curves: &[Curve]) -> anyhow::Result<()> {
     let names = curve_names(experiment);
+    let transfer_curve = largest_fraction_curve(experiment);
     let mut series = Vec::new();
     for name in &names {
         let of: Vec<&Curve> = curves.iter().filter(|c| &c.name == name).collect();
@@ -253,7 +255,11 @@ pub fn write_figure(dir: &Path, experiment: &Experiment, curves: &[Curve]) -> an
                 .map(|(x, iv)| (*x, iv.high))
                 .chain(pts.iter().rev().map(|(x, iv)| (*x, iv.low)))
                 .collect();
-            chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.2).filled())))?;
+            // Bands only for standard eNAC and the PG-ELLA curve the verdicts compare: seven
+            // overlapping bands blend into one.
+            if *name == names[0] || *name == transfer_curve {
+                chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.2).filled())))?;
+            }
             let label = label(name);
             chart
                 .draw_series(LineSeries::new(pts.iter().map(|(x, iv)| (*x, iv.mean)), color.stroke_width(2)))?

@@ -118,6 +118,12 @@ pub enum Start {
     Coefficients { basis: Vec<f64>, coefficients: Vec<Vec<f64>> },
 }
 
+/// `θ = L s` for a basis `L` (`d × k`, column-major) and coefficients `s`, summed in the
+/// learner's order (the same bits as `Learner::policy`).
+fn combine(basis: &[f64], s: &[f64], d: usize) -> Vec<f64> {
+    (0..d).map(|i| (0..s.len()).map(|j| basis[i + j * d] * s[j]).sum()).collect()
+}
+
 /// A basis and every task's coefficients on it (`None`: the task was not observed yet).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BasisSnapshot {
@@ -141,7 +147,7 @@ impl BasisSnapshot {
             .iter()
             .zip(initial)
             .map(|(s, init)| match s {
-                Some(s) => (0..d).map(|i| (0..s.len()).map(|j| self.basis[i + j * d] * s[j]).sum()).collect(),
+                Some(s) => combine(&self.basis, s, d),
                 None => init.clone(),
             })
             .collect()
@@ -739,10 +745,7 @@ pub fn evaluate_tasks(
                 }
                 Start::Coefficients { basis, coefficients } => {
                     let s = coefficients[t].clone();
-                    let d = policy.theta.len();
-                    for (i, v) in policy.theta.iter_mut().enumerate() {
-                        *v = (0..s.len()).map(|j| basis[i + j * d] * s[j]).sum();
-                    }
+                    policy.theta = combine(basis, &s, policy.theta.len());
                     Some((basis.as_slice(), s))
                 }
             };
