@@ -39,6 +39,10 @@ pub struct BaselineArgs {
     /// Read the experiment from this file instead of `experiments/<domain>.toml`.
     #[arg(long)]
     config: Option<PathBuf>,
+    /// Also print every task's parameters, start, final performance and share of final
+    /// episodes in bounds (to find which tasks eNAC fails on).
+    #[arg(long)]
+    per_task: bool,
 }
 
 pub fn run(args: &BaselineArgs) -> anyhow::Result<()> {
@@ -72,6 +76,19 @@ pub fn run(args: &BaselineArgs) -> anyhow::Result<()> {
         let share = |i: &dyn Fn(usize) -> usize| {
             evaluations.iter().map(|v| v[i(v.len())].in_bounds).sum::<f64>() / evaluations.len() as f64
         };
+        if args.per_task {
+            for (index, (task, curve)) in tasks.iter().zip(&evaluations).enumerate() {
+                let (first, last) = (&curve[0], &curve[curve.len() - 1]);
+                println!(
+                    "  seed {seed_index} task {index:>2}: {} initial {:.3} final {:.3}, in bounds {:.2} → {:.2}",
+                    serde_json::to_string(task)?,
+                    first.average_reward,
+                    last.average_reward,
+                    first.in_bounds,
+                    last.in_bounds
+                );
+            }
+        }
         in_bounds_start.push(share(&|_| 0));
         in_bounds_end.push(share(&|n| n - 1));
         let mean = |f: &dyn Fn(&Vec<f64>) -> f64| per_task.iter().map(f).sum::<f64>() / per_task.len() as f64;

@@ -406,6 +406,96 @@ fn fisher_and_hessian_estimates_match_sum_of_state_second_moments() {
     assert!(gamma_hat.self_adjoint_eigenvalues(Side::Lower).unwrap()[0] >= 0.0);
 }
 
+/// The return-weighted Hessian's expectation in closed form,
+/// `E[(−R(τ)) Σ_{h<H} x_h x_hᵀ]` with `R(τ) = (1/H) Σ_t r_t` (paper Sec. 4.2.1).
+///
+/// The whole trajectory is linear in one standard normal vector `ξ = (ξ₀, ξ_ε,0, …, ξ_ε,H−1)`:
+/// `x_t = c_t + G_t ξ` and `ε_t = E_t ξ`. So `−R = ξᵀAξ + 2bᵀξ + c₀`, a quadratic form, and
+/// with `E[ξᵀAξ ξξᵀ] = tr(A) I + 2A` (Isserlis) each term is
+/// `(tr A + c₀)(c_h c_hᵀ + G_h G_hᵀ) + 2(c_h (G_h b)ᵀ + G_h b c_hᵀ) + 2 G_h A G_hᵀ`.
+fn return_weighted_moment(env: &Lq, k: &Mat<f64>, sigma: &[f64], horizon: usize) -> Mat<f64> {
+    let (p, m) = (env.state_dim(), env.action_dim());
+    let dim = p + horizon * m;
+    let ak = &env.a + &env.b * k;
+    // W is the reward's quadratic form in u_t = (x_t, ε_t): −r_t = u_tᵀ W u_t for a = Kx + ε.
+    let rk = &env.r * k;
+    let w = Mat::from_fn(p + m, p + m, |i, j| match (i < p, j < p) {
+        (true, true) => (&env.q + k.transpose() * &rk)[(i, j)],
+        (true, false) => rk[(j - p, i)],
+        (false, true) => rk[(i - p, j)],
+        (false, false) => env.r[(i - p, j - p)],
+    });
+    let mut c = Mat::from_fn(p, 1, |i, _| env.mu0[i]);
+    let mut g = Mat::from_fn(p, dim, |i, j| if i == j { env.std0[i] } else { 0.0 });
+    let (mut a, mut b, mut c0) = (Mat::<f64>::zeros(dim, dim), Mat::<f64>::zeros(dim, 1), 0.0);
+    let mut states = Vec::with_capacity(horizon);
+    for t in 0..horizon {
+        let e = Mat::from_fn(m, dim, |i, j| if j == p + t * m + i { sigma[i] } else { 0.0 });
+        let big = Mat::from_fn(p + m, dim, |i, j| if i < p { g[(i, j)] } else { e[(i - p, j)] });
+        let d = Mat::from_fn(p + m, 1, |i, _| if i < p { c[(i, 0)] } else { 0.0 });
+        let scale = faer::Scale(1.0 / horizon as f64);
+        a += (big.transpose() * &w * &big) * scale;
+        b += (big.transpose() * &w * &d) * scale;
+        c0 += (d.transpose() * &w * &d)[(0, 0)] / horizon as f64;
+        states.push((c.clone(), g.clone()));
+        c = &ak * &c;
+        g = &ak * &g + &env.b * &e;
+    }
+    let trace_a: f64 = (0..dim).map(|i| a[(i, i)]).sum();
+    let mut moment = Mat::<f64>::zeros(p, p);
+    for (c, g) in &states {
+        let gb = g * &b;
+        moment += (c * c.transpose() + g * g.transpose()) * faer::Scale(trace_a + c0)
+            + (c * gb.transpose() + &gb * c.transpose()) * faer::Scale(2.0)
+            + (g * &a * g.transpose()) * faer::Scale(2.0);
+    }
+    moment
+}
+
+#[test]
+fn return_weighted_hessian_matches_its_closed_form() {
+    // Wide start and noise, so that the fluctuation terms (the 2 G_h A G_hᵀ above) are a
+    // measurable part of the moment, not only the mean's.
+    let env = Lq { mu0: vec![0.3, -0.2], std0: vec![0.6, 0.5], ..vector_system() };
+    let k = faer::mat![[-0.2, 0.1], [0.0, -0.4]];
+    let sigma = vec![0.5, 0.4];
+    let horizon = 15;
+    let pol = policy(&env, &k, sigma.clone());
+    let batch = sample(&env, &pol, 200_000, horizon, 1.0, 13);
+    let want = return_weighted_moment(&env, &k, &sigma, horizon);
+    let gamma_hat = hessian(&batch, &pol, HessianForm::ReturnWeighted, 0.0).unwrap();
+    let fisher_hat = hessian(&batch, &pol, HessianForm::Fisher, 0.0).unwrap();
+    let (p, m) = (2, 2);
+    let critical = z_critical(p * p * m);
+    let mut fisher_worst = 0.0f64;
+    for (j, sj) in sigma.iter().enumerate() {
+        let s2 = sj * sj;
+        for r in 0..p {
+            for c in 0..p {
+                // Γ·H estimates E[(−R) Σ_h φφᵀ]/σ²: per-trajectory samples (−Rᵢ) Σ_h φφᵀ/σ².
+                let samples: Vec<f64> = batch
+                    .trajectories
+                    .iter()
+                    .map(|t| -t.average_reward * t.feature_outer[r + c * p] / s2)
+                    .collect();
+                let se = standard_error(&samples);
+                let target = want[(r, c)] / s2;
+                let got = gamma_hat[(j * p + r, j * p + c)] * horizon as f64;
+                assert!(
+                    ((got - target) / se).abs() < critical,
+                    "Γ[{j}]({r},{c}): {got} vs {target} (se {se})"
+                );
+                let fisher = fisher_hat[(j * p + r, j * p + c)] * horizon as f64;
+                fisher_worst = fisher_worst.max(((fisher - target) / se).abs());
+            }
+        }
+    }
+    // The test can tell the weight apart: the unweighted Γ is far outside the same band. (It
+    // was also seen to fail with the weight scaled by 1.05, and with the closed form's
+    // fluctuation term 2 G_h A G_hᵀ halved.)
+    assert!(fisher_worst > 10.0 * critical, "Fisher Γ within {fisher_worst} standard errors");
+}
+
 #[test]
 fn the_gradient_vanishes_at_the_lqr_optimum() {
     // Discounted so the horizon is effectively infinite (0.8^200 ≈ 4e-20): the optimal static
