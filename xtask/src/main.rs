@@ -5,6 +5,7 @@ mod bench_report;
 mod io;
 mod reproduce;
 mod simulate;
+mod study;
 mod tune;
 
 use clap::{Parser, Subcommand};
@@ -27,6 +28,8 @@ enum Command {
     Reproduce(reproduce::ReproduceArgs),
     /// Choose the step size (line search) and k (cross-validation) for a domain.
     Tune(tune::TuneArgs),
+    /// Run a study: a base experiment and named variants of it, compared side by side.
+    Study(study::StudyArgs),
     /// Simulate one task of a system and write the trajectory (CSV) and its description (JSON).
     Simulate(simulate::SimulateArgs),
 }
@@ -38,6 +41,7 @@ fn main() -> anyhow::Result<()> {
         Command::BenchReport(args) => bench_report::run(&args),
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Simulate(args) => simulate::run(&args),
+        Command::Study(args) => study::run(&args),
         Command::Tune(args) => tune::run(&args),
     }
 }

@@ -6,13 +6,15 @@ pub mod progress;
 mod protocol;
 pub mod stats;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use dynamics::Domain;
 
-pub use config::Experiment;
 pub use config::StepKind;
+pub use config::{Experiment, Ranges};
+pub use outputs::{CurveSummary, Summary, decimals, reading_text};
+pub use protocol::Timing;
 pub use protocol::{Start, evaluate_tasks, experiment_path, initial_policy, mix, seed_tasks};
 
 /// Which experiment to run.
@@ -112,16 +114,31 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             experiment.seeds,
             out.display()
         ));
-        let protocol::Outcome { curves, timing, learning } =
-            protocol::run(&experiment, &ranges, &out, args.resume, &progress)?;
-        progress.finish();
-        let summary = outputs::summarize(&experiment, &curves, &learning);
-        outputs::write_curves(&out, &curves)?;
-        outputs::write_summary(&out, &experiment, &summary, &timing, args.quick)?;
-        outputs::write_figure(&out, &experiment, &curves)?;
-        outputs::write_report(&out, &experiment, &summary, &timing, args.quick)?;
+        let (summary, timing) =
+            run_experiment(&experiment, &ranges, &out, args.resume, args.quick, &progress)?;
         println!("{}", outputs::report(&experiment, &summary, &timing, args.quick));
         eprintln!("wrote {}/{{curves.csv, summary.json, figure.svg, report.md}}", out.display());
     }
     Ok(())
+}
+
+/// Runs one validated experiment into `out` (resumable) and writes its `curves.csv`,
+/// `summary.json`, `figure.svg` and `report.md`.
+pub fn run_experiment(
+    experiment: &Experiment,
+    ranges: &Ranges,
+    out: &Path,
+    resume: bool,
+    quick: bool,
+    progress: &progress::Progress,
+) -> anyhow::Result<(Summary, Timing)> {
+    let protocol::Outcome { curves, timing, learning } =
+        protocol::run(experiment, ranges, out, resume, progress)?;
+    progress.finish();
+    let summary = outputs::summarize(experiment, &curves, &learning);
+    outputs::write_curves(out, &curves)?;
+    outputs::write_summary(out, experiment, &summary, &timing, quick)?;
+    outputs::write_figure(out, experiment, &curves)?;
+    outputs::write_report(out, experiment, &summary, &timing, quick)?;
+    Ok((summary, timing))
 }

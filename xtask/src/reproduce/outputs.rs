@@ -299,7 +299,7 @@ fn reading(experiment: &Experiment) -> serde_json::Value {
     })
 }
 
-fn reading_text(experiment: &Experiment) -> String {
+pub fn reading_text(experiment: &Experiment) -> String {
     let l = &experiment.learning;
     let alpha = match l.alpha {
         AlphaKind::OneStep => format!(
@@ -393,7 +393,7 @@ fn paired_verdict(d: &Interval) -> String {
 
 /// Enough decimals for an interval's half-width to show two significant digits (at least four,
 /// at most eight): the quadrotor's differences are ten thousand times smaller than SM's.
-fn decimals(d: &Interval) -> usize {
+pub fn decimals(d: &Interval) -> usize {
     let half = 0.5 * (d.high - d.low);
     if half.is_nan() || half <= 0.0 {
         return 4;

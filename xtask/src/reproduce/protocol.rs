@@ -194,13 +194,19 @@ pub struct Timing {
     pub threads: Vec<usize>,
     /// Units whose state predates time recording (their time is not in `seconds`).
     pub untimed: usize,
+    /// The summed wall time of each seed's units, by seed index.
+    pub per_seed: Vec<f64>,
 }
 
 impl Timing {
-    fn add(&mut self, time: Option<UnitTime>) {
+    fn add(&mut self, seed_index: usize, time: Option<UnitTime>) {
+        if self.per_seed.len() <= seed_index {
+            self.per_seed.resize(seed_index + 1, 0.0);
+        }
         match time {
             Some(t) => {
                 self.seconds += t.seconds;
+                self.per_seed[seed_index] += t.seconds;
                 if let Err(at) = self.threads.binary_search(&t.threads) {
                     self.threads.insert(at, t.threads);
                 }
@@ -307,7 +313,7 @@ pub fn run(
             resume,
             progress,
         })?;
-        timing.add(snapshots.time);
+        timing.add(seed_index, snapshots.time);
         learning.push(LearningSummary { sessions: snapshots.sessions, trajectories: snapshots.trajectories });
         let space = experiment.evaluation.space;
         for (index, name) in names.iter().enumerate() {
@@ -336,7 +342,7 @@ pub fn run(
                     saved
                 }
             };
-            timing.add(saved.time);
+            timing.add(seed_index, saved.time);
             curves.push(saved.curve);
         }
     }

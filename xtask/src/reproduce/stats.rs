@@ -15,11 +15,11 @@ pub struct Interval {
     pub n: usize,
 }
 
-/// Two-sided 97.5% quantiles of Student's t for 1 to 30 degrees of freedom.
-const T975: [f64; 30] = [
-    12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
-    2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
-];
+/// The 97.5% quantile of Student's t with `df` degrees of freedom (two-sided 95%).
+pub fn t975(df: usize) -> f64 {
+    use statrs::distribution::{ContinuousCDF, StudentsT};
+    StudentsT::new(0.0, 1.0, df as f64).expect("df ≥ 1 is a valid Student's t").inverse_cdf(0.975)
+}
 
 impl Interval {
     /// The mean and 95% interval of `values` (a single value has a zero-width interval).
@@ -30,7 +30,7 @@ impl Interval {
             return Self { mean, low: mean, high: mean, n };
         }
         let var = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
-        let t = T975.get(n - 2).copied().unwrap_or(1.96);
+        let t = t975(n - 1);
         let half = t * (var / n as f64).sqrt();
         Self { mean, low: mean - half, high: mean + half, n }
     }
@@ -54,5 +54,13 @@ mod tests {
         assert!(a.above(&b) && !b.above(&a));
         // Student's t with 4 degrees of freedom: 2.776 · 0.079 / √5 ≈ 0.098.
         assert!((a.high - a.mean - 0.0982).abs() < 1e-3, "{a:?}");
+    }
+
+    #[test]
+    fn t_quantiles_match_the_published_table() {
+        // Student's t, two-sided 95%, as tabulated (e.g. NIST/SEMATECH e-Handbook 1.3.6.7.2).
+        for (df, t) in [(1, 12.706), (2, 4.303), (4, 2.776), (9, 2.262), (29, 2.045), (120, 1.980)] {
+            assert!((super::t975(df) - t).abs() < 5e-4, "df {df}: {} vs {t}", super::t975(df));
+        }
     }
 }

@@ -1,0 +1,440 @@
+//! `cargo xtask study`: one base experiment and a list of named variants, each a set of
+//! overrides, run as `reproduce` runs them and compared side by side (SPEC.md §6).
+//!
+//! A study file:
+//!
+//! ```toml
+//! name = "readings-cp"
+//! why = "What the study asks."
+//! config = "experiments/cp.toml"   # the base experiment
+//! seed = 4242                      # optional: every variant's base seed
+//! seeds = 5                        # optional: every variant's number of seeds
+//!
+//! [[variants]]
+//! name = "paper"
+//! why = "The paper's text, unchanged."
+//!
+//! [[variants]]
+//! name = "trained-alpha"
+//! why = "The first author's code."
+//! "learning.alpha" = "trained"     # dotted keys override the experiment's keys
+//!
+//! [[variants]]
+//! name = "balances"
+//! why = "A domain in which eNAC balances the pole."
+//! config = "experiments/variants/cp-balances.toml"   # another base for this variant
+//! ```
+//!
+//! Relative paths are resolved against the workspace root (the directory that holds
+//! `experiments/`). Overrides are validated as configs are: an unknown key, a wrong type or an
+//! out-of-range value is an error that names the study file, the variant, the key and the
+//! value. The domain, seed, seeds and tasks belong to the study, so that every variant runs on
+//! the same tasks (unless it changes the `ranges` they are drawn from); a variant may not
+//! override them, and a variant's own `config` must agree with the base on them.
+
+mod outputs;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+
+use crate::reproduce::progress::Progress;
+use crate::reproduce::{Experiment, Ranges, run_experiment};
+
+/// Arguments of `study`.
+#[derive(Debug, clap::Args)]
+pub struct StudyArgs {
+    /// The study file.
+    file: PathBuf,
+    /// Every variant's protocol scaled down as `reproduce --quick` does (a smoke test).
+    #[arg(long)]
+    quick: bool,
+    /// Number of seeds (default: the study file's, else the base experiment's).
+    #[arg(long)]
+    seeds: Option<usize>,
+    /// Base seed (default: the study file's, else the base experiment's).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Worker threads (default: all cores). The results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Output directory (default: `results/studies/<study name>/`, `-quick` appended with
+    /// `--quick`).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue an interrupted study from the state saved in the output directory.
+    #[arg(long)]
+    resume: bool,
+}
+
+/// A validated study: its variants' experiments, ready to run.
+#[derive(Debug, Clone)]
+pub struct Study {
+    /// The study's name (its default output folder).
+    pub name: String,
+    /// What the study asks.
+    pub why: String,
+    /// The base experiment file.
+    pub config: PathBuf,
+    /// The variants, in the file's order.
+    pub variants: Vec<Variant>,
+}
+
+/// One variant: its overrides and the experiment they give.
+#[derive(Debug, Clone)]
+pub struct Variant {
+    /// The variant's name (its output folder).
+    pub name: String,
+    /// Why the variant is in the study.
+    pub why: String,
+    /// The experiment file the overrides apply to.
+    pub config: PathBuf,
+    /// The overrides, as `(dotted key, value)`, in the file's order.
+    pub overrides: Vec<(String, toml::Value)>,
+    /// The validated experiment.
+    pub experiment: Experiment,
+    /// Its task ranges.
+    pub ranges: Ranges,
+}
+
+/// Keys of the study that every variant shares.
+const STUDY_KEYS: [&str; 4] = ["domain", "seed", "seeds", "tasks"];
+
+/// The workspace root, against which a study's relative paths resolve.
+fn workspace_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("xtask lives in the workspace").to_path_buf()
+}
+
+fn resolve(path: &str) -> PathBuf {
+    let p = PathBuf::from(path);
+    if p.is_absolute() { p } else { workspace_root().join(p) }
+}
+
+fn string_key(table: &toml::Table, key: &str, what: &str) -> anyhow::Result<String> {
+    match table.get(key) {
+        Some(toml::Value::String(s)) if !s.trim().is_empty() => Ok(s.clone()),
+        Some(other) => bail!("{what}: key `{key}` = {other}: must be a non-empty string"),
+        None => bail!("{what}: key `{key}` is missing"),
+    }
+}
+
+impl Study {
+    /// Reads and validates a study file.
+    pub fn load(path: &Path) -> anyhow::Result<Self> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates a study's text; `file` names it in errors.
+    pub fn parse(text: &str, file: &str) -> anyhow::Result<Self> {
+        let table: toml::Table = toml::from_str(text).with_context(|| format!("study {file}"))?;
+        for key in table.keys() {
+            if !["name", "why", "config", "seed", "seeds", "variants"].contains(&key.as_str()) {
+                bail!(
+                    "study {file}: unknown key `{key}` (expected name, why, config, seed, seeds and [[variants]])"
+                );
+            }
+        }
+        let what = format!("study {file}");
+        let name = string_key(&table, "name", &what)?;
+        check_name(&name).with_context(|| format!("study {file}: key `name`"))?;
+        let why = string_key(&table, "why", &what)?;
+        let config = string_key(&table, "config", &what)?;
+        let seed = match table.get("seed") {
+            None => None,
+            Some(toml::Value::Integer(s)) if *s >= 0 => Some(*s as u64),
+            Some(other) => bail!("study {file}: key `seed` = {other}: must be a non-negative integer"),
+        };
+        let seeds = match table.get("seeds") {
+            None => None,
+            Some(toml::Value::Integer(s)) if *s >= 1 => Some(*s as usize),
+            Some(other) => bail!("study {file}: key `seeds` = {other}: must be an integer ≥ 1"),
+        };
+        let Some(toml::Value::Array(entries)) = table.get("variants") else {
+            bail!("study {file}: needs at least one [[variants]] table");
+        };
+        if entries.is_empty() {
+            bail!("study {file}: needs at least one [[variants]] table");
+        }
+        let base_path = resolve(&config);
+        let base = read_table(&base_path).with_context(|| format!("study {file}: key `config`"))?;
+        let mut variants: Vec<Variant> = Vec::with_capacity(entries.len());
+        for (index, entry) in entries.iter().enumerate() {
+            let toml::Value::Table(entry) = entry else {
+                bail!("study {file}: variants[{index}] must be a table");
+            };
+            let what = format!("study {file}: variants[{index}]");
+            let name = string_key(entry, "name", &what)?;
+            check_name(&name).with_context(|| format!("{what}: key `name`"))?;
+            if variants.iter().any(|v| v.name == name) {
+                bail!("study {file}: two variants are named `{name}`");
+            }
+            let what = format!("study {file}: variant `{name}`");
+            let why = string_key(entry, "why", &what)?;
+            let (config_path, mut experiment_table) = match entry.get("config") {
+                None => (base_path.clone(), base.clone()),
+                Some(toml::Value::String(p)) => {
+                    let path = resolve(p);
+                    (
+                        path.clone(),
+                        read_table(&path).with_context(|| format!("{what}: key `config` = {p:?}"))?,
+                    )
+                }
+                Some(other) => bail!("{what}: key `config` = {other}: must be a path"),
+            };
+            let mut overrides = Vec::new();
+            for (key, value) in entry {
+                if ["name", "why", "config"].contains(&key.as_str()) {
+                    continue;
+                }
+                if STUDY_KEYS.contains(&key.as_str()) {
+                    bail!(
+                        "{what}: key `{key}` = {value}: the domain, seed, seeds and tasks belong to the study (every variant runs on the same tasks)"
+                    );
+                }
+                apply(&mut experiment_table, key, value)
+                    .with_context(|| format!("{what}: key `{key}` = {value}"))?;
+                overrides.push((key.clone(), value.clone()));
+            }
+            for key in STUDY_KEYS {
+                // A variant's own config may not move it to other tasks either.
+                if key != "seed" && key != "seeds" && experiment_table.get(key) != base.get(key) {
+                    bail!(
+                        "{what}: its config {} has `{key}` = {}, the study's base {} has {}; every variant must run the same tasks",
+                        config_path.display(),
+                        experiment_table.get(key).map_or("nothing".into(), ToString::to_string),
+                        base_path.display(),
+                        base.get(key).map_or("nothing".into(), ToString::to_string)
+                    );
+                }
+            }
+            let (mut experiment, ranges) = validate(&experiment_table, &overrides, &base)
+                .with_context(|| format!("{what} (config {})", config_path.display()))?;
+            if !experiment.evaluation.controls {
+                bail!(
+                    "{what}: key `evaluation.controls` = false: a study compares against the controls, which must be on"
+                );
+            }
+            if let Some(seed) = seed {
+                experiment.seed = seed;
+            }
+            if let Some(seeds) = seeds {
+                experiment.seeds = seeds;
+            }
+            variants.push(Variant { name, why, config: config_path, overrides, experiment, ranges });
+        }
+        Ok(Self { name, why, config: base_path, variants })
+    }
+}
+
+/// Names become folder names: lower-case letters, digits, `-` and `_`.
+fn check_name(name: &str) -> anyhow::Result<()> {
+    if name.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-' || c == '_')
+        && name.len() <= 64
+    {
+        Ok(())
+    } else {
+        bail!("{name:?}: a name is 1 to 64 of a-z, 0-9, `-` and `_`")
+    }
+}
+
+fn read_table(path: &Path) -> anyhow::Result<toml::Table> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    toml::from_str(&text).with_context(|| format!("in {}", path.display()))
+}
+
+/// Replaces the value at the dotted `key` of `table`. The key must exist (every experiment
+/// key is required, so a missing one is unknown), and the value must have its type: numbers
+/// may stand for each other (the experiment's own types decide), arrays for arrays.
+fn apply(table: &mut toml::Table, key: &str, value: &toml::Value) -> anyhow::Result<()> {
+    let parts: Vec<&str> = key.split('.').collect();
+    let (last, path) = parts.split_last().expect("split yields at least one part");
+    let mut at = table;
+    for (depth, part) in path.iter().enumerate() {
+        at = match at.get_mut(*part) {
+            Some(toml::Value::Table(t)) => t,
+            _ => bail!("unknown key: the experiment has no table `{}`", parts[..=depth].join(".")),
+        };
+    }
+    let Some(current) = at.get_mut(*last) else {
+        bail!("unknown key: the experiment has no key `{key}`");
+    };
+    let number = |v: &toml::Value| matches!(v, toml::Value::Integer(_) | toml::Value::Float(_));
+    let same_kind = std::mem::discriminant(current) == std::mem::discriminant(value)
+        || (number(current) && number(value));
+    if !same_kind {
+        bail!("wrong type: the experiment's value is {} `{current}`", current.type_str());
+    }
+    *current = value.clone();
+    Ok(())
+}
+
+/// Validates the overridden experiment. If it is refused, the first override that is refused
+/// on its own is named with its value.
+fn validate(
+    table: &toml::Table,
+    overrides: &[(String, toml::Value)],
+    base: &toml::Table,
+) -> anyhow::Result<(Experiment, Ranges)> {
+    let parse = |t: &toml::Table| -> anyhow::Result<(Experiment, Ranges)> {
+        Experiment::parse(&toml::to_string(t).context("writing the overridden experiment")?)
+    };
+    match parse(table) {
+        Ok(done) => Ok(done),
+        Err(error) => {
+            for (key, value) in overrides {
+                let mut alone = base.clone();
+                if apply(&mut alone, key, value).is_ok()
+                    && let Err(e) = parse(&alone)
+                {
+                    return Err(e.context(format!("key `{key}` = {value}")));
+                }
+            }
+            Err(error)
+        }
+    }
+}
+
+pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
+    if let Some(threads) = args.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build_global()
+            .context("configuring the thread pool")?;
+    }
+    let mut study = Study::load(&args.file)?;
+    for variant in &mut study.variants {
+        if args.quick {
+            variant.experiment = variant.experiment.quick();
+        }
+        if let Some(seeds) = args.seeds {
+            anyhow::ensure!(seeds >= 1, "--seeds must be at least 1");
+            variant.experiment.seeds = seeds;
+        }
+        if let Some(seed) = args.seed {
+            variant.experiment.seed = seed;
+        }
+    }
+    let out = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from(format!("results/studies/{}{}", study.name, if args.quick { "-quick" } else { "" }))
+    });
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    crate::io::write_atomic(
+        &out.join("study.toml"),
+        &std::fs::read(&args.file).with_context(|| format!("reading {}", args.file.display()))?,
+    )?;
+    let clock = Instant::now();
+    let mut rows = Vec::with_capacity(study.variants.len());
+    for (index, variant) in study.variants.iter().enumerate() {
+        let progress = Progress::new();
+        let dir = out.join(&variant.name);
+        progress.log(&format!(
+            "study {}: variant {} of {} `{}`: {} tasks × {} seeds → {}",
+            study.name,
+            index + 1,
+            study.variants.len(),
+            variant.name,
+            variant.experiment.tasks,
+            variant.experiment.seeds,
+            dir.display()
+        ));
+        let (summary, timing) =
+            run_experiment(&variant.experiment, &variant.ranges, &dir, args.resume, args.quick, &progress)?;
+        rows.push(outputs::Row::new(variant, &summary, &timing));
+    }
+    outputs::write(&out, &study, &rows, args.quick)?;
+    println!("{}", outputs::markdown(&study, &rows, args.quick));
+    eprintln!(
+        "wrote {}/{{study.md, study.json, study.svg}} and one folder per variant ({:.1} s)",
+        out.display(),
+        clock.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const HEAD: &str = "name = \"t\"\nwhy = \"a test\"\nconfig = \"experiments/sm.toml\"\n";
+
+    fn study(variants: &str) -> anyhow::Result<Study> {
+        Study::parse(&format!("{HEAD}{variants}"), "test.toml")
+    }
+
+    fn refused(variants: &str) -> String {
+        format!("{:#}", study(variants).unwrap_err())
+    }
+
+    #[test]
+    fn overrides_change_exactly_their_keys() {
+        let s = study(
+            "seed = 99\n[[variants]]\nname = \"paper\"\nwhy = \"w\"\n[[variants]]\nname = \"trained\"\nwhy = \"w\"\n\"learning.alpha\" = \"trained\"\n\"learning.passes\" = 3\n\"base.step_size\" = 0.5\n",
+        )
+        .unwrap();
+        let (paper, trained) = (&s.variants[0].experiment, &s.variants[1].experiment);
+        assert_eq!(paper.seed, 99);
+        assert_ne!(trained.learning.alpha, paper.learning.alpha);
+        assert_eq!(trained.learning.passes, 3);
+        assert_eq!(trained.base.step_size, 0.5);
+        let mut undone = trained.clone();
+        undone.learning.alpha = paper.learning.alpha;
+        undone.learning.passes = paper.learning.passes;
+        undone.base.step_size = paper.base.step_size;
+        assert_eq!(&undone, paper);
+    }
+
+    #[test]
+    fn bad_overrides_name_the_file_the_variant_the_key_and_the_value() {
+        let v = |body: &str| format!("[[variants]]\nname = \"v\"\nwhy = \"w\"\n{body}\n");
+        let cases = [
+            ("\"learning.alpha\" = \"learned\"", "key `learning.alpha` = \"learned\""),
+            ("\"learning.passes\" = 0", "key `learning.passes` = 0"),
+            ("\"learning.passes\" = 1.5", "key `learning.passes` = 1.5"),
+            ("\"learning.passes\" = \"3\"", "wrong type"),
+            ("\"learning.pass\" = 3", "no key `learning.pass`"),
+            ("\"learn.passes\" = 3", "no table `learn`"),
+            ("\"evaluation.space\" = \"coefficient\"", "key `evaluation.space` = \"coefficient\""),
+            ("\"base.gamma\" = 1.5", "key `base.gamma` = 1.5"),
+            ("\"evaluation.controls\" = false", "key `evaluation.controls` = false"),
+            ("seed = 3", "key `seed` = 3"),
+            ("tasks = 3", "key `tasks` = 3"),
+            ("config = \"experiments/cp.toml\"", "`domain`"),
+            ("config = \"experiments/none.toml\"", "none.toml"),
+        ];
+        for (body, expected) in cases {
+            let message = refused(&v(body));
+            assert!(message.contains("study test.toml"), "{body}: {message}");
+            assert!(message.contains("variant `v`"), "{body}: {message}");
+            assert!(message.contains(expected), "{body}: expected {expected:?} in {message}");
+        }
+    }
+
+    #[test]
+    fn the_study_itself_is_validated() {
+        let base = "[[variants]]\nname = \"v\"\nwhy = \"w\"\n";
+        assert!(
+            refused(&format!("{base}[[variants]]\nname = \"v\"\nwhy = \"w\"\n")).contains("two variants")
+        );
+        assert!(refused("[[variants]]\nname = \"V W\"\nwhy = \"w\"\n").contains("a name is"));
+        assert!(refused("[[variants]]\nname = \"v\"\n").contains("key `why` is missing"));
+        assert!(refused("").contains("at least one [[variants]]"));
+        assert!(refused(&format!("seeds = 0\n{base}")).contains("key `seeds` = 0"));
+        assert!(refused(&format!("colour = 1\n{base}")).contains("unknown key `colour`"));
+    }
+
+    #[test]
+    fn the_committed_studies_are_valid_and_state_why_each_variant_is_there() {
+        let dir = workspace_root().join("experiments/studies");
+        let mut count = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            let s = Study::load(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+            assert!(s.variants.len() >= 2, "{}", path.display());
+            assert!(s.variants.iter().all(|v| v.why.len() > 20), "{}", path.display());
+            count += 1;
+        }
+        assert!(count >= 4, "the four readings studies");
+    }
+}

@@ -1,0 +1,364 @@
+//! What `study` writes: `study.json`, `study.md` and `study.svg`, one row per variant.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Context;
+use plotters::prelude::*;
+use serde::Serialize;
+
+use super::{Study, Variant};
+use crate::io::write_atomic;
+use crate::reproduce::stats::Interval;
+use crate::reproduce::{CurveSummary, Summary, Timing, decimals, reading_text};
+
+/// One variant's findings, each a mean and 95% interval over seeds. The differences are paired:
+/// per seed, on the same tasks and random streams.
+#[derive(Debug, Clone, Serialize)]
+pub struct Row {
+    /// The variant's name.
+    pub variant: String,
+    /// Why it is in the study.
+    pub why: String,
+    /// The experiment file the overrides apply to.
+    pub config: String,
+    /// The overrides, as written in the study file.
+    pub overrides: Vec<String>,
+    /// Which reading of the protocol ran, in words.
+    pub reading: String,
+    /// The PG-ELLA curve compared (the largest fraction of tasks observed).
+    pub transfer_curve: String,
+    /// `transfer_curve − pg`, initial performance: the paper's jumpstart.
+    pub jumpstart: Interval,
+    /// `transfer_curve − pg`, final performance.
+    pub final_vs_enac: Interval,
+    /// `transfer_curve − pg`, area under the curve.
+    pub area_vs_enac: Interval,
+    /// `transfer_curve − own_alpha`: initial, final, area.
+    pub beyond_own_alpha: CurveSummary,
+    /// `transfer_curve − random_basis`: initial, final, area.
+    pub beyond_random_basis: CurveSummary,
+    /// The transfer curve's final performance.
+    pub final_performance: Interval,
+    /// Standard eNAC's final performance.
+    pub enac_final_performance: Interval,
+    /// The transfer curve's area under the curve.
+    pub area: Interval,
+    /// Share of standard eNAC's final evaluation episodes that stayed in bounds.
+    pub enac_in_bounds_final: Interval,
+    /// Trajectories each seed's learning phase sampled.
+    pub learning_trajectories: Interval,
+    /// Each seed's wall time (its learning phase and all its curves), seconds.
+    pub wall_time_seconds: Interval,
+    /// The threads the units ran on.
+    pub threads: Vec<usize>,
+    /// The one-line verdict.
+    pub verdict: String,
+}
+
+impl Row {
+    /// The row of a variant that ran.
+    pub fn new(variant: &Variant, summary: &Summary, timing: &Timing) -> Self {
+        let position = |name: &str| summary.curves.iter().position(|c| c.curve == name);
+        let at = position(&summary.transfer_curve).expect("the transfer curve is a curve");
+        let paired = &summary.paired[at - 1];
+        let (own, random) = (&summary.transfer[0], &summary.transfer[1]);
+        let enac_bounds = &summary.in_bounds[0];
+        Self {
+            variant: variant.name.clone(),
+            why: variant.why.clone(),
+            config: variant.config.display().to_string(),
+            overrides: variant.overrides.iter().map(|(k, v)| format!("{k} = {v}")).collect(),
+            reading: reading_text(&variant.experiment),
+            transfer_curve: summary.transfer_curve.clone(),
+            jumpstart: paired.initial,
+            final_vs_enac: paired.r#final,
+            area_vs_enac: paired.area,
+            beyond_own_alpha: own.clone(),
+            beyond_random_basis: random.clone(),
+            final_performance: summary.curves[at].r#final,
+            enac_final_performance: summary.curves[0].r#final,
+            area: summary.curves[at].area,
+            enac_in_bounds_final: enac_bounds.r#final,
+            learning_trajectories: summary.learning_trajectories,
+            wall_time_seconds: Interval::of(&timing.per_seed),
+            threads: timing.threads.clone(),
+            verdict: verdict(&paired.initial, &paired.r#final, own, random),
+        }
+    }
+}
+
+/// Whether a paired difference supports "better than": its whole 95% interval above zero.
+fn claim(d: &Interval) -> &'static str {
+    if d.low > 0.0 {
+        "yes"
+    } else if d.high < 0.0 {
+        "no, below"
+    } else {
+        "no, interval contains zero"
+    }
+}
+
+/// Transfer is claimed only when the difference from both controls lies above zero.
+fn transfer(own: &Interval, random: &Interval) -> &'static str {
+    if own.low > 0.0 && random.low > 0.0 {
+        "transfer (above own α and a random basis)"
+    } else if own.low > 0.0 {
+        "above own α but not above a random basis (confinement, not knowledge)"
+    } else if own.high < 0.0 {
+        "below own α"
+    } else {
+        "no transfer beyond own α"
+    }
+}
+
+/// The one-line verdict: the paper's two claims against eNAC, then where the difference comes
+/// from at the start and at the end.
+pub fn verdict(
+    jumpstart: &Interval,
+    r#final: &Interval,
+    own: &CurveSummary,
+    random: &CurveSummary,
+) -> String {
+    if jumpstart.n < 2 {
+        return "one seed: no verdict".to_string();
+    }
+    format!(
+        "jumpstart over eNAC: {}; final over eNAC: {}; start: {}; end: {}",
+        claim(jumpstart),
+        claim(r#final),
+        transfer(&own.initial, &random.initial),
+        transfer(&own.r#final, &random.r#final)
+    )
+}
+
+fn fmt(d: &Interval) -> String {
+    if d.n < 2 {
+        return format!("{:+.4} (one seed)", d.mean);
+    }
+    let p = decimals(d);
+    format!("{:+.p$} [{:+.p$}, {:+.p$}]", d.mean, d.low, d.high)
+}
+
+fn fmt_plain(d: &Interval, p: usize) -> String {
+    if d.n < 2 {
+        return format!("{:.p$} (one seed)", d.mean);
+    }
+    format!("{:.p$} [{:.p$}, {:.p$}]", d.mean, d.low, d.high)
+}
+
+/// `study.md`'s text.
+pub fn markdown(study: &Study, rows: &[Row], quick: bool) -> String {
+    let mut s = String::new();
+    writeln!(s, "# Study `{}`\n\n{}\n", study.name, study.why).unwrap();
+    if quick {
+        writeln!(s, "**Quick mode**: every variant scaled down (smoke test); these numbers say nothing about the claims.\n").unwrap();
+    }
+    if let Some(first) = study.variants.first() {
+        let e = &first.experiment;
+        writeln!(
+            s,
+            "Domain `{}`, {} tasks, {} seed{} from base seed {}; base experiment `{}`.\n",
+            e.domain.name(),
+            e.tasks,
+            e.seeds,
+            if e.seeds == 1 { "" } else { "s" },
+            e.seed,
+            study.config.file_name().map_or_else(String::new, |f| f.to_string_lossy().into_owned())
+        )
+        .unwrap();
+    }
+    writeln!(
+        s,
+        "Every difference is paired: per seed, the PG-ELLA curve of the largest fraction minus standard eNAC \
+         (`pg`), minus `own_alpha` (eNAC from each task's own α(t): what the task learned alone) or minus \
+         `random_basis` (eNAC from a random basis of the same k), on the same tasks and random streams; then mean \
+         and 95% interval over seeds. Higher is better. Transfer is claimed only where the differences from both \
+         controls lie above zero.\n"
+    )
+    .unwrap();
+    writeln!(
+        s,
+        "| variant | learning trajectories per seed | jumpstart (− eNAC, initial) | beyond own α (initial) | beyond random basis (initial) | final − eNAC | beyond own α (final) | beyond random basis (final) | area − eNAC | final performance | eNAC final in bounds | wall time per seed (s) |\n\
+         | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+    )
+    .unwrap();
+    for r in rows {
+        writeln!(
+            s,
+            "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            r.variant,
+            fmt_plain(&r.learning_trajectories, 0),
+            fmt(&r.jumpstart),
+            fmt(&r.beyond_own_alpha.initial),
+            fmt(&r.beyond_random_basis.initial),
+            fmt(&r.final_vs_enac),
+            fmt(&r.beyond_own_alpha.r#final),
+            fmt(&r.beyond_random_basis.r#final),
+            fmt(&r.area_vs_enac),
+            fmt_plain(&r.final_performance, 4),
+            fmt_plain(
+                &Interval {
+                    mean: 100.0 * r.enac_in_bounds_final.mean,
+                    low: 100.0 * r.enac_in_bounds_final.low,
+                    high: 100.0 * r.enac_in_bounds_final.high,
+                    n: r.enac_in_bounds_final.n
+                },
+                1
+            ),
+            fmt_plain(&r.wall_time_seconds, 1),
+        )
+        .unwrap();
+    }
+    writeln!(s, "\n## Verdicts\n").unwrap();
+    for r in rows {
+        writeln!(s, "- `{}`: {}.", r.variant, r.verdict).unwrap();
+    }
+    writeln!(s, "\n## The variants\n").unwrap();
+    for r in rows {
+        let overrides = if r.overrides.is_empty() {
+            "no overrides".to_string()
+        } else {
+            format!("`{}`", r.overrides.join("`, `"))
+        };
+        writeln!(s, "- `{}` ({overrides}): {}\n  Reading: {}.", r.variant, r.why, r.reading).unwrap();
+    }
+    s
+}
+
+/// Writes `study.json`, `study.md` and `study.svg` into `dir`.
+pub fn write(dir: &Path, study: &Study, rows: &[Row], quick: bool) -> anyhow::Result<()> {
+    let json = serde_json::json!({
+        "study": study.name,
+        "why": study.why,
+        "quick": quick,
+        "config": study.config.display().to_string(),
+        "rows": rows,
+        "statistics": "per seed, the PG-ELLA curve of the largest fraction (transfer_curve) minus pg (jumpstart, final_vs_enac, area_vs_enac), minus own_alpha (beyond_own_alpha) and minus random_basis (beyond_random_basis), on the same tasks; then the mean and 95% confidence interval (Student's t) over seeds. Performance is the mean over tasks of the average reward over evaluation episodes; area is the trapezoidal mean over the evaluation iterations.",
+        "verdict_rule": "a claim holds where its paired interval lies above zero; transfer is claimed where both beyond_own_alpha and beyond_random_basis lie above zero",
+    });
+    write_atomic(&dir.join("study.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;
+    write_atomic(&dir.join("study.md"), markdown(study, rows, quick).as_bytes())?;
+    write_forest(dir, study, rows)
+}
+
+const SERIES: [(&str, RGBColor); 3] = [
+    ("PG-ELLA − eNAC", RGBColor(0, 0, 0)),
+    ("PG-ELLA − own α(t)", RGBColor(31, 119, 180)),
+    ("PG-ELLA − random basis", RGBColor(255, 127, 14)),
+];
+
+/// `study.svg`: a forest plot, one row per variant, one panel per measure, the three paired
+/// differences with their 95% intervals, and a zero line.
+fn write_forest(dir: &Path, study: &Study, rows: &[Row]) -> anyhow::Result<()> {
+    type Pick = fn(&Row) -> [Interval; 3];
+    let panels: [(&str, Pick); 3] = [
+        ("initial performance", |r| [r.jumpstart, r.beyond_own_alpha.initial, r.beyond_random_basis.initial]),
+        ("final performance", |r| {
+            [r.final_vs_enac, r.beyond_own_alpha.r#final, r.beyond_random_basis.r#final]
+        }),
+        ("area under the curve", |r| [r.area_vs_enac, r.beyond_own_alpha.area, r.beyond_random_basis.area]),
+    ];
+    let height = 140 + 60 * rows.len() as u32;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (1200, height)).into_drawing_area();
+        root.fill(&WHITE)?;
+        let root = root.titled(
+            &format!("{}: paired differences per variant (mean, 95% interval over seeds)", study.name),
+            ("sans-serif", 20),
+        )?;
+        let (body, legend) = root.split_vertically(height - 60);
+        let columns = body.split_evenly((1, 3));
+        let count = rows.len();
+        for (column, (panel, (title, pick))) in columns.iter().zip(panels).enumerate() {
+            let first = column == 0;
+            let (mut lo, mut hi) = (0.0f64, 0.0f64);
+            for r in rows {
+                for iv in pick(r) {
+                    lo = lo.min(iv.low);
+                    hi = hi.max(iv.high);
+                }
+            }
+            let pad = 0.08 * (hi - lo).max(1e-9);
+            let mut chart = ChartBuilder::on(panel)
+                .caption(title, ("sans-serif", 16))
+                .margin(10)
+                .x_label_area_size(35)
+                .y_label_area_size(if first { 150 } else { 10 })
+                .build_cartesian_2d((lo - pad)..(hi + pad), -0.5..(count as f64 - 0.5))?;
+            let names: Vec<String> = rows.iter().map(|r| r.variant.clone()).collect();
+            chart
+                .configure_mesh()
+                .disable_y_mesh()
+                .y_labels(count)
+                .label_style(("sans-serif", 14))
+                .y_label_formatter(&|y| {
+                    let i = y.round();
+                    if !first || (y - i).abs() > 1e-6 || i < 0.0 {
+                        return String::new();
+                    }
+                    // Row 0 at the top.
+                    names.get(count - 1 - i as usize).cloned().unwrap_or_default()
+                })
+                .x_labels(5)
+                .draw()?;
+            chart.draw_series(std::iter::once(PathElement::new(
+                vec![(0.0, -0.5), (0.0, count as f64 - 0.5)],
+                BLACK.stroke_width(1),
+            )))?;
+            for (i, r) in rows.iter().enumerate() {
+                let y = (count - 1 - i) as f64;
+                for (s, iv) in pick(r).iter().enumerate() {
+                    let (_, color) = SERIES[s];
+                    let yy = y + 0.22 - 0.22 * s as f64;
+                    chart.draw_series(std::iter::once(PathElement::new(
+                        vec![(iv.low, yy), (iv.high, yy)],
+                        color.stroke_width(2),
+                    )))?;
+                    chart.draw_series(std::iter::once(Circle::new((iv.mean, yy), 4, color.filled())))?;
+                }
+            }
+        }
+        let items = legend.split_evenly((1, 3));
+        for (area, (name, color)) in items.iter().zip(SERIES) {
+            area.draw(&PathElement::new(vec![(40, 25), (80, 25)], color.stroke_width(3)))?;
+            area.draw(&Circle::new((60, 25), 4, color.filled()))?;
+            area.draw(&Text::new(name, (90, 17), ("sans-serif", 15)))?;
+        }
+        root.present()?;
+    }
+    write_atomic(&dir.join("study.svg"), svg.as_bytes()).context("writing study.svg")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn iv(mean: f64, low: f64, high: f64) -> Interval {
+        Interval { mean, low, high, n: 5 }
+    }
+
+    fn summary(initial: Interval, r#final: Interval) -> CurveSummary {
+        CurveSummary { curve: String::new(), initial, r#final, area: initial }
+    }
+
+    #[test]
+    fn transfer_is_never_claimed_where_beyond_own_alpha_contains_zero() {
+        let above = iv(0.3, 0.1, 0.5);
+        let zero = iv(0.1, -0.1, 0.3);
+        let below = iv(-0.3, -0.5, -0.1);
+        let v = verdict(&above, &zero, &summary(zero, zero), &summary(above, above));
+        assert_eq!(
+            v,
+            "jumpstart over eNAC: yes; final over eNAC: no, interval contains zero; start: no transfer beyond own α; end: no transfer beyond own α"
+        );
+        let v = verdict(&above, &above, &summary(above, below), &summary(zero, above));
+        assert!(v.contains("start: above own α but not above a random basis"), "{v}");
+        assert!(v.contains("end: below own α"), "{v}");
+        let v = verdict(&above, &above, &summary(above, above), &summary(above, above));
+        assert!(v.ends_with("start: transfer (above own α and a random basis); end: transfer (above own α and a random basis)"), "{v}");
+        let one = Interval { mean: 1.0, low: 1.0, high: 1.0, n: 1 };
+        assert_eq!(verdict(&one, &one, &summary(one, one), &summary(one, one)), "one seed: no verdict");
+    }
+}
