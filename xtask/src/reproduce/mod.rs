@@ -4,6 +4,7 @@ mod config;
 mod outputs;
 pub mod progress;
 mod protocol;
+mod state;
 pub mod stats;
 
 use std::path::{Path, PathBuf};

@@ -23,7 +23,7 @@ use super::config::{
     AlphaKind, Experiment, FirstVisitKind, InitialPolicy, Ranges, SpaceKind, fraction_names,
 };
 use super::progress::Progress;
-use crate::io::write_atomic;
+use super::state::{self, load, save};
 
 pub use policy_gradient::derive_seed as mix;
 
@@ -238,7 +238,6 @@ pub struct LearningSummary {
 /// learner holds of each task, and the random basis of the control.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Snapshots {
-    config: u64,
     /// One per fraction, in the experiment's order.
     pub bases: Vec<BasisSnapshot>,
     /// `α(t)` of every task as the final learner holds it.
@@ -256,7 +255,6 @@ pub struct Snapshots {
 /// Each task's trained policy and training rate (`alpha = "trained"`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct Pretraining {
-    config: u64,
     policies: Vec<Vec<f64>>,
     rates: Vec<f64>,
     trajectories: u64,
@@ -266,8 +264,9 @@ struct Pretraining {
 /// Progress of a learning phase, saved beside the learner's checkpoint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct LearningProgress {
-    config: u64,
     done: usize,
+    /// CRC-32 of the learner's checkpoint written with this progress.
+    checkpoint_crc32: u32,
     bases: Vec<BasisSnapshot>,
     /// Wall time spent on the sessions done so far.
     #[serde(default)]
@@ -276,7 +275,6 @@ struct LearningProgress {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct SavedCurve {
-    config: u64,
     curve: Curve,
     #[serde(default)]
     time: Option<UnitTime>,
@@ -334,11 +332,10 @@ pub fn run(
                     let clock = Instant::now();
                     let (points, in_bounds) = evaluate_curve(experiment, &tasks, &starts, seed, progress)?;
                     let saved = SavedCurve {
-                        config: fingerprint,
                         curve: Curve { name: name.clone(), seed: seed_index, points, in_bounds },
                         time: Some(unit_time(clock.elapsed().as_secs_f64())),
                     };
-                    save(&path, &saved)?;
+                    save(&path, fingerprint, &saved)?;
                     saved
                 }
             };
@@ -352,51 +349,6 @@ pub fn run(
 fn fingerprint(experiment: &Experiment) -> u64 {
     let text = serde_json::to_string(experiment).expect("the experiment serializes");
     text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
-}
-
-fn load<T: for<'de> Deserialize<'de> + HasFingerprint>(
-    path: &Path,
-    resume: bool,
-    fingerprint: u64,
-) -> anyhow::Result<Option<T>> {
-    if !resume || !path.exists() {
-        return Ok(None);
-    }
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let value: T = serde_json::from_str(&text)
-        .with_context(|| format!("{} is not a valid state file", path.display()))?;
-    if value.fingerprint() != fingerprint {
-        bail!("{} was written with a different configuration; rerun without --resume", path.display());
-    }
-    Ok(Some(value))
-}
-
-trait HasFingerprint {
-    fn fingerprint(&self) -> u64;
-}
-impl HasFingerprint for SavedCurve {
-    fn fingerprint(&self) -> u64 {
-        self.config
-    }
-}
-impl HasFingerprint for Snapshots {
-    fn fingerprint(&self) -> u64 {
-        self.config
-    }
-}
-impl HasFingerprint for Pretraining {
-    fn fingerprint(&self) -> u64 {
-        self.config
-    }
-}
-impl HasFingerprint for LearningProgress {
-    fn fingerprint(&self) -> u64 {
-        self.config
-    }
-}
-
-fn save<T: Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
-    write_atomic(path, serde_json::to_string(value)?.as_bytes())
 }
 
 /// The session order: `passes` rounds, each drawing tasks uniformly with repetition until every
@@ -507,14 +459,8 @@ fn pretrain(phase: &Phase<'_>) -> anyhow::Result<Pretraining> {
         * learning.training_rates.len()
         * learning.training_iterations
         * learning.training_trajectories) as u64;
-    let result = Pretraining {
-        config: phase.fingerprint,
-        policies,
-        rates,
-        trajectories,
-        seconds: clock.elapsed().as_secs_f64(),
-    };
-    save(&path, &result)?;
+    let result = Pretraining { policies, rates, trajectories, seconds: clock.elapsed().as_secs_f64() };
+    save(&path, phase.fingerprint, &result)?;
     Ok(result)
 }
 
@@ -595,6 +541,13 @@ fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
     // writes leaves them apart, and then the phase restarts, which gives the same result).
     let saved = match load::<LearningProgress>(&progress_path, phase.resume, phase.fingerprint)? {
         Some(p) if checkpoint.exists() => {
+            if state::file_crc(&checkpoint)? != p.checkpoint_crc32 {
+                bail!(
+                    "{} is not the checkpoint {} was written with (copied from another run?); remove both or rerun without --resume",
+                    checkpoint.display(),
+                    progress_path.display()
+                );
+            }
             let learner = Learner::restore(&checkpoint)?;
             (usize::try_from(learner.sessions()).ok() == Some(p.done))
                 .then_some((learner, p.done, p.bases, p.seconds))
@@ -632,9 +585,10 @@ fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
             learner.checkpoint(&checkpoint)?;
             save(
                 &progress_path,
+                phase.fingerprint,
                 &LearningProgress {
-                    config: phase.fingerprint,
                     done: start,
+                    checkpoint_crc32: state::file_crc(&checkpoint)?,
                     bases: bases.clone(),
                     seconds: seconds(),
                 },
@@ -668,7 +622,6 @@ fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
     let trajectories = (order.len() * learning.inner_steps * learning.trajectories) as u64
         + pretraining.as_ref().map_or(0, |p| p.trajectories);
     let snapshots = Snapshots {
-        config: phase.fingerprint,
         bases: ordered,
         own_alpha,
         random: BasisSnapshot { fraction: 1.0, basis: basis_r, coefficients: coefficients_r },
@@ -676,7 +629,7 @@ fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
         trajectories,
         time: Some(unit_time(seconds() + pretraining.as_ref().map_or(0.0, |p| p.seconds))),
     };
-    save(&done_path, &snapshots)?;
+    save(&done_path, phase.fingerprint, &snapshots)?;
     let _ = std::fs::remove_file(&checkpoint);
     let _ = std::fs::remove_file(&progress_path);
     Ok(snapshots)
@@ -814,8 +767,9 @@ mod tests {
             .map(|e| e.unwrap().path())
             .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with(prefix))
             .map(|p| {
+                let text = std::fs::read_to_string(p).unwrap();
                 let value: serde_json::Value =
-                    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+                    serde_json::from_str(text.split_once('\n').unwrap().1).unwrap();
                 value["time"]["seconds"].as_f64().unwrap()
             })
             .sum()
@@ -947,13 +901,96 @@ mod tests {
         let dir = scratch("untimed");
         let whole = run(&experiment, &ranges, &dir, false, &progress).unwrap();
         let path = dir.join("state").join("seed0-pg.json");
-        let mut value: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        let fp = fingerprint(&experiment);
+        let mut value: serde_json::Value = load(&path, true, fp).unwrap().unwrap();
         value.as_object_mut().unwrap().remove("time");
-        std::fs::write(&path, value.to_string()).unwrap();
+        save(&path, fp, &value).unwrap();
         let resumed = run(&experiment, &ranges, &dir, true, &progress).unwrap();
         assert_eq!(resumed.curves, whole.curves);
         assert_eq!(resumed.timing.untimed, 1);
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn state_from_another_unit_another_run_or_edited_is_refused_on_resume() {
+        let (experiment, ranges) = quick_sm();
+        let progress = Progress::new();
+        let dir = scratch("foreign");
+        run(&experiment, &ranges, &dir, false, &progress).unwrap();
+        let state = dir.join("state");
+        let refused = |what: &str| {
+            let message = format!("{:#}", run(&experiment, &ranges, &dir, true, &progress).unwrap_err());
+            assert!(message.contains(what), "expected {what:?} in {message}");
+        };
+        // Swapped seeds: each file holds the other's unit.
+        let (a, b) = (state.join("seed0-learning.json"), state.join("seed1-learning.json"));
+        let (text_a, text_b) = (std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+        std::fs::write(&a, &text_b).unwrap();
+        std::fs::write(&b, &text_a).unwrap();
+        refused("holds unit `seed1-learning`, not `seed0-learning`");
+        std::fs::write(&a, &text_a).unwrap();
+        std::fs::write(&b, &text_b).unwrap();
+        // A copied curve (this used to crash the summary).
+        let pg0 = std::fs::read(state.join("seed0-pg.json")).unwrap();
+        std::fs::write(state.join("seed1-pg.json"), &pg0).unwrap();
+        refused("holds unit `seed0-pg`, not `seed1-pg`");
+        // One digit edited in a curve.
+        let other = scratch("foreign-other");
+        run(&experiment, &ranges, &other, false, &progress).unwrap();
+        let pg1 = std::fs::read(other.join("state/seed1-pg.json")).unwrap();
+        let text = String::from_utf8(pg1.clone()).unwrap();
+        let at = text.find("\"points\":[[0,-").unwrap() + 14;
+        let mut edited = pg1.clone();
+        edited[at] = if edited[at] == b'1' { b'2' } else { b'1' };
+        std::fs::write(state.join("seed1-pg.json"), &edited).unwrap();
+        refused("checksum does not match");
+        std::fs::write(state.join("seed1-pg.json"), &pg1).unwrap();
+        // The same unit from a run with another base seed.
+        let mut seed9 = experiment.clone();
+        seed9.seed = 9;
+        run(&seed9, &ranges, &other, false, &progress).unwrap();
+        std::fs::copy(other.join("state/seed1-pg.json"), state.join("seed1-pg.json")).unwrap();
+        refused("another configuration or base seed");
+        std::fs::write(state.join("seed1-pg.json"), &pg1).unwrap();
+        // Restored, the run resumes.
+        run(&experiment, &ranges, &dir, true, &progress).unwrap();
+        let _ = std::fs::remove_dir_all(dir);
+        let _ = std::fs::remove_dir_all(other);
+    }
+
+    #[test]
+    fn a_checkpoint_that_is_not_the_one_the_progress_was_written_with_is_refused() {
+        let (experiment, ranges) = quick_sm();
+        let (seed, tasks, initial) = seed_tasks(&experiment, &ranges, 0).unwrap();
+        let dir = scratch("checkpoint");
+        std::fs::create_dir_all(&dir).unwrap();
+        let progress = Progress::new();
+        let phase = Phase {
+            experiment: &experiment,
+            tasks: &tasks,
+            initial: &initial,
+            seed,
+            prefix: dir.join("seed0-learning"),
+            fingerprint: fingerprint(&experiment),
+            resume: true,
+            progress: &progress,
+        };
+        // A learner's checkpoint from elsewhere, beside a progress file that names another.
+        let mut learner = Learner::new(pgella_config(&experiment, seed).unwrap(), experiment.dim()).unwrap();
+        learner.checkpoint(&dir.join("seed0-learning.ckpt")).unwrap();
+        let saved = LearningProgress { done: 0, checkpoint_crc32: 0, bases: Vec::new(), seconds: 0.0 };
+        save(&dir.join("seed0-learning-progress.json"), phase.fingerprint, &saved).unwrap();
+        let message = format!("{:#}", learning_phase(&phase).unwrap_err());
+        assert!(message.contains("is not the checkpoint"), "{message}");
+        // With the right checksum it resumes (from zero sessions, to the same result).
+        let right = LearningProgress {
+            checkpoint_crc32: state::file_crc(&dir.join("seed0-learning.ckpt")).unwrap(),
+            ..saved
+        };
+        save(&dir.join("seed0-learning-progress.json"), phase.fingerprint, &right).unwrap();
+        let resumed = learning_phase(&phase).unwrap();
+        let fresh = learning_phase(&Phase { resume: false, ..phase }).unwrap();
+        assert_eq!(Snapshots { time: None, ..resumed }, Snapshots { time: None, ..fresh });
         let _ = std::fs::remove_dir_all(dir);
     }
 }
