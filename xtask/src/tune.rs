@@ -38,7 +38,7 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     let path = args.config.clone().unwrap_or_else(|| experiment_path(args.domain));
     let (experiment, ranges) = Experiment::load(&path)?;
     let seed = mix(experiment.seed, 0x7475_6e65, 0);
-    let tasks: Vec<_> = (0..10).map(|i| ranges.sample(mix(seed, 1, i))).collect();
+    let tasks: Vec<_> = (0..10).map(|i| ranges.sample(mix(seed, 1, i))).collect::<Result<_, _>>()?;
     let p = dynamics::Environment::state_dim(&tasks[0]);
     let template =
         LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, p, experiment.policy.sigma.clone())?;

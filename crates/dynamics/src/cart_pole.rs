@@ -109,7 +109,11 @@ impl CartPoleRanges {
     /// m and `θ₀ ~ U[−0.2, 0.2]` rad, `σ_0 = (0.05, 0.05, 0.02, 0.02)`; the episode ends when
     /// the pole passes horizontal (`|θ| > π/2`), the cart leaves `|x| ≤ 5` m, or a speed exceeds
     /// 20 (m/s or rad/s).
-    pub fn sample(&self, seed: u64) -> Task<CartPole> {
+    ///
+    /// # Errors
+    /// As [`CartPoleRanges::check`].
+    pub fn sample(&self, seed: u64) -> crate::Result<Task<CartPole>> {
+        self.check()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mc = rng.random_range(self.mc[0]..=self.mc[1]);
         let mp = rng.random_range(self.mp[0]..=self.mp[1]);
@@ -117,7 +121,7 @@ impl CartPoleRanges {
         let d = rng.random_range(self.d[0]..=self.d[1]);
         let x0 = rng.random_range(-0.5..=0.5);
         let th0 = rng.random_range(-0.2..=0.2);
-        Task {
+        Ok(Task {
             system: CartPole { mc, mp, l, i: mp * l * l / 3.0, d },
             dt: self.dt,
             substeps: 1,
@@ -125,6 +129,20 @@ impl CartPoleRanges {
             initial_mean: vec![x0, 0.0, th0, 0.0],
             initial_std: vec![0.05, 0.05, 0.02, 0.02],
             bounds: vec![5.0, 20.0, std::f64::consts::FRAC_PI_2, 20.0],
-        }
+        })
+    }
+
+    /// Checks the ranges: masses and length `> 0`, damping `≥ 0`, each finite with
+    /// `low ≤ high`, and `0 < dt ≤` [`MAX_DT`](crate::MAX_DT).
+    ///
+    /// # Errors
+    /// The first range or parameter that fails, by name.
+    pub fn check(&self) -> crate::Result<()> {
+        use crate::error::{Sign, range, time_step};
+        range("mc", self.mc, Sign::Positive)?;
+        range("mp", self.mp, Sign::Positive)?;
+        range("l", self.l, Sign::Positive)?;
+        range("d", self.d, Sign::NonNegative)?;
+        time_step(self.dt, crate::MAX_DT)
     }
 }

@@ -51,13 +51,22 @@ impl Domain {
         Self::ALL.into_iter().find(|d| d.name() == name)
     }
 
-    /// A task drawn from the paper's ranges with the default choices, from `seed`.
+    /// A task drawn from the paper's ranges with the default choices, from `seed`. (The default
+    /// ranges always pass their check; a test holds them to it.)
     pub fn sample(self, seed: u64) -> AnyTask {
         match self {
-            Self::MassSpring => AnyTask::MassSpring(MassSpringRanges::default().sample(seed)),
-            Self::CartPole => AnyTask::CartPole(CartPoleRanges::default().sample(seed)),
-            Self::ThreeLink => AnyTask::ThreeLink(ThreeLinkRanges::default().sample(seed)),
-            Self::Quadrotor => AnyTask::Quadrotor(QuadrotorRanges::default().sample(seed)),
+            Self::MassSpring => {
+                AnyTask::MassSpring(MassSpringRanges::default().sample(seed).expect(DEFAULTS_ARE_VALID))
+            }
+            Self::CartPole => {
+                AnyTask::CartPole(CartPoleRanges::default().sample(seed).expect(DEFAULTS_ARE_VALID))
+            }
+            Self::ThreeLink => {
+                AnyTask::ThreeLink(ThreeLinkRanges::default().sample(seed).expect(DEFAULTS_ARE_VALID))
+            }
+            Self::Quadrotor => {
+                AnyTask::Quadrotor(QuadrotorRanges::default().sample(seed).expect(DEFAULTS_ARE_VALID))
+            }
             Self::Linear => AnyTask::Linear(LinearSystem::sample_oscillator(seed)),
         }
     }
@@ -68,6 +77,9 @@ impl std::fmt::Display for Domain {
         f.write_str(self.name())
     }
 }
+
+/// The default ranges pass their checks (`the_default_ranges_are_valid`).
+const DEFAULTS_ARE_VALID: &str = "the default ranges are valid";
 
 /// A task of any domain.
 #[derive(Debug, Clone, PartialEq, Serialize)]

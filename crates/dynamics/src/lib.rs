@@ -2,6 +2,7 @@
 
 pub mod cart_pole;
 mod domain;
+mod error;
 mod linalg;
 pub mod linear;
 pub mod lqr;
@@ -12,6 +13,7 @@ mod task;
 pub mod three_link;
 
 pub use domain::{AnyTask, Domain};
+pub use error::{Error, MAX_DT, Result};
 pub use linalg::{discretize, expm};
 pub use system::{Rk4, System};
 pub use task::{Environment, StepOutcome, Task, Termination};

@@ -71,14 +71,19 @@ impl MassSpringRanges {
     /// Choices where the paper is silent: the mass starts near rest at a task-specific
     /// position, `μ_0 = (p₀, 0)` with `p₀ ~ U[−1, 1]`, `σ_0 = (0.1, 0.1)`; the episode ends if
     /// `|p − i| > 20` m or `|ṗ| > 50` m/s.
-    pub fn sample(&self, seed: u64) -> Task<MassSpringDamper> {
+    ///
+    /// # Errors
+    /// [`Error::InvalidRange`](crate::Error) or [`Error::InvalidParameter`](crate::Error) for
+    /// ranges that are not finite, reversed, or unphysical (see [`MassSpringRanges::check`]).
+    pub fn sample(&self, seed: u64) -> crate::Result<Task<MassSpringDamper>> {
+        self.check()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let k = rng.random_range(self.k[0]..=self.k[1]);
         let d = rng.random_range(self.d[0]..=self.d[1]);
         let m = rng.random_range(self.m[0]..=self.m[1]);
         let goal = [f64::from(rng.random_range(0..=self.max_goal)), 0.0];
         let p0 = rng.random_range(-1.0..=1.0);
-        Task {
+        Ok(Task {
             system: MassSpringDamper { k, d, m, goal },
             dt: self.dt,
             substeps: 1,
@@ -86,6 +91,19 @@ impl MassSpringRanges {
             initial_mean: vec![p0, 0.0],
             initial_std: vec![0.1, 0.1],
             bounds: vec![20.0, 50.0],
-        }
+        })
+    }
+
+    /// Checks the ranges: `k > 0`, `d ≥ 0`, `m > 0`, each finite with `low ≤ high`, and
+    /// `0 < dt ≤` [`MAX_DT`](crate::MAX_DT).
+    ///
+    /// # Errors
+    /// The first range or parameter that fails, by name.
+    pub fn check(&self) -> crate::Result<()> {
+        use crate::error::{Sign, range, time_step};
+        range("k", self.k, Sign::Positive)?;
+        range("d", self.d, Sign::NonNegative)?;
+        range("m", self.m, Sign::Positive)?;
+        time_step(self.dt, crate::MAX_DT)
     }
 }

@@ -156,7 +156,11 @@ impl QuadrotorRanges {
     /// off level, `μ_0 = (φ₀, θ₀, ψ₀, 0, 0, 0)` with each angle `~ U[−0.2, 0.2]` rad,
     /// `σ_0 = 0.02` for every component; the episode ends when roll or pitch passes `π/2`, yaw
     /// passes `π`, or a rate exceeds 20 rad/s.
-    pub fn sample(&self, seed: u64) -> Task<Quadrotor> {
+    ///
+    /// # Errors
+    /// As [`QuadrotorRanges::check`].
+    pub fn sample(&self, seed: u64) -> crate::Result<Task<Quadrotor>> {
+        self.check()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let ixx = rng.random_range(self.ixx[0]..=self.ixx[1]);
         let iyy = rng.random_range(self.iyy[0]..=self.iyy[1]);
@@ -164,7 +168,7 @@ impl QuadrotorRanges {
         let l = rng.random_range(self.l[0]..=self.l[1]);
         let angles = [(); 3].map(|()| rng.random_range(-0.2..=0.2));
         let half = std::f64::consts::FRAC_PI_2;
-        Task {
+        Ok(Task {
             system: Quadrotor { m: self.m, l, ixx, iyy, izz, jr: self.jr, b: self.b, d: self.d },
             dt: self.dt,
             substeps: 1,
@@ -172,6 +176,25 @@ impl QuadrotorRanges {
             initial_mean: vec![angles[0], angles[1], angles[2], 0.0, 0.0, 0.0],
             initial_std: vec![0.02; 6],
             bounds: vec![half, half, std::f64::consts::PI, 20.0, 20.0, 20.0],
-        }
+        })
+    }
+
+    /// Checks the ranges: inertias, arm length, mass and thrust factor `> 0` (a zero thrust
+    /// factor leaves the rotors without effect and the hover undefined), drag factor and rotor
+    /// inertia `≥ 0`, each finite with `low ≤ high`, and `0 < dt ≤` [`MAX_DT`](crate::MAX_DT).
+    ///
+    /// # Errors
+    /// The first range or parameter that fails, by name.
+    pub fn check(&self) -> crate::Result<()> {
+        use crate::error::{Sign, parameter, range, time_step};
+        range("ixx", self.ixx, Sign::Positive)?;
+        range("iyy", self.iyy, Sign::Positive)?;
+        range("izz", self.izz, Sign::Positive)?;
+        range("l", self.l, Sign::Positive)?;
+        parameter("m", self.m, Sign::Positive)?;
+        parameter("b", self.b, Sign::Positive)?;
+        parameter("d", self.d, Sign::NonNegative)?;
+        parameter("jr", self.jr, Sign::NonNegative)?;
+        time_step(self.dt, crate::MAX_DT)
     }
 }

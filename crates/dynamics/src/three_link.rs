@@ -247,7 +247,11 @@ impl ThreeLinkRanges {
     /// equilibrium at the origin; `μ_0 = (x₀, φ₀₁, φ₀₂, φ₀₃, 0, 0, 0, 0)` with `x₀ ~ U[−0.2, 0.2]`
     /// m and `φ₀ᵢ ~ U[−0.05, 0.05]` rad, `σ_0 = 0.01` for every component; the episode ends when
     /// a link passes horizontal, the cart leaves `|x| ≤ 5` m, or a speed exceeds 30.
-    pub fn sample(&self, seed: u64) -> Task<ThreeLinkCartPole> {
+    ///
+    /// # Errors
+    /// As [`ThreeLinkRanges::check`].
+    pub fn sample(&self, seed: u64) -> crate::Result<Task<ThreeLinkCartPole>> {
+        self.check()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mc = rng.random_range(self.mc[0]..=self.mc[1]);
         let l = self.l.map(|r| rng.random_range(r[0]..=r[1]));
@@ -257,7 +261,7 @@ impl ThreeLinkRanges {
         let phi0 = [(); 3].map(|()| rng.random_range(-0.05..=0.05));
         let half = std::f64::consts::FRAC_PI_2;
         let system = ThreeLinkCartPole { mc, dc: self.dc, m: self.m, l, a: l.map(|v| v / 2.0), i, d };
-        Task {
+        Ok(Task {
             system,
             dt: self.dt,
             substeps: system.substeps(self.dt, self.stiffness),
@@ -265,6 +269,40 @@ impl ThreeLinkRanges {
             initial_mean: vec![x0, phi0[0], phi0[1], phi0[2], 0.0, 0.0, 0.0, 0.0],
             initial_std: vec![0.01; 8],
             bounds: vec![5.0, half, half, half, 30.0, 30.0, 30.0, 30.0],
-        }
+        })
     }
+
+    /// Checks the ranges: cart mass, lengths, inertias and link masses `> 0`, damping `≥ 0`,
+    /// each finite with `low ≤ high`; `stiffness` in `(0, 2.785)`, RK4's stability interval;
+    /// and `0 < dt ≤` [`ThreeLinkRanges::MAX_DT`] (the stiff links need up to
+    /// `dt · 6000 s⁻¹ / stiffness` RK4 substeps per step).
+    ///
+    /// # Errors
+    /// The first range or parameter that fails, by name.
+    pub fn check(&self) -> crate::Result<()> {
+        use crate::error::{Error, Sign, parameter, range, time_step};
+        range("mc", self.mc, Sign::Positive)?;
+        for (j, r) in self.l.iter().enumerate() {
+            range(&format!("l[{j}]"), *r, Sign::Positive)?;
+        }
+        for (j, r) in self.d.iter().enumerate() {
+            range(&format!("d[{j}]"), *r, Sign::NonNegative)?;
+        }
+        range("i", self.i, Sign::Positive)?;
+        for (j, m) in self.m.iter().enumerate() {
+            parameter(&format!("m[{j}]"), *m, Sign::Positive)?;
+        }
+        parameter("dc", self.dc, Sign::NonNegative)?;
+        if !(self.stiffness > 0.0 && self.stiffness < 2.785) {
+            return Err(Error::InvalidParameter {
+                key: "stiffness".into(),
+                value: self.stiffness,
+                why: "must lie in (0, 2.785), RK4's stability interval",
+            });
+        }
+        time_step(self.dt, Self::MAX_DT)
+    }
+
+    /// The longest control period accepted, s (the paper's systems use 0.01).
+    pub const MAX_DT: f64 = 0.05;
 }

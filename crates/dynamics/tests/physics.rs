@@ -131,7 +131,7 @@ fn three_link_reduces_to_the_cart_pole_when_links_two_and_three_vanish() {
 proptest! {
     #[test]
     fn mass_matrix_is_symmetric_positive_definite(seed in any::<u64>(), q in proptest::array::uniform4(-3.0f64..3.0)) {
-        let system = ThreeLinkRanges::default().sample(seed).system;
+        let system = ThreeLinkRanges::default().sample(seed).unwrap().system;
         let m = system.mass_matrix(&q);
         let mm = Mat::from_fn(4, 4, |i, j| m[i][j]);
         for i in 0..4 {
@@ -146,23 +146,23 @@ proptest! {
     #[test]
     fn samplers_stay_in_range_and_are_deterministic(seed in any::<u64>()) {
         let sm = MassSpringRanges::default();
-        let t = sm.sample(seed);
-        prop_assert_eq!(&t, &sm.sample(seed));
+        let t = sm.sample(seed).unwrap();
+        prop_assert_eq!(&t, &sm.sample(seed).unwrap());
         let s = t.system;
         prop_assert!((sm.k[0]..=sm.k[1]).contains(&s.k) && (sm.d[0]..=sm.d[1]).contains(&s.d) && (sm.m[0]..=sm.m[1]).contains(&s.m));
         prop_assert!(s.goal[0] >= 0.0 && s.goal[0] <= 5.0 && s.goal[0].fract() == 0.0 && s.goal[1] == 0.0);
 
         let cp = CartPoleRanges::default();
-        let t = cp.sample(seed);
-        prop_assert_eq!(&t, &cp.sample(seed));
+        let t = cp.sample(seed).unwrap();
+        prop_assert_eq!(&t, &cp.sample(seed).unwrap());
         let s = t.system;
         prop_assert!((cp.mc[0]..=cp.mc[1]).contains(&s.mc) && (cp.mp[0]..=cp.mp[1]).contains(&s.mp));
         prop_assert!((cp.l[0]..=cp.l[1]).contains(&s.l) && (cp.d[0]..=cp.d[1]).contains(&s.d));
         prop_assert!((s.i - s.mp * s.l * s.l / 3.0).abs() < 1e-15);
 
         let tl = ThreeLinkRanges::default();
-        let t = tl.sample(seed);
-        prop_assert_eq!(&t, &tl.sample(seed));
+        let t = tl.sample(seed).unwrap();
+        prop_assert_eq!(&t, &tl.sample(seed).unwrap());
         let s = t.system;
         prop_assert!((tl.mc[0]..=tl.mc[1]).contains(&s.mc));
         for k in 0..3 {
@@ -172,8 +172,8 @@ proptest! {
         }
 
         let qr = QuadrotorRanges::default();
-        let t = qr.sample(seed);
-        prop_assert_eq!(&t, &qr.sample(seed));
+        let t = qr.sample(seed).unwrap();
+        prop_assert_eq!(&t, &qr.sample(seed).unwrap());
         let s = t.system;
         prop_assert!((qr.ixx[0]..=qr.ixx[1]).contains(&s.ixx) && (qr.iyy[0]..=qr.iyy[1]).contains(&s.iyy));
         prop_assert!((qr.izz[0]..=qr.izz[1]).contains(&s.izz) && (qr.l[0]..=qr.l[1]).contains(&s.l));
@@ -181,7 +181,7 @@ proptest! {
 
     #[test]
     fn quadrotor_jacobians_match_finite_differences(seed in any::<u64>()) {
-        let q = QuadrotorRanges::default().sample(seed).system;
+        let q = QuadrotorRanges::default().sample(seed).unwrap().system;
         let (a, b) = q.hover_linearization();
         let (fa, fb) = linearize(&q, &[0.0; 6], &[0.0; 4], 1e-4);
         prop_assert!((&a - &fa).norm_max() < 1e-8);
@@ -191,14 +191,14 @@ proptest! {
 
 #[test]
 fn different_seeds_give_different_tasks() {
-    let a = CartPoleRanges::default().sample(1);
-    let b = CartPoleRanges::default().sample(2);
+    let a = CartPoleRanges::default().sample(1).unwrap();
+    let b = CartPoleRanges::default().sample(2).unwrap();
     assert_ne!(a, b);
 }
 
 #[test]
 fn quadrotor_hovers_at_the_hover_speed() {
-    let q = QuadrotorRanges::default().sample(3).system;
+    let q = QuadrotorRanges::default().sample(3).unwrap().system;
     let wh = q.hover_speed();
     assert!((4.0 * q.b * wh * wh - q.m * GRAVITY).abs() < 1e-12);
     // Level or tilted, at rest with all rotors at ω_h, nothing accelerates.
@@ -235,7 +235,7 @@ fn cart_pole_jacobian_matches_finite_differences_of_the_closed_form() {
 #[test]
 fn lqr_stabilizes_every_quadrotor_task() {
     for seed in 0..15 {
-        let task = QuadrotorRanges::default().sample(seed);
+        let task = QuadrotorRanges::default().sample(seed).unwrap();
         let (a, b) = task.system.hover_linearization();
         let (ad, bd) = discretize(&a, &b, task.dt);
         let q = Mat::from_fn(6, 6, |i, j| if i == j { if i < 3 { 1.0 } else { 0.1 } } else { 0.0 });
@@ -267,7 +267,7 @@ fn lqr_rejects_an_uncontrollable_unstable_pair() {
 
 #[test]
 fn leaving_the_domain_is_reported_and_the_state_stays_finite() {
-    let task = CartPoleRanges::default().sample(0);
+    let task = CartPoleRanges::default().sample(0).unwrap();
     let mut rk4 = Rk4::new(4);
     let mut x = task.initial_mean.clone();
     let mut ended = None;
@@ -331,14 +331,14 @@ fn three_link_substeps_resolve_the_stiff_joint_damping() {
         out
     };
     let ranges = ThreeLinkRanges::default();
-    let mut corner = ranges.sample(11);
+    let mut corner = ranges.sample(11).unwrap();
     corner.system.l[2] = 0.1;
     corner.system.a[2] = 0.05;
     corner.system.d[2] = 0.2;
     corner.system.i[2] = 1e-6;
     corner.substeps = corner.system.substeps(corner.dt, ranges.stiffness);
     assert!(corner.system.damping_rate() * 1e-3 > 2.785, "the corner is stiffer than a 1 ms step resolves");
-    let mut tasks: Vec<_> = (0..60).map(|seed| ranges.sample(seed)).collect();
+    let mut tasks: Vec<_> = (0..60).map(|seed| ranges.sample(seed).unwrap()).collect();
     tasks.push(corner.clone());
     for task in &tasks {
         assert!(task.system.damping_rate() * task.dt / task.substeps as f64 <= ranges.stiffness);
@@ -362,7 +362,7 @@ fn three_link_damping_is_fastest_upright() {
     // The substeps are set from λ_max at q = 0; no other configuration damps faster.
     let ranges = ThreeLinkRanges::default();
     for seed in 0..50 {
-        let system = ranges.sample(seed).system;
+        let system = ranges.sample(seed).unwrap().system;
         let upright = system.damping_rate();
         assert!(upright > 100.0 && upright.is_finite());
         for k in 0..40 {

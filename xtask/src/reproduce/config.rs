@@ -224,13 +224,16 @@ pub enum Ranges {
 
 impl Ranges {
     /// A task drawn from the ranges with `seed`.
-    pub fn sample(&self, seed: u64) -> AnyTask {
-        match self {
-            Self::MassSpring(r) => AnyTask::MassSpring(r.sample(seed)),
-            Self::CartPole(r) => AnyTask::CartPole(r.sample(seed)),
-            Self::ThreeLink(r) => AnyTask::ThreeLink(r.sample(seed)),
-            Self::Quadrotor(r) => AnyTask::Quadrotor(r.sample(seed)),
-        }
+    ///
+    /// # Errors
+    /// When the ranges fail their check (the error names the key and its value).
+    pub fn sample(&self, seed: u64) -> Result<AnyTask, dynamics::Error> {
+        Ok(match self {
+            Self::MassSpring(r) => AnyTask::MassSpring(r.sample(seed)?),
+            Self::CartPole(r) => AnyTask::CartPole(r.sample(seed)?),
+            Self::ThreeLink(r) => AnyTask::ThreeLink(r.sample(seed)?),
+            Self::Quadrotor(r) => AnyTask::Quadrotor(r.sample(seed)?),
+        })
     }
 }
 
@@ -356,15 +359,7 @@ impl Experiment {
             Domain::Quadrotor => Ranges::Quadrotor(table.try_into().context("in table `ranges`")?),
             Domain::Linear => bail!("key `domain` = \"linear\": the experiments are sm, cp, 3cp and quad"),
         };
-        if let Ranges::ThreeLink(r) = &ranges
-            && !(r.stiffness > 0.0 && r.stiffness < 2.785)
-        {
-            bail!(
-                "key `ranges.stiffness` = {}: must lie in (0, 2.785), RK4's stability interval",
-                r.stiffness
-            );
-        }
-        let sample = ranges.sample(0);
+        let sample = ranges.sample(0).map_err(|e| anyhow::anyhow!("in table `ranges`: {e}"))?;
         if self.policy.sigma.len() != dynamics::Environment::action_dim(&sample) {
             bail!(
                 "key `policy.sigma` has {} entries: the domain has {} action dimensions",
@@ -457,6 +452,27 @@ mod tests {
         for (from, to) in [("alpha = \"one_step\"", "alpha = \"trained\""), ("passes = 1", "passes = 10")] {
             sm_with(from, to).unwrap();
         }
+    }
+
+    #[test]
+    fn the_ranges_are_validated_with_the_key_and_value() {
+        let error = |from: &str, to: &str| format!("{:#}", sm_with(from, to).unwrap_err());
+        for (to, expected) in [
+            ("dt = 0", "`dt` = 0"),
+            ("dt = -0.05", "`dt` = -0.05"),
+            ("dt = nan", "`dt` = NaN"),
+            ("dt = inf", "`dt` = inf"),
+        ] {
+            let message = error("dt = 0.05", to);
+            assert!(message.contains("in table `ranges`") && message.contains(expected), "{message}");
+        }
+        for (to, expected) in
+            [("m = [0.0, 0.0]", "range `m` = [0, 0]"), ("m = [-1.0, -0.5]", "range `m` = [-1, -0.5]")]
+        {
+            let message = error("m = [0.5, 5.0]", to);
+            assert!(message.contains(expected), "{message}");
+        }
+        assert!(error("k = [1.0, 10.0]", "k = [10.0, 1.0]").contains("the lower end exceeds the upper end"));
     }
 
     #[test]

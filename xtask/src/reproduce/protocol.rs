@@ -648,8 +648,9 @@ pub fn seed_tasks(
     seed_index: usize,
 ) -> anyhow::Result<(u64, Vec<AnyTask>, Vec<Vec<f64>>)> {
     let seed = mix(experiment.seed, 0, seed_index as u64);
-    let tasks: Vec<AnyTask> =
-        (0..experiment.tasks).map(|i| ranges.sample(mix(seed, TASK_DRAWS, i as u64))).collect();
+    let tasks: Vec<AnyTask> = (0..experiment.tasks)
+        .map(|i| ranges.sample(mix(seed, TASK_DRAWS, i as u64)))
+        .collect::<Result<_, _>>()?;
     let initial = tasks.iter().map(|t| initial_policy(experiment, t)).collect::<anyhow::Result<_>>()?;
     Ok((seed, tasks, initial))
 }

@@ -1,0 +1,68 @@
+//! Every sampler refuses ranges that are not finite, reversed or unphysical, with a typed error
+//! naming the field and its value, instead of panicking or sampling nonsense.
+
+use dynamics::cart_pole::CartPoleRanges;
+use dynamics::mass_spring::MassSpringRanges;
+use dynamics::quadrotor::QuadrotorRanges;
+use dynamics::three_link::ThreeLinkRanges;
+use dynamics::{Domain, Error};
+
+fn message<T: std::fmt::Debug>(r: Result<T, Error>) -> String {
+    r.unwrap_err().to_string()
+}
+
+#[test]
+fn the_default_ranges_are_valid() {
+    MassSpringRanges::default().check().unwrap();
+    CartPoleRanges::default().check().unwrap();
+    ThreeLinkRanges::default().check().unwrap();
+    QuadrotorRanges::default().check().unwrap();
+    for domain in Domain::ALL {
+        let _ = domain.sample(0);
+    }
+}
+
+#[test]
+fn reversed_non_finite_and_unphysical_ranges_are_typed_errors() {
+    let sm = MassSpringRanges::default();
+    let cases: Vec<(MassSpringRanges, &str)> = vec![
+        (
+            MassSpringRanges { k: [10.0, 1.0], ..sm },
+            "range `k` = [10, 1]: the lower end exceeds the upper end",
+        ),
+        (MassSpringRanges { k: [f64::NAN, 1.0], ..sm }, "range `k` = [NaN, 1]: both ends must be finite"),
+        (MassSpringRanges { m: [0.0, 0.0], ..sm }, "range `m` = [0, 0]: must be finite and > 0"),
+        (MassSpringRanges { m: [-1.0, -0.5], ..sm }, "range `m` = [-1, -0.5]"),
+        (MassSpringRanges { d: [-0.1, 0.2], ..sm }, "range `d` = [-0.1, 0.2]: must be finite and ≥ 0"),
+        (MassSpringRanges { dt: 0.0, ..sm }, "`dt` = 0: must be finite and > 0"),
+        (MassSpringRanges { dt: -0.05, ..sm }, "`dt` = -0.05"),
+        (MassSpringRanges { dt: f64::NAN, ..sm }, "`dt` = NaN"),
+        (MassSpringRanges { dt: f64::INFINITY, ..sm }, "`dt` = inf"),
+        (MassSpringRanges { dt: 2.0, ..sm }, "`dt` = 2: exceeds the longest time step allowed"),
+    ];
+    for (ranges, expected) in cases {
+        let got = message(ranges.sample(1));
+        assert!(got.contains(expected), "{got} lacks {expected}");
+        assert!(ranges.check().is_err());
+    }
+    // An empty (single-point) range is a fixed value, not an error.
+    let fixed = MassSpringRanges { k: [2.0, 2.0], ..sm }.sample(1).unwrap();
+    assert_eq!(fixed.system.k, 2.0);
+
+    let cp = CartPoleRanges::default();
+    assert!(message(CartPoleRanges { l: [0.8, 0.2], ..cp }.sample(1)).contains("range `l` = [0.8, 0.2]"));
+    assert!(message(CartPoleRanges { mp: [0.0, 0.2], ..cp }.sample(1)).contains("range `mp`"));
+
+    let tl = ThreeLinkRanges::default();
+    let mut l = tl.l;
+    l[1] = [0.4, 0.2];
+    assert!(message(ThreeLinkRanges { l, ..tl }.sample(1)).contains("range `l[1]` = [0.4, 0.2]"));
+    assert!(message(ThreeLinkRanges { dt: 1000.0, ..tl }.sample(1)).contains("`dt` = 1000"));
+    assert!(message(ThreeLinkRanges { stiffness: 3.0, ..tl }.sample(1)).contains("`stiffness` = 3"));
+    assert!(message(ThreeLinkRanges { m: [0.2, 0.0, 0.1], ..tl }.sample(1)).contains("`m[1]` = 0"));
+
+    let q = QuadrotorRanges::default();
+    assert!(message(QuadrotorRanges { b: 0.0, ..q }.sample(1)).contains("`b` = 0: must be finite and > 0"));
+    assert!(message(QuadrotorRanges { ixx: [f64::INFINITY, 1.0], ..q }.sample(1)).contains("range `ixx`"));
+    assert!(message(QuadrotorRanges { jr: -1.0, ..q }.sample(1)).contains("`jr` = -1"));
+}
