@@ -56,7 +56,20 @@ fn action_scale(domain: Domain) -> f64 {
     }
 }
 
+/// The JSON description's path: the CSV's with the extension `json`. Refused when the two
+/// would coincide (an `--out` that already ends in `.json`).
+fn json_path(out: &std::path::Path) -> anyhow::Result<PathBuf> {
+    let json = out.with_extension("json");
+    anyhow::ensure!(
+        json != out,
+        "--out {}: the CSV and its JSON description would share this name; give a path ending in .csv",
+        out.display()
+    );
+    Ok(json)
+}
+
 pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
+    let json_path = json_path(&args.out)?;
     let task = args.system.sample(args.task_seed);
     let (p, m) = (task.state_dim(), task.action_dim());
     // Initial state and actions come from their own stream, derived from the task seed.
@@ -115,7 +128,6 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         "terminated": termination.map(|(h, t)| serde_json::json!({ "step": h, "reason": format!("{t:?}") })),
     });
     write_atomic(&args.out, csv.as_bytes())?;
-    let json_path = args.out.with_extension("json");
     write_atomic(&json_path, serde_json::to_string_pretty(&meta)?.as_bytes())?;
     if let Some((h, t)) = termination {
         eprintln!("the trajectory left the domain at step {h} ({t:?}); rows up to it were written");
@@ -139,6 +151,14 @@ fn params(task: &AnyTask) -> anyhow::Result<serde_json::Value> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_out_path_that_would_overwrite_the_csv_with_the_json_is_refused() {
+        let message = format!("{:#}", json_path(std::path::Path::new("x.json")).unwrap_err());
+        assert!(message.contains("--out x.json") && message.contains("share this name"), "{message}");
+        assert_eq!(json_path(std::path::Path::new("runs/x.csv")).unwrap(), PathBuf::from("runs/x.json"));
+        assert_eq!(json_path(std::path::Path::new("x")).unwrap(), PathBuf::from("x.json"));
+    }
 
     #[test]
     fn writes_the_documented_columns_and_keys() {

@@ -20,8 +20,8 @@ pub struct TuneArgs {
     /// The domain: sm, cp, 3cp or quad.
     #[arg(value_parser = parse_domain)]
     domain: Domain,
-    /// eNAC iterations per step-size candidate.
-    #[arg(long, default_value_t = 100)]
+    /// eNAC iterations per step-size candidate (at least 1).
+    #[arg(long, default_value_t = 100, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     iterations: usize,
     /// Read the experiment from this file instead of `experiments/<domain>.toml`.
     #[arg(long)]

@@ -293,6 +293,10 @@ pub fn run(
     progress: &Progress,
 ) -> anyhow::Result<Outcome> {
     let state = out.join("state");
+    if resume && std::fs::read_dir(&state).map_or(true, |mut d| d.next().is_none()) {
+        progress
+            .log(&format!("--resume: no saved state in {}, starting from the beginning", state.display()));
+    }
     std::fs::create_dir_all(&state).with_context(|| format!("creating {}", state.display()))?;
     let fingerprint = fingerprint(experiment);
     let names = curve_names(experiment);

@@ -56,8 +56,8 @@ pub struct StudyArgs {
     /// Base seed (default: the study file's, else the base experiment's).
     #[arg(long)]
     seed: Option<u64>,
-    /// Worker threads (default: all cores). The results do not depend on it.
-    #[arg(long)]
+    /// Worker threads, at least 1 (default: all cores). The results do not depend on it.
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     threads: Option<usize>,
     /// Output directory (default: `results/studies/<study name>/`, `-quick` appended with
     /// `--quick`).
