@@ -149,7 +149,13 @@ impl<'a> GramLasso<'a> {
         loop {
             let certificate = self.certificate(&s, &g)?;
             let met = match certificate.gap {
-                Some(gap) => gap <= options.tolerance * self.y_sq.max(f64::MIN_POSITIVE),
+                // The gap is computed as y² − 2cᵀs + sᵀQs plus small terms: when s is large (a
+                // nearly singular Q), those terms cancel and the computed gap carries a
+                // rounding error far above tolerance · y². Below that bound no iterate can be
+                // told from the optimum, so it counts as met.
+                Some(gap) => {
+                    gap <= options.tolerance * self.y_sq.max(f64::MIN_POSITIVE) + certificate.rounding
+                }
                 None => certificate.kkt <= options.tolerance * self.y_sq.sqrt().max(1.0),
             };
             if met || iterations >= options.max_iterations {
@@ -281,6 +287,15 @@ impl<'a> GramLasso<'a> {
                 kkt_violation(grad, sj, self.mu)
             })
             .fold(0.0f64, f64::max);
+        // Higham's bound γ_n = nε/(1 − nε) on the sums' rounding, n = 2k + 4 terms deep, applied
+        // to the sum of the magnitudes that make up the gap.
+        let abs_s: Vec<f64> = s.iter().map(|v| v.abs()).collect();
+        let abs_sqs: f64 = (0..self.k)
+            .map(|i| abs_s[i] * (0..self.k).map(|j| self.q(i, j).abs() * abs_s[j]).sum::<f64>())
+            .sum();
+        let abs_cs: f64 = self.c.iter().zip(&abs_s).map(|(c, v)| c.abs() * v).sum();
+        let n = (2 * self.k + 4) as f64 * f64::EPSILON;
+        let rounding = n / (1.0 - n) * (self.y_sq + 2.0 * abs_cs + abs_sqs + self.mu * l1) * 2.0;
         let gap = if self.mu > 0.0 {
             let residual_corr: Vec<f64> = self.c.iter().zip(g).map(|(c, g)| c - g).collect();
             let gap = 2.0 * elastic_net_gap(&residual_corr, r_norm2, self.y_sq - cs, s, 0.5 * self.mu, 0.0);
@@ -292,12 +307,14 @@ impl<'a> GramLasso<'a> {
         } else {
             None
         };
-        Ok(Certificate { objective, gap, kkt })
+        Ok(Certificate { objective, gap, kkt, rounding })
     }
 }
 
 struct Certificate {
     objective: f64,
+    /// A bound on the rounding error of the computed gap.
+    rounding: f64,
     gap: Option<f64>,
     kkt: f64,
 }

@@ -6,7 +6,9 @@ use crate::error::{Error, Result};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Options {
     /// Stop when the duality gap is at most `tolerance · ‖y‖²` (the objective's value at
-    /// zero), as scikit-learn does. With a zero penalty there is no useful gap, and the
+    /// zero), as scikit-learn does. The Gram form adds the bound on the gap's own rounding
+    /// error (Higham's `γ_n` times the magnitudes summed, which matters only when a nearly
+    /// singular `Q` makes the coefficients large): a gap below it cannot be computed. With a zero penalty there is no useful gap, and the
     /// KKT violation is held to `tolerance · max(‖y‖, 1)` instead.
     pub tolerance: f64,
     /// Maximum number of full coordinate sweeps.

@@ -380,3 +380,44 @@ fn nearly_collinear_columns_converge_by_active_set_steps() {
     assert!(solution.converged(), "{solution:?}");
     assert!(kkt_violation(&q, &c, 1e-3, &solution.coefficients) <= 1e-6);
 }
+
+/// A coefficient step PG-ELLA met after ten passes of SM: the basis's columns nearly collinear
+/// in the Γ metric, so `Q` is nearly singular and the solution is large (`s ≈ (428, 262, 7)`
+/// against `‖y‖² ≈ 2.8`). The computed gap then carries rounding of about `ε·sᵀ|Q|s ≈ 3e-10`,
+/// above `1e-10 · ‖y‖²`: before the gap's rounding bound was part of the test, 100,000 sweeps
+/// ended in "not converged". The solution must still be the enumerated optimum's.
+#[test]
+fn a_nearly_singular_gram_converges_to_the_enumerated_optimum() {
+    let q = [
+        1.8505302376139239,
+        -3.1224727388919553,
+        3.7599585660778403,
+        -3.1224727388919558,
+        5.268707092154736,
+        -6.344470242330132,
+        3.7599585660778403,
+        -6.344470242330132,
+        7.640365376111614,
+    ];
+    let c = [0.1780258905475675, -0.29073090757590864, 0.3289764377283732];
+    let (y_sq, mu) = (2.843789052302437, 1e-3);
+    let warm = [364.5840189080716, 218.64197504076273, 2.1296067859795937];
+    let options = Options { tolerance: 1e-10, max_iterations: 100_000 };
+    let problem = GramLasso::new(&q, &c, y_sq, mu).unwrap();
+    for start in [&warm[..], &[0.0; 3][..]] {
+        let solution = problem.solve_warm(start, &options).unwrap();
+        assert_eq!(solution.status, Status::Converged, "{solution:?}");
+        let exact = enumerate(&q, &c, mu);
+        let objective = |s: &[f64]| {
+            let quad: f64 = (0..3).map(|i| (0..3).map(|j| s[i] * q[i + j * 3] * s[j]).sum::<f64>()).sum();
+            quad - 2.0 * (0..3).map(|j| c[j] * s[j]).sum::<f64>()
+                + mu * s.iter().map(|v| v.abs()).sum::<f64>()
+        };
+        // Both objectives are computed with the same cancellation; 1e-8 is 30 of its ulps.
+        let (got, want) = (objective(&solution.coefficients), objective(&exact));
+        assert!((got - want).abs() <= 1e-8, "objective {got} vs enumerated {want}");
+        for (a, b) in solution.coefficients.iter().zip(&exact) {
+            assert!((a - b).abs() <= 1e-4 * b.abs().max(1.0), "{:?} vs {exact:?}", solution.coefficients);
+        }
+    }
+}
