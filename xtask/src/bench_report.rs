@@ -1,5 +1,5 @@
 //! `cargo xtask bench-report`: runs the criterion benchmarks (or reads existing results) and
-//! condenses them into `target/bench-report.json` and a Markdown table: the basis update's
+//! condenses them into `<target dir>/bench-report.json` (the target directory cargo reports, so `CARGO_TARGET_DIR` is honoured) and a Markdown table: the basis update's
 //! log-log exponents in `k` and `d`, its speedups over the dense refactor, and simulation speed.
 
 use std::collections::BTreeMap;
@@ -16,13 +16,35 @@ pub struct BenchReportArgs {
     /// Run only the benchmarks the report needs, with short measurements.
     #[arg(long)]
     quick: bool,
-    /// Do not run benchmarks; read the results criterion left in `target/criterion`.
+    /// Do not run benchmarks; read the results criterion left in `<target dir>/criterion`.
     #[arg(long)]
     no_run: bool,
 }
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The target directory cargo uses for the workspace, as `cargo metadata` reports it (so that
+/// `CARGO_TARGET_DIR` and `build.target-dir` are honoured, as criterion honours them).
+fn target_dir(root: &Path) -> anyhow::Result<PathBuf> {
+    target_dir_of(cargo_metadata(root))
+}
+
+fn cargo_metadata(root: &Path) -> std::process::Command {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut command = std::process::Command::new(cargo);
+    command.current_dir(root).args(["metadata", "--format-version", "1", "--no-deps"]);
+    command
+}
+
+fn target_dir_of(mut metadata: std::process::Command) -> anyhow::Result<PathBuf> {
+    let out = metadata.output().context("running cargo metadata")?;
+    anyhow::ensure!(out.status.success(), "cargo metadata failed: {}", String::from_utf8_lossy(&out.stderr));
+    let metadata: serde_json::Value =
+        serde_json::from_slice(&out.stdout).context("reading cargo metadata")?;
+    let dir = metadata["target_directory"].as_str().context("cargo metadata has no target_directory")?;
+    Ok(PathBuf::from(dir))
 }
 
 /// Mean time in nanoseconds of every benchmark, by its full id.
@@ -79,8 +101,14 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         let status = cmd.status().context("running cargo bench")?;
         anyhow::ensure!(status.success(), "cargo bench failed");
     }
-    let results = read_results(&root.join("target").join("criterion"))?;
-    anyhow::ensure!(!results.is_empty(), "no criterion results in target/criterion: run without --no-run");
+    let target = target_dir(&root)?;
+    let criterion = target.join("criterion");
+    let results = read_results(&criterion)?;
+    anyhow::ensure!(
+        !results.is_empty(),
+        "no criterion results in {}: run without --no-run",
+        criterion.display()
+    );
     let get = |id: &str| results.get(id).copied();
 
     // The revisit update's exponents (the O(k²d³) path: m = 1, the update path chosen by the
@@ -175,7 +203,7 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         "cost_vs_tasks_ns": tasks,
         "session": sessions,
     });
-    let out = root.join("target").join("bench-report.json");
+    let out = target.join("bench-report.json");
     write_atomic(&out, serde_json::to_string_pretty(&report)?.as_bytes())?;
 
     let mut md = String::new();
@@ -249,4 +277,21 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
     println!("{md}");
     eprintln!("wrote {}", out.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_target_directory_is_the_one_cargo_uses() {
+        let root = workspace();
+        let elsewhere = std::env::temp_dir().join("pgella-bench-target");
+        let mut command = cargo_metadata(&root);
+        command.env("CARGO_TARGET_DIR", &elsewhere);
+        assert_eq!(target_dir_of(command).unwrap(), elsewhere);
+        let mut command = cargo_metadata(&root);
+        command.env_remove("CARGO_TARGET_DIR");
+        assert!(target_dir_of(command).unwrap().ends_with("target"));
+    }
 }
