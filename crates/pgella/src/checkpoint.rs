@@ -55,28 +55,15 @@ impl Learner {
         out
     }
 
-    /// Writes a checkpoint to `path` atomically: a temporary file beside it, flushed to disk,
-    /// renamed over it, and the directory synced, so `path` always holds a whole checkpoint.
+    /// Writes a checkpoint to `path` atomically ([`write_atomic`]), so `path` always holds a
+    /// whole checkpoint.
     ///
     /// # Errors
     /// [`Error::Io`].
     pub fn checkpoint(&mut self, path: &Path) -> Result<()> {
         let bytes = self.to_checkpoint_bytes();
         let io = |source| Error::Io { path: path.to_path_buf(), source };
-        let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        std::fs::create_dir_all(dir).map_err(io)?;
-        let tmp = dir
-            .join(format!(".{}.tmp", path.file_name().map_or("checkpoint".into(), |n| n.to_string_lossy())));
-        let mut file = std::fs::File::create(&tmp).map_err(io)?;
-        file.write_all(&bytes).map_err(io)?;
-        file.sync_all().map_err(io)?;
-        drop(file);
-        std::fs::rename(&tmp, path).map_err(io)?;
-        if let Ok(d) = std::fs::File::open(dir) {
-            // Persist the rename; not every platform can sync a directory.
-            let _ = d.sync_all();
-        }
-        Ok(())
+        write_atomic(path, &bytes).map_err(io)
     }
 
     /// Reads a checkpoint written by [`Learner::checkpoint`].
@@ -148,4 +135,28 @@ impl Learner {
             sessions: payload.sessions,
         })
     }
+}
+
+/// Writes `bytes` to `path` atomically: a uniquely named temporary file beside it, flushed to
+/// disk, renamed over `path`, then the directory synced. A reader sees the old file or the new
+/// one, never a part; two writers never share a temporary file; and a failed write or rename
+/// leaves no temporary file behind. The workspace's one atomic write (the reproduction's outputs
+/// and state use it too).
+///
+/// # Errors
+/// The I/O error of creating the directory, writing, syncing or renaming.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir)?;
+    let name = path.file_name().map_or_else(|| "file".into(), |n| n.to_string_lossy().into_owned());
+    let mut file = tempfile::Builder::new().prefix(&format!(".{name}.")).suffix(".tmp").tempfile_in(dir)?;
+    file.write_all(bytes)?;
+    file.as_file().sync_all()?;
+    // On failure the temporary file is removed when the error drops it.
+    file.persist(path).map_err(|e| e.error)?;
+    if let Ok(d) = std::fs::File::open(dir) {
+        // Persist the rename; not every platform can sync a directory.
+        let _ = d.sync_all();
+    }
+    Ok(())
 }

@@ -5,7 +5,7 @@ mod config;
 mod error;
 mod learner;
 
-pub use checkpoint::FORMAT_VERSION;
+pub use checkpoint::{FORMAT_VERSION, write_atomic};
 pub use config::{Config, FirstVisit, ValidConfig};
 pub use error::{Error, Result};
 pub use learner::{Learner, SessionReport, TaskState, fit_coefficients};
