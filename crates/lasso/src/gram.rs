@@ -307,7 +307,7 @@ impl<'a> GramLasso<'a> {
         } else {
             None
         };
-        Ok(Certificate { objective, gap, kkt, rounding })
+        Ok(Certificate { objective, rounding, gap, kkt })
     }
 }
 
