@@ -387,6 +387,7 @@ fn nearly_collinear_columns_converge_by_active_set_steps() {
 /// above `1e-10 · ‖y‖²`: before the gap's rounding bound was part of the test, 100,000 sweeps
 /// ended in "not converged". The solution must still be the enumerated optimum's.
 #[test]
+#[allow(clippy::unreadable_literal)] // the exact values the learner produced, as it printed them
 fn a_nearly_singular_gram_converges_to_the_enumerated_optimum() {
     let q = [
         1.8505302376139239,
