@@ -32,7 +32,7 @@ mod tests {
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
-        assert!(names.iter().all(|n| !n.ends_with(".tmp")), "{names:?}");
+        assert_eq!(names.len(), 2, "only out.csv and blocked/ remain: {names:?}");
         let _ = std::fs::remove_dir_all(dir);
     }
 }
