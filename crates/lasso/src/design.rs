@@ -42,7 +42,8 @@ impl<'a> ElasticNet<'a> {
     /// The elastic net with penalty `alpha` and mixing `l1_ratio ∈ (0, 1]`.
     ///
     /// # Errors
-    /// [`Error::DimensionMismatch`], [`Error::NonFinite`], [`Error::InvalidPenalty`].
+    /// [`Error::NoSamples`], [`Error::DimensionMismatch`], [`Error::NonFinite`],
+    /// [`Error::InvalidPenalty`].
     pub fn new(
         x: &'a [f64],
         n_samples: usize,
@@ -51,6 +52,9 @@ impl<'a> ElasticNet<'a> {
         alpha: f64,
         l1_ratio: f64,
     ) -> Result<Self> {
+        if n_samples == 0 {
+            return Err(Error::NoSamples);
+        }
         check_len("x", x.len(), n_samples * n_features)?;
         check_len("y", y.len(), n_samples)?;
         check_finite("x", x)?;

@@ -21,6 +21,9 @@ pub enum Error {
         /// The bad value.
         value: f64,
     },
+    /// The design-matrix form has no samples: its objective `(1/2n)‖y − Xw‖²` is undefined.
+    #[error("the problem has no samples (n_samples = 0): its objective is undefined")]
+    NoSamples,
     /// Two inputs disagree in size.
     #[error("{what} has length {got}, expected {expected}")]
     DimensionMismatch {
@@ -31,9 +34,9 @@ pub enum Error {
         /// The length the other inputs imply.
         expected: usize,
     },
-    /// `Q` is not symmetric positive semi-definite, as far as the solver can tell: a negative
-    /// diagonal, an asymmetric pair, a `2 × 2` principal minor that is negative, or a duality
-    /// gap that came out negative.
+    /// `Q` is not symmetric positive semi-definite: a negative diagonal, an asymmetric pair, a
+    /// `2 × 2` principal minor that is negative, or a Cholesky factorization of `Q + δI` that
+    /// breaks down (a negative eigenvalue below `−δ`, `δ = 1e-10 · k · max|Q|`).
     #[error("Q is not symmetric positive semi-definite: {reason} (at {row}, {col})")]
     NotPositiveSemiDefinite {
         /// Which test failed.

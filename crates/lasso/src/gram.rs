@@ -79,6 +79,13 @@ impl<'a> GramLasso<'a> {
                 return Err(Error::Unbounded { coordinate: j, slope: 2.0 * c[j].abs() });
             }
         }
+        if let Some(j) = failed_cholesky(q, k, scale) {
+            return Err(Error::NotPositiveSemiDefinite {
+                reason: "a negative eigenvalue (the Cholesky factorization of Q + δI fails)",
+                row: j,
+                col: j,
+            });
+        }
         Ok(Self { q, c, k, y_sq, mu })
     }
 
@@ -309,6 +316,34 @@ impl<'a> GramLasso<'a> {
         };
         Ok(Certificate { objective, rounding, gap, kkt })
     }
+}
+
+/// The pivot at which the Cholesky factorization of `Q + δI` breaks down, if it does, with
+/// `δ = PSD_TOL · k · max|Q|`: a negative eigenvalue below `−δ` makes some pivot non-positive,
+/// while a PSD `Q` (singular ones included) factors. The `2 × 2` minor test above misses, e.g.,
+/// `1.6I − 0.6·11ᵀ` in three dimensions (eigenvalue −0.2).
+fn failed_cholesky(q: &[f64], k: usize, scale: f64) -> Option<usize> {
+    let delta = PSD_TOL * k as f64 * scale.max(f64::MIN_POSITIVE);
+    let mut l = vec![0.0; k * k];
+    for j in 0..k {
+        let mut pivot = q[j + j * k] + delta;
+        for p in 0..j {
+            pivot -= l[j + p * k] * l[j + p * k];
+        }
+        if pivot <= 0.0 || !pivot.is_finite() {
+            return Some(j);
+        }
+        let root = pivot.sqrt();
+        l[j + j * k] = root;
+        for i in j + 1..k {
+            let mut v = q[i + j * k];
+            for p in 0..j {
+                v -= l[i + p * k] * l[j + p * k];
+            }
+            l[i + j * k] = v / root;
+        }
+    }
+    None
 }
 
 struct Certificate {

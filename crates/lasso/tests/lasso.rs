@@ -342,10 +342,10 @@ fn bad_input_is_a_typed_error() {
         GramLasso::new(&flat, &[0.0, 1.0], 1.0, 0.5),
         Err(Error::Unbounded { coordinate: 1, .. })
     ));
-    // An indefinite Q that passes every 2×2 test is caught by the certificate.
+    // An indefinite Q that passes every 2×2 test is caught at construction by the Cholesky test.
     let q3 = [1.0, 0.9, -0.9, 0.9, 1.0, 0.9, -0.9, 0.9, 1.0];
     let result = GramLasso::new(&q3, &[1.0, 1.0, 1.0], 3.0, 0.01).and_then(|p| p.solve(&tight()));
-    assert!(matches!(result, Err(Error::NegativeGap { .. })), "{result:?}");
+    assert!(matches!(result, Err(Error::NotPositiveSemiDefinite { row: 2, .. })), "{result:?}");
 
     let x = [1.0, 2.0];
     assert!(matches!(
@@ -421,4 +421,22 @@ fn a_nearly_singular_gram_converges_to_the_enumerated_optimum() {
             assert!((a - b).abs() <= 1e-4 * b.abs().max(1.0), "{:?} vs {exact:?}", solution.coefficients);
         }
     }
+}
+
+#[test]
+fn an_indefinite_gram_or_an_empty_design_is_an_error_not_a_converged_zero() {
+    // 1.6 I − 0.6·11ᵀ in three dimensions: every 2 × 2 minor is positive, the eigenvalue
+    // 1.6 − 1.8 = −0.2 is not, and the objective is unbounded below along (1, 1, 1).
+    let q: Vec<f64> = (0..9).map(|i| if i % 4 == 0 { 1.0 } else { -0.6 }).collect();
+    let error = GramLasso::new(&q, &[0.0; 3], 0.0, 0.1).unwrap_err();
+    assert!(matches!(error, Error::NotPositiveSemiDefinite { .. }), "{error}");
+    assert!(error.to_string().contains("negative eigenvalue"), "{error}");
+    // The same with +0.6 off the diagonal is PSD (eigenvalues 2.8, 0.4, 0.4) and solves; so
+    // does a singular PSD matrix (11ᵀ: eigenvalues 3, 0, 0).
+    let q: Vec<f64> = (0..9).map(|i| if i % 4 == 0 { 1.0 } else { 0.6 }).collect();
+    assert!(GramLasso::new(&q, &[0.1; 3], 1.0, 0.01).unwrap().solve(&tight()).unwrap().converged());
+    let ones = vec![1.0; 9];
+    assert!(GramLasso::new(&ones, &[0.1; 3], 1.0, 0.01).unwrap().solve(&tight()).unwrap().converged());
+    // No samples: no objective.
+    assert_eq!(ElasticNet::new(&[], 0, 3, &[], 0.1, 1.0).unwrap_err(), Error::NoSamples);
 }
