@@ -32,7 +32,8 @@ impl Contribution {
     /// Validates `(s, Γ, α)` with `s ∈ R^k`, `Γ ∈ R^{d×d}`, `α ∈ R^d`.
     ///
     /// # Errors
-    /// [`Error::NonFinite`], [`Error::NotSymmetric`], [`Error::NotPositiveSemiDefinite`] or
+    /// [`Error::NonFinite`] (for an input, or for a product that overflows: `Γα`, `s sᵀ ⊗ Γ`,
+    /// `s ⊗ Γα`), [`Error::NotSymmetric`], [`Error::NotPositiveSemiDefinite`] or
     /// [`Error::EigenFailed`].
     ///
     /// # Panics
@@ -69,7 +70,13 @@ impl Contribution {
                 return Err(Error::NotPositiveSemiDefinite { eigenvalue: lo, tol });
             }
         }
-        let gamma_alpha = (0..d).map(|i| (0..d).map(|j| gamma[(i, j)] * alpha[j]).sum()).collect();
+        let gamma_alpha: Vec<f64> = (0..d).map(|i| (0..d).map(|j| gamma[(i, j)] * alpha[j]).sum()).collect();
+        // The inputs can be finite while their products overflow: check what enters A and b.
+        check_finite("gamma * alpha", gamma_alpha.iter().copied())?;
+        let s_max = s.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let ga_max = gamma_alpha.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        check_finite("s sᵀ ⊗ Γ (largest entry)", std::iter::once(s_max * s_max * scale))?;
+        check_finite("s ⊗ Γα (largest entry)", std::iter::once(s_max * ga_max))?;
         Ok(Self { s: s.to_vec(), gamma, gamma_alpha })
     }
 

@@ -12,7 +12,8 @@ pub enum Error {
     /// An input has a NaN or infinite entry.
     #[error("{what} has a non-finite entry at index {index}: {value}")]
     NonFinite {
-        /// Which input: `"s"`, `"gamma"` or `"alpha"`.
+        /// Which input (`"s"`, `"gamma"`, `"alpha"`), product (`"gamma * alpha"`, …) or
+        /// output (`"basis"`).
         what: &'static str,
         /// Linear (column-major) index of the first bad entry.
         index: usize,

@@ -426,6 +426,22 @@ impl BasisSystem {
                     basis[(index * n + i, j)] = x[(j * n + i, 0)];
                 }
             }
+            // Never a non-finite basis: the sums can overflow even when every contribution is
+            // finite. The stored A and b are unchanged by this check (they hold their terms).
+            if let Some(at) = (0..n * self.k).find(|&r| !x[(r, 0)].is_finite()) {
+                if let Some(flush) = &flush {
+                    for (later, block) in self.blocks.iter_mut().enumerate().skip(index + 1) {
+                        flush.b(block, later);
+                        flush.a(block, later, None);
+                    }
+                }
+                let (j, i) = (at / n, at % n);
+                return Err(Error::NonFinite {
+                    what: "basis",
+                    index: (index * n + i) + j * self.d,
+                    value: x[(at, 0)],
+                });
+            }
         }
         Ok(basis)
     }

@@ -472,3 +472,31 @@ fn a_drifted_factor_is_rebuilt_and_revisits_stay_exact() {
     // direct solve within it).
     assert!(updates >= revisits * 3 / 4, "updates {updates}, refactors {refactors}");
 }
+
+#[test]
+fn products_that_overflow_are_refused_and_no_basis_is_ever_non_finite() {
+    // Finite inputs whose product Γα overflows.
+    let big = Mat::from_fn(2, 2, |i, j| if i == j { 1e300 } else { 0.0 });
+    let err = Contribution::new(&[1.0], big.as_ref(), &[1e10, 1.0]).unwrap_err();
+    assert!(matches!(err, Error::NonFinite { what: "gamma * alpha", index: 0, .. }), "{err}");
+    // s sᵀ ⊗ Γ overflowing.
+    let eye = Mat::<f64>::identity(2, 2);
+    let err = Contribution::new(&[1e200], eye.as_ref(), &[0.0, 0.0]).unwrap_err();
+    assert!(matches!(err, Error::NonFinite { .. }), "{err}");
+    // Each contribution is finite, their sum is not: solve returns an error, never a basis
+    // with a non-finite entry. (The overflowed sums stay overflowed; the system must be
+    // rebuilt. Refusing the add that overflows is not done yet.)
+    let mut system = BasisSystem::new(2, 1, 1e-3).unwrap();
+    let c = Contribution::new(&[1e154], eye.as_ref(), &[1e154, 1.0]).unwrap();
+    system.add(&c).unwrap();
+    system.add(&c).unwrap();
+    system.set_task_count(2);
+    assert!(system.solve().is_err());
+    // Finite sums whose solution overflows: L = b/A = α/s = 1e308/1e-10.
+    let mut system = BasisSystem::new(1, 1, 1e-300).unwrap();
+    let one = Mat::<f64>::identity(1, 1);
+    system.add(&Contribution::new(&[1e-10], one.as_ref(), &[1e308]).unwrap()).unwrap();
+    system.set_task_count(1);
+    let err = system.solve().unwrap_err();
+    assert!(matches!(err, Error::NonFinite { what: "basis", index: 0, .. }), "{err}");
+}
