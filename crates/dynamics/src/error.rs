@@ -16,6 +16,19 @@ pub enum Error {
         /// What is wrong.
         why: &'static str,
     },
+    /// A matrix or vector argument (or a result computed from finite arguments) has a NaN or
+    /// infinite entry.
+    #[error("{what} has a non-finite entry ({value}) at ({row}, {col})")]
+    NonFinite {
+        /// Which matrix.
+        what: &'static str,
+        /// Its row.
+        row: usize,
+        /// Its column.
+        col: usize,
+        /// The entry.
+        value: f64,
+    },
     /// A fixed parameter outside what the physics allows.
     #[error("`{key}` = {value}: {why}")]
     InvalidParameter {
@@ -77,6 +90,18 @@ pub(crate) fn parameter(key: &str, value: f64, sign: Sign) -> Result<()> {
     } else {
         Err(Error::InvalidParameter { key: key.to_string(), value, why: sign.why() })
     }
+}
+
+/// The first non-finite entry of `m`, as an error about `what`.
+pub(crate) fn finite_matrix(what: &'static str, m: &faer::Mat<f64>) -> Result<()> {
+    for j in 0..m.ncols() {
+        for i in 0..m.nrows() {
+            if !m[(i, j)].is_finite() {
+                return Err(Error::NonFinite { what, row: i, col: j, value: m[(i, j)] });
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The longest control period any system accepts, s: longer periods are no control problem

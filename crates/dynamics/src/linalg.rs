@@ -45,9 +45,17 @@ pub(crate) fn solve_spd<const N: usize>(m: &[[f64; N]; N], rhs: &mut [f64; N]) -
 
 /// The matrix exponential `exp(A)` by scaling and squaring with a degree-18 Taylor series
 /// (accurate to a few ulps for the small, moderately scaled matrices of this crate).
-pub fn expm(a: &Mat<f64>) -> Mat<f64> {
+///
+/// # Errors
+/// [`Error::NonFinite`](crate::Error) if `A` has a non-finite entry, or if the exponential
+/// overflows.
+///
+/// # Panics
+/// If `A` is not square.
+pub fn expm(a: &Mat<f64>) -> crate::Result<Mat<f64>> {
     let n = a.nrows();
     assert!(a.ncols() == n, "expm needs a square matrix");
+    crate::error::finite_matrix("the matrix of expm", a)?;
     let norm = (0..n).map(|i| (0..n).map(|j| a[(i, j)].abs()).sum::<f64>()).fold(0.0, f64::max);
     let squarings = if norm > 0.5 { (norm / 0.5).log2().ceil() as u32 } else { 0 };
     let scaled = a * faer::Scale(0.5f64.powi(squarings.cast_signed()));
@@ -60,13 +68,20 @@ pub fn expm(a: &Mat<f64>) -> Mat<f64> {
     for _ in 0..squarings {
         result = &result * &result;
     }
-    result
+    crate::error::finite_matrix("exp(A) (it overflows)", &result)?;
+    Ok(result)
 }
 
 /// Exact zero-order-hold discretization of `ẋ = Ax + Bu` with step `dt`:
 /// `A_d = exp(A dt)`, `B_d = ∫₀^dt exp(A s) ds B`, from the exponential of the augmented
 /// matrix `[[A, B], [0, 0]] dt`.
-pub fn discretize(a: &Mat<f64>, b: &Mat<f64>, dt: f64) -> (Mat<f64>, Mat<f64>) {
+///
+/// # Errors
+/// [`Error::InvalidParameter`](crate::Error) for a `dt` that is not finite and positive;
+/// [`Error::NonFinite`](crate::Error) for a non-finite `A` or `B` or an overflowing
+/// exponential.
+pub fn discretize(a: &Mat<f64>, b: &Mat<f64>, dt: f64) -> crate::Result<(Mat<f64>, Mat<f64>)> {
+    crate::error::parameter("dt", dt, crate::error::Sign::Positive)?;
     let (n, m) = (a.nrows(), b.ncols());
     let aug = Mat::from_fn(n + m, n + m, |i, j| {
         if i < n && j < n {
@@ -77,8 +92,8 @@ pub fn discretize(a: &Mat<f64>, b: &Mat<f64>, dt: f64) -> (Mat<f64>, Mat<f64>) {
             0.0
         }
     });
-    let e = expm(&aug);
-    (Mat::from_fn(n, n, |i, j| e[(i, j)]), Mat::from_fn(n, m, |i, j| e[(i, n + j)]))
+    let e = expm(&aug)?;
+    Ok((Mat::from_fn(n, n, |i, j| e[(i, j)]), Mat::from_fn(n, m, |i, j| e[(i, n + j)])))
 }
 
 #[cfg(test)]
@@ -102,7 +117,21 @@ mod tests {
     fn expm_of_a_rotation_generator() {
         let t = 2.5f64;
         let a = faer::mat![[0.0, -t], [t, 0.0]];
-        let e = expm(&a);
+        let e = expm(&a).unwrap();
         assert!((e[(0, 0)] - t.cos()).abs() < 1e-13 && (e[(1, 0)] - t.sin()).abs() < 1e-13);
+    }
+
+    #[test]
+    fn non_finite_or_overflowing_inputs_are_errors_not_hangs() {
+        // An infinite entry once asked for 2³²−1 squarings.
+        let inf = faer::mat![[f64::INFINITY, 0.0], [0.0, 1.0]];
+        assert!(matches!(expm(&inf), Err(crate::Error::NonFinite { row: 0, col: 0, .. })));
+        assert!(matches!(expm(&faer::mat![[800.0]]), Err(crate::Error::NonFinite { .. })));
+        let (a, b) = (faer::mat![[0.0, 1.0], [0.0, 0.0]], faer::mat![[0.0], [1.0]]);
+        for dt in [f64::NAN, 0.0, -0.1, f64::INFINITY] {
+            assert!(matches!(discretize(&a, &b, dt), Err(crate::Error::InvalidParameter { .. })), "{dt}");
+        }
+        let (ad, _) = discretize(&a, &b, 0.1).unwrap();
+        assert!((ad[(0, 1)] - 0.1).abs() < 1e-15);
     }
 }

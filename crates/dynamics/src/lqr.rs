@@ -52,7 +52,18 @@ pub struct Lqr {
 }
 
 /// Jacobians `(∂f/∂x, ∂f/∂u)` of a system at `(x₀, u₀)` by central differences with step `h`.
-pub fn linearize<S: System + ?Sized>(system: &S, x0: &[f64], u0: &[f64], h: f64) -> (Mat<f64>, Mat<f64>) {
+///
+/// # Errors
+/// [`Error::InvalidParameter`](crate::Error) for an `h` that is not finite and positive;
+/// [`Error::NonFinite`](crate::Error) when a Jacobian entry is not finite (a non-finite
+/// point, or a derivative that is).
+pub fn linearize<S: System + ?Sized>(
+    system: &S,
+    x0: &[f64],
+    u0: &[f64],
+    h: f64,
+) -> crate::Result<(Mat<f64>, Mat<f64>)> {
+    crate::error::parameter("h", h, crate::error::Sign::Positive)?;
     let (n, m) = (system.state_dim(), system.action_dim());
     let mut a = Mat::zeros(n, n);
     let mut b = Mat::zeros(n, m);
@@ -79,7 +90,9 @@ pub fn linearize<S: System + ?Sized>(system: &S, x0: &[f64], u0: &[f64], h: f64)
             b[(i, j)] = (fp[i] - fm[i]) / (2.0 * h);
         }
     }
-    (a, b)
+    crate::error::finite_matrix("∂f/∂x", &a)?;
+    crate::error::finite_matrix("∂f/∂u", &b)?;
+    Ok((a, b))
 }
 
 fn max_abs(m: &Mat<f64>) -> f64 {

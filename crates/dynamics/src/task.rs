@@ -121,6 +121,11 @@ impl<S: System> Environment for Task<S> {
     #[inline]
     fn step(&self, x: &mut [f64], a: &[f64], rk4: &mut Rk4) -> StepOutcome {
         let reward = self.reward(x);
+        if !reward.is_finite() {
+            // A state that is not finite (one the caller set): nothing to integrate, and the
+            // reward stays finite, the worst the domain gives.
+            return StepOutcome { reward: self.worst_reward(), terminated: Some(Termination::NonFinite) };
+        }
         rk4.saved.copy_from_slice(x);
         let h = self.dt / self.substeps as f64;
         for _ in 0..self.substeps {

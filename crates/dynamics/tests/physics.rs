@@ -38,7 +38,7 @@ fn rk4_is_fourth_order_against_the_exact_flow() {
     let force = 0.7;
     let error_at = |dt: f64| {
         let steps = (horizon / dt).round() as usize;
-        let (ad, bd) = discretize(&a, &b, dt);
+        let (ad, bd) = discretize(&a, &b, dt).unwrap();
         let mut exact = Mat::from_fn(2, 1, |i, _| [1.0, -0.5][i]);
         for _ in 0..steps {
             exact = &ad * &exact + &bd * faer::Scale(force);
@@ -183,7 +183,7 @@ proptest! {
     fn quadrotor_jacobians_match_finite_differences(seed in any::<u64>()) {
         let q = QuadrotorRanges::default().sample(seed).unwrap().system;
         let (a, b) = q.hover_linearization();
-        let (fa, fb) = linearize(&q, &[0.0; 6], &[0.0; 4], 1e-4);
+        let (fa, fb) = linearize(&q, &[0.0; 6], &[0.0; 4], 1e-4).unwrap();
         prop_assert!((&a - &fa).norm_max() < 1e-8);
         prop_assert!((&b - &fb).norm_max() < 1e-6 * b.norm_max(), "{:?} vs {:?}", b, fb);
     }
@@ -217,7 +217,7 @@ fn quadrotor_hovers_at_the_hover_speed() {
 fn cart_pole_jacobian_matches_finite_differences_of_the_closed_form() {
     // About upright: ẍ and θ̈ are linear in (θ, ẋ, F) with known coefficients.
     let cp = CartPole { mc: 1.0, mp: 0.2, l: 0.5, i: 0.2 * 0.25 / 3.0, d: 0.05 };
-    let (a, b) = linearize(&cp, &[0.0; 4], &[0.0], 1e-5);
+    let (a, b) = linearize(&cp, &[0.0; 4], &[0.0], 1e-5).unwrap();
     let (m11, m12, m22) = (cp.mc + cp.mp, cp.mp * cp.l, cp.i + cp.mp * cp.l * cp.l);
     let det = m11 * m22 - m12 * m12;
     let g = cp.mp * GRAVITY * cp.l;
@@ -237,7 +237,7 @@ fn lqr_stabilizes_every_quadrotor_task() {
     for seed in 0..15 {
         let task = QuadrotorRanges::default().sample(seed).unwrap();
         let (a, b) = task.system.hover_linearization();
-        let (ad, bd) = discretize(&a, &b, task.dt);
+        let (ad, bd) = discretize(&a, &b, task.dt).unwrap();
         let q = Mat::from_fn(6, 6, |i, j| if i == j { if i < 3 { 1.0 } else { 0.1 } } else { 0.0 });
         let r = Mat::from_fn(4, 4, |i, j| if i == j { 1e-4 } else { 0.0 });
         let lqr = dlqr(&ad, &bd, &q, &r).unwrap();

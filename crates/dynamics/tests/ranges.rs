@@ -66,3 +66,27 @@ fn reversed_non_finite_and_unphysical_ranges_are_typed_errors() {
     assert!(message(QuadrotorRanges { ixx: [f64::INFINITY, 1.0], ..q }.sample(1)).contains("range `ixx`"));
     assert!(message(QuadrotorRanges { jr: -1.0, ..q }.sample(1)).contains("`jr` = -1"));
 }
+
+#[test]
+fn a_non_finite_state_steps_to_a_finite_reward_and_a_bad_linearization_step_is_an_error() {
+    use dynamics::lqr::linearize;
+    use dynamics::{Environment, Rk4, Termination};
+    for domain in Domain::ALL {
+        let task = domain.sample(2);
+        let p = task.state_dim();
+        let mut x = vec![f64::NAN; p];
+        let a = vec![0.0; task.action_dim()];
+        let outcome = task.step(&mut x, &a, &mut Rk4::new(p));
+        assert_eq!(outcome.reward, task.worst_reward(), "{domain}");
+        assert_eq!(outcome.terminated, Some(Termination::NonFinite), "{domain}");
+    }
+    let dynamics::AnyTask::CartPole(cp) = Domain::CartPole.sample(1) else { unreachable!() };
+    for h in [0.0, -1e-5, f64::NAN] {
+        assert!(
+            matches!(linearize(&cp.system, &[0.0; 4], &[0.0], h), Err(Error::InvalidParameter { .. })),
+            "{h}"
+        );
+    }
+    let err = linearize(&cp.system, &[0.0, 0.0, f64::NAN, 0.0], &[0.0], 1e-5).unwrap_err();
+    assert!(matches!(err, Error::NonFinite { .. }), "{err}");
+}

@@ -16,8 +16,8 @@ const SIGMA: f64 = 1.0;
 /// linearization, as policy parameters for features `[x − g, 1]` (zero bias).
 fn lqr_policy<S: System>(system: &S, goal: &[f64], dt: f64, q: f64, r: f64) -> Vec<f64> {
     let (p, m) = (system.state_dim(), system.action_dim());
-    let (a, b) = linearize(system, goal, &vec![0.0; m], 1e-6);
-    let (ad, bd) = discretize(&a, &b, dt);
+    let (a, b) = linearize(system, goal, &vec![0.0; m], 1e-6).unwrap();
+    let (ad, bd) = discretize(&a, &b, dt).unwrap();
     let q = Mat::from_fn(p, p, |i, j| if i == j { q } else { 0.0 });
     let r = Mat::from_fn(m, m, |i, j| if i == j { r } else { 0.0 });
     let gain = dlqr(&ad, &bd, &q, &r).expect("the linearization is stabilizable").gain;

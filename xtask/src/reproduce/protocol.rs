@@ -85,7 +85,8 @@ pub fn initial_policy(experiment: &Experiment, task: &AnyTask) -> anyhow::Result
             bail!("the LQR initial policy exists only for the quadrotor")
         };
         let (a, b) = quad.system.hover_linearization();
-        let (ad, bd) = discretize(&a, &b, quad.dt);
+        let (ad, bd) =
+            discretize(&a, &b, quad.dt).context("discretizing the quadrotor's hover linearization")?;
         let q = Mat::from_fn(6, 6, |i, j| if i == j { experiment.policy.lqr_q[i] } else { 0.0 });
         let r = Mat::from_fn(4, 4, |i, j| if i == j { experiment.policy.lqr_r } else { 0.0 });
         let lqr = dlqr(&ad, &bd, &q, &r).context("computing the quadrotor's LQR")?;
