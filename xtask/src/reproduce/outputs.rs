@@ -302,11 +302,12 @@ fn reading(experiment: &Experiment) -> serde_json::Value {
 pub fn reading_text(experiment: &Experiment) -> String {
     let l = &experiment.learning;
     let alpha = match l.alpha {
-        AlphaKind::OneStep => format!(
-            "α(t) is {} eNAC step{} per session from the task's last α (the paper's text)",
-            l.inner_steps,
-            if l.inner_steps == 1 { "" } else { "s" }
-        ),
+        AlphaKind::OneStep if l.inner_steps == 1 => {
+            "α(t) is one eNAC step per session from the task's last α (the paper's text)".to_string()
+        }
+        AlphaKind::OneStep => {
+            format!("α(t) is {} eNAC steps per session from the task's last α (the paper's text: one)", l.inner_steps)
+        }
         AlphaKind::Trained => format!(
             "α(t) from trained policies (the first author's code): each task trained first for {} iterations of {} trajectories × {} steps at the best of the fixed rates {:?}, then one fixed step of {} × that rate per session",
             l.training_iterations,
