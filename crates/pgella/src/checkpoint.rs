@@ -126,6 +126,21 @@ impl Learner {
             return Err("inconsistent: the basis system does not match the learner".into());
         }
         let d = payload.d;
+        for (key, task) in &payload.tasks {
+            let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+            if task.alpha.len() != d || task.hessian.len() != d * d || task.coefficients.len() != k {
+                return Err(format!(
+                    "inconsistent: task `{key}` has α of {}, Γ of {} and s of {} entries, not {d}, {} and {k}",
+                    task.alpha.len(),
+                    task.hessian.len(),
+                    task.coefficients.len(),
+                    d * d
+                ));
+            }
+            if !(finite(&task.alpha) && finite(&task.hessian) && finite(&task.coefficients)) {
+                return Err(format!("inconsistent: task `{key}` has a non-finite entry"));
+            }
+        }
         Ok(Learner {
             config: payload.config,
             d,

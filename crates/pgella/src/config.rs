@@ -59,9 +59,18 @@ impl Default for Config {
     }
 }
 
-/// A [`Config`] that passed [`Config::check`]; only this reaches the learner.
+/// A [`Config`] that passed [`Config::check`]; only this reaches the learner. Deserializing
+/// one runs the check too (a checkpoint cannot smuggle in, say, `k = 0`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "Config")]
 pub struct ValidConfig(Config);
+
+impl TryFrom<Config> for ValidConfig {
+    type Error = Error;
+    fn try_from(config: Config) -> Result<Self> {
+        config.check()
+    }
+}
 
 impl ValidConfig {
     /// The options.

@@ -366,3 +366,57 @@ fn a_resumed_run_on_real_tasks_continues_bit_identically() {
         assert_eq!(resumed.policy(&format!("sm{t}")), straight.policy(&format!("sm{t}")));
     }
 }
+
+/// A checkpoint whose body was edited and whose header was then recomputed: it passes the
+/// checksum, so only validation of the content can refuse it.
+fn resealed(bytes: &[u8], edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
+    let text = std::str::from_utf8(bytes).unwrap();
+    let (_, body) = text.split_once('\n').unwrap();
+    let mut value: serde_json::Value = serde_json::from_str(body).unwrap();
+    edit(&mut value);
+    let json = serde_json::to_vec(&value).unwrap();
+    let hash =
+        json.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3));
+    let mut out = format!("pgella-checkpoint v1 fnv1a64={hash:016x} bytes={}\n", json.len()).into_bytes();
+    out.extend_from_slice(&json);
+    out
+}
+
+#[test]
+fn checkpoints_with_a_valid_checksum_but_inconsistent_content_are_refused() {
+    let (d, k) = (3, 2);
+    let mut l = learner(d, k, 1e-2, 1e-2);
+    let mut world = Planted::new(d, k, 0.1, 12);
+    for t in 0..4 {
+        let (alpha, gamma) = world.task();
+        l.update(&format!("t{t}"), &alpha, gamma.as_ref()).unwrap();
+    }
+    let bytes = l.to_checkpoint_bytes();
+    // The unedited, resealed body is accepted (the helper is right).
+    assert!(Learner::from_checkpoint_bytes(&resealed(&bytes, |_| ())).is_ok());
+    let refused = |edit: &dyn Fn(&mut serde_json::Value), what: &str| {
+        let message = Learner::from_checkpoint_bytes(&resealed(&bytes, edit)).unwrap_err();
+        assert!(message.contains(what), "expected {what:?} in {message}");
+    };
+    refused(&|v| v["config"]["inner_steps"] = 0.into(), "inner_steps");
+    refused(&|v| v["config"]["k"] = 0.into(), "`k`");
+    refused(&|v| v["config"]["lambda"] = (-1.0).into(), "lambda");
+    refused(
+        &|v| {
+            v["tasks"]["t1"]["coefficients"].as_array_mut().unwrap().pop();
+        },
+        "task `t1`",
+    );
+    refused(
+        &|v| {
+            v["tasks"]["t2"]["hessian"].as_array_mut().unwrap().pop();
+        },
+        "task `t2`",
+    );
+    refused(
+        &|v| {
+            v["tasks"]["t0"]["alpha"].as_array_mut().unwrap().push(1.0.into());
+        },
+        "task `t0`",
+    );
+}

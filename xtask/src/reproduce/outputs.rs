@@ -306,7 +306,10 @@ pub fn reading_text(experiment: &Experiment) -> String {
             "α(t) is one eNAC step per session from the task's last α (the paper's text)".to_string()
         }
         AlphaKind::OneStep => {
-            format!("α(t) is {} eNAC steps per session from the task's last α (the paper's text: one)", l.inner_steps)
+            format!(
+                "α(t) is {} eNAC steps per session from the task's last α (the paper's text: one)",
+                l.inner_steps
+            )
         }
         AlphaKind::Trained => format!(
             "α(t) from trained policies (the first author's code): each task trained first for {} iterations of {} trajectories × {} steps at the best of the fixed rates {:?}, then one fixed step of {} × that rate per session",
