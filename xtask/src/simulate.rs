@@ -1,7 +1,6 @@
 //! `cargo xtask simulate`: one trajectory of one task, as CSV plus a JSON description, so that
 //! anyone can check it against their own integration of the same equations.
 
-use std::fmt::Write as _;
 use std::path::PathBuf;
 
 use anyhow::Context;
@@ -81,35 +80,39 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
 
     let state_names = task.state_names();
     let action_names = task.action_names();
-    let mut csv = String::from("h,t");
-    for name in state_names.iter().chain(&action_names) {
-        write!(csv, ",{name}").unwrap();
-    }
-    csv.push_str(",reward\n");
-
-    let mut rk4 = Rk4::new(p);
-    let mut a = vec![0.0; m];
     let mut termination = None;
-    let scale = action_scale(args.system);
-    for h in 0..args.steps {
-        if args.actions == Actions::Random {
-            for v in &mut a {
-                let z: f64 = StandardNormal.sample(&mut rng);
-                *v = scale * z;
+    // The CSV streams to disk row by row: a long simulation is never held in memory.
+    pgella::write_atomic_with(&args.out, |csv| {
+        write!(csv, "h,t")?;
+        for name in state_names.iter().chain(&action_names) {
+            write!(csv, ",{name}")?;
+        }
+        writeln!(csv, ",reward")?;
+        let mut rk4 = Rk4::new(p);
+        let mut a = vec![0.0; m];
+        let scale = action_scale(args.system);
+        for h in 0..args.steps {
+            if args.actions == Actions::Random {
+                for v in &mut a {
+                    let z: f64 = StandardNormal.sample(&mut rng);
+                    *v = scale * z;
+                }
+            }
+            let row_state = x.clone();
+            let outcome = task.step(&mut x, &a, &mut rk4);
+            write!(csv, "{h},{}", h as f64 * task.dt())?;
+            for v in row_state.iter().chain(&a) {
+                write!(csv, ",{v}")?;
+            }
+            writeln!(csv, ",{}", outcome.reward)?;
+            if let Some(t) = outcome.terminated {
+                termination = Some((h, t));
+                break;
             }
         }
-        let row_state = x.clone();
-        let outcome = task.step(&mut x, &a, &mut rk4);
-        write!(csv, "{h},{}", h as f64 * task.dt()).unwrap();
-        for v in row_state.iter().chain(&a) {
-            write!(csv, ",{v}").unwrap();
-        }
-        writeln!(csv, ",{}", outcome.reward).unwrap();
-        if let Some(t) = outcome.terminated {
-            termination = Some((h, t));
-            break;
-        }
-    }
+        Ok(())
+    })
+    .with_context(|| format!("writing {}", args.out.display()))?;
 
     let meta = serde_json::json!({
         "system": args.system.name(),
@@ -127,7 +130,6 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         "substeps": task.substeps(),
         "terminated": termination.map(|(h, t)| serde_json::json!({ "step": h, "reason": format!("{t:?}") })),
     });
-    write_atomic(&args.out, csv.as_bytes())?;
     write_atomic(&json_path, serde_json::to_string_pretty(&meta)?.as_bytes())?;
     if let Some((h, t)) = termination {
         eprintln!("the trajectory left the domain at step {h} ({t:?}); rows up to it were written");

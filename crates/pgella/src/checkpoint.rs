@@ -161,13 +161,28 @@ impl Learner {
 /// # Errors
 /// The I/O error of creating the directory, writing, syncing or renaming.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_atomic_with(path, |w| w.write_all(bytes))
+}
+
+/// [`write_atomic`] for content produced piece by piece: `write` streams into a buffered writer
+/// on the temporary file, which replaces `path` only if `write` succeeds (so a long output
+/// never needs to be held in memory).
+///
+/// # Errors
+/// The I/O error of `write`, or of creating, syncing or renaming the file.
+pub fn write_atomic_with(
+    path: &Path,
+    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> std::io::Result<()> {
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir)?;
     let name = path.file_name().map_or_else(|| "file".into(), |n| n.to_string_lossy().into_owned());
-    let mut file = tempfile::Builder::new().prefix(&format!(".{name}.")).suffix(".tmp").tempfile_in(dir)?;
-    file.write_all(bytes)?;
+    let file = tempfile::Builder::new().prefix(&format!(".{name}.")).suffix(".tmp").tempfile_in(dir)?;
+    let mut buffered = std::io::BufWriter::new(file);
+    write(&mut buffered)?;
+    // On any failure below the temporary file is removed when the error drops it.
+    let file = buffered.into_inner().map_err(std::io::IntoInnerError::into_error)?;
     file.as_file().sync_all()?;
-    // On failure the temporary file is removed when the error drops it.
     file.persist(path).map_err(|e| e.error)?;
     if let Ok(d) = std::fs::File::open(dir) {
         // Persist the rename; not every platform can sync a directory.

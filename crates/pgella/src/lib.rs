@@ -5,7 +5,7 @@ mod config;
 mod error;
 mod learner;
 
-pub use checkpoint::{FORMAT_VERSION, write_atomic};
+pub use checkpoint::{FORMAT_VERSION, write_atomic, write_atomic_with};
 pub use config::{Config, FirstVisit, ValidConfig};
 pub use error::{Error, Result};
 pub use learner::{Learner, SessionReport, TaskState, fit_coefficients};

@@ -195,6 +195,26 @@ pub struct EvaluationSection {
 /// The most rounds of the learning phase a config may ask for.
 pub const MAX_PASSES: usize = 1000;
 
+/// Size limits of a config, far above any protocol of the paper (150 steps, 100 trajectories,
+/// 5000 iterations, 30 tasks, k ≤ 3): a value beyond them is a typo, and would otherwise end in
+/// an allocation the machine cannot make (an abort, not an error) or a run of years.
+pub mod limits {
+    /// Steps per trajectory (`learning.horizon`, `learning.training_horizon`,
+    /// `evaluation.horizon`).
+    pub const HORIZON: usize = 100_000;
+    /// Trajectories per batch (`learning.trajectories`, `learning.training_trajectories`,
+    /// `evaluation.trajectories`, `evaluation.episodes`).
+    pub const TRAJECTORIES: usize = 100_000;
+    /// Trajectories × steps held in one batch's summaries at once.
+    pub const BATCH_STEPS: usize = 100_000_000;
+    /// Iterations (`evaluation.iterations`, `learning.training_iterations`) and inner steps.
+    pub const ITERATIONS: usize = 1_000_000;
+    /// Tasks per seed, and seeds.
+    pub const TASKS: usize = 100_000;
+    /// Latent components `k` (the basis system holds `(d k / m)²` entries per action block).
+    pub const K: usize = 256;
+}
+
 /// The curve name of each fraction: `pgella_<percent>`, the percentage to at most six decimals
 /// without trailing zeros (`pgella_50`, `pgella_50.4`), so that fractions that differ by more
 /// than 1e-8 get different names.
@@ -270,6 +290,39 @@ impl Experiment {
         };
         at_least("tasks", self.tasks, 1)?;
         at_least("seeds", self.seeds, 1)?;
+        at_most("tasks", self.tasks, limits::TASKS)?;
+        at_most("seeds", self.seeds, limits::TASKS)?;
+        for (key, value, max) in [
+            ("learning.horizon", self.learning.horizon, limits::HORIZON),
+            ("learning.training_horizon", self.learning.training_horizon, limits::HORIZON),
+            ("evaluation.horizon", self.evaluation.horizon, limits::HORIZON),
+            ("learning.trajectories", self.learning.trajectories, limits::TRAJECTORIES),
+            ("learning.training_trajectories", self.learning.training_trajectories, limits::TRAJECTORIES),
+            ("evaluation.trajectories", self.evaluation.trajectories, limits::TRAJECTORIES),
+            ("evaluation.episodes", self.evaluation.episodes, limits::TRAJECTORIES),
+            ("evaluation.iterations", self.evaluation.iterations, limits::ITERATIONS),
+            ("learning.training_iterations", self.learning.training_iterations, limits::ITERATIONS),
+            ("learning.inner_steps", self.learning.inner_steps, limits::ITERATIONS),
+            ("learning.k", self.learning.k, limits::K),
+        ] {
+            at_most(key, value, max)?;
+        }
+        for (key, trajectories, horizon) in [
+            ("learning", self.learning.trajectories, self.learning.horizon),
+            ("learning.training", self.learning.training_trajectories, self.learning.training_horizon),
+            (
+                "evaluation",
+                self.evaluation.trajectories.max(self.evaluation.episodes),
+                self.evaluation.horizon,
+            ),
+        ] {
+            if trajectories * horizon > limits::BATCH_STEPS {
+                bail!(
+                    "keys `{key}` trajectories × horizon = {trajectories} × {horizon}: a batch may hold at most {} steps",
+                    limits::BATCH_STEPS
+                );
+            }
+        }
         if self.policy.sigma.is_empty() {
             bail!("key `policy.sigma` = []: needs one standard deviation per action");
         }
@@ -452,6 +505,20 @@ mod tests {
         for (from, to) in [("alpha = \"one_step\"", "alpha = \"trained\""), ("passes = 1", "passes = 10")] {
             sm_with(from, to).unwrap();
         }
+    }
+
+    #[test]
+    fn sizes_beyond_the_limits_are_refused_before_anything_is_allocated() {
+        let error = |from: &str, to: &str| format!("{:#}", sm_with(from, to).unwrap_err());
+        let pair = "trajectories = 50\nhorizon = 150";
+        assert!(
+            error(pair, "trajectories = 50\nhorizon = 1000000000")
+                .contains("key `learning.horizon` = 1000000000")
+        );
+        assert!(error("k = 3", "k = 100000").contains("key `learning.k` = 100000: must be at most 256"));
+        assert!(error("iterations = 700", "iterations = 100000000").contains("evaluation.iterations"));
+        let big = sm_with(pair, "trajectories = 100000\nhorizon = 100000");
+        assert!(format!("{:#}", big.unwrap_err()).contains("a batch may hold at most"));
     }
 
     #[test]
