@@ -89,7 +89,8 @@ fn bench_domain_sessions(c: &mut Criterion) {
         let mut batch = base.batch();
         let mut policy = template.clone();
         policy.theta = learner.policy("t0");
-        rollout(&tasks[0], &policy, Stream { seed: 9, task: 0, iteration: 0 }, trajectories, &mut batch);
+        rollout(&tasks[0], &policy, Stream { seed: 9, task: 0, iteration: 0 }, trajectories, &mut batch)
+            .unwrap();
         let estimate = base.estimator.estimate(&batch, &policy).unwrap();
         let gamma = hessian(&batch, &policy, HessianForm::Fisher, 1e-6).unwrap();
         let mut alpha = policy.theta.clone();

@@ -54,9 +54,9 @@ fn bench_rollouts(c: &mut Criterion) {
                     iteration += 1;
                     let stream = Stream { seed: 1, task: 0, iteration };
                     if let Some(pool) = pool {
-                        pool.install(|| rollout(&task, &policy, stream, TRAJECTORIES, &mut batch));
+                        pool.install(|| rollout(&task, &policy, stream, TRAJECTORIES, &mut batch).unwrap());
                     } else {
-                        rollout(&task, &policy, stream, TRAJECTORIES, &mut batch);
+                        rollout(&task, &policy, stream, TRAJECTORIES, &mut batch).unwrap();
                     }
                     debug_assert!(batch.trajectories.iter().all(|t| t.steps == HORIZON));
                     std::hint::black_box(batch.mean_average_reward())
@@ -113,7 +113,7 @@ fn bench_estimators(c: &mut Criterion) {
     for domain in DOMAINS {
         let (task, policy) = setup(domain);
         let mut batch = Batch::new(TRAJECTORIES, HORIZON, 0.99);
-        rollout(&task, &policy, Stream { seed: 1, task: 0, iteration: 0 }, TRAJECTORIES, &mut batch);
+        rollout(&task, &policy, Stream { seed: 1, task: 0, iteration: 0 }, TRAJECTORIES, &mut batch).unwrap();
         group.bench_function(BenchmarkId::new("enac", domain.name()), |b| {
             b.iter(|| std::hint::black_box(Enac { ridge: 1e-6 }.estimate(&batch, &policy).unwrap()));
         });

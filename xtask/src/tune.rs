@@ -125,7 +125,7 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
                         Stream { seed, task: t as u64, iteration: u64::MAX },
                         20,
                         150,
-                    ) / 2.0;
+                    )? / 2.0;
                 }
                 Ok(score)
             })

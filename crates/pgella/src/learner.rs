@@ -355,6 +355,9 @@ impl Learner {
     }
 
     /// A batch of trajectories of `env` with the policy `θ(t) = L s(t)` (for evaluation).
+    ///
+    /// # Errors
+    /// [`Error::BaseLearner`] if the template does not fit the environment.
     pub fn rollout_policy<Env: Environment + ?Sized>(
         &self,
         key: &str,
@@ -363,9 +366,10 @@ impl Learner {
         stream: Stream,
         batch: &mut policy_gradient::Batch,
         count: usize,
-    ) {
+    ) -> Result<()> {
         let mut policy = template.clone();
         policy.theta = self.policy(key);
-        rollout(env, &policy, stream, count, batch);
+        rollout(env, &policy, stream, count, batch)
+            .map_err(|source| Error::BaseLearner { task: key.into(), source })
     }
 }

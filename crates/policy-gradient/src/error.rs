@@ -28,6 +28,18 @@ pub enum Error {
         /// Its average reward `R(τ)`.
         value: f64,
     },
+    /// A size disagrees with what the policy or environment implies: a trajectory's score or
+    /// feature sums of another policy, a batch of horizon 0, or a policy that does not fit the
+    /// environment.
+    #[error("{what} has size {got}, expected {expected}")]
+    Dimension {
+        /// What was measured (e.g. `"trajectory 3's score sum"`, `"the policy's features"`).
+        what: &'static str,
+        /// Its size.
+        got: usize,
+        /// The size the policy or environment implies.
+        expected: usize,
+    },
     /// The batch is empty.
     #[error("the batch holds no trajectories")]
     EmptyBatch,

@@ -31,9 +31,26 @@ pub trait Estimator: Send + Sync {
     fn estimate(&self, batch: &Batch, policy: &LinearGaussianPolicy) -> Result<Estimate>;
 }
 
-fn check_batch(batch: &Batch) -> Result<()> {
+fn check_batch(batch: &Batch, policy: &LinearGaussianPolicy) -> Result<()> {
     if batch.is_empty() {
         return Err(Error::EmptyBatch);
+    }
+    if batch.horizon == 0 {
+        return Err(Error::Dimension { what: "the batch's horizon", got: 0, expected: 1 });
+    }
+    let d = policy.dim();
+    for t in &batch.trajectories {
+        // Summaries from another policy (or hand-built ones of the wrong size) are refused
+        // here, before any index into them. (The feature sums are checked where they are used,
+        // in `hessian`: the coefficient-space estimate passes a proxy policy of `k` parameters.)
+        for (what, got, expected) in [
+            ("a trajectory's score sum", t.score_sum.len(), d),
+            ("a trajectory's discounted score sum", t.discounted_score_sum.len(), d),
+        ] {
+            if got != expected {
+                return Err(Error::Dimension { what, got, expected });
+            }
+        }
     }
     for (trajectory, t) in batch.trajectories.iter().enumerate() {
         if !(t.discounted_return.is_finite() && t.average_reward.is_finite()) {
@@ -75,7 +92,7 @@ pub struct Reinforce;
 
 impl Estimator for Reinforce {
     fn estimate(&self, batch: &Batch, policy: &LinearGaussianPolicy) -> Result<Estimate> {
-        check_batch(batch)?;
+        check_batch(batch, policy)?;
         let d = policy.dim();
         let count = batch.len() as f64;
         let mut baseline = vec![0.0; d];
@@ -116,7 +133,7 @@ pub struct Enac {
 
 impl Estimator for Enac {
     fn estimate(&self, batch: &Batch, policy: &LinearGaussianPolicy) -> Result<Estimate> {
-        check_batch(batch)?;
+        check_batch(batch, policy)?;
         let d = policy.dim();
         let count = batch.len();
         if !(self.ridge.is_finite() && self.ridge >= 0.0) {
@@ -191,7 +208,15 @@ pub fn hessian(
     form: HessianForm,
     ridge: f64,
 ) -> Result<Mat<f64>> {
-    check_batch(batch)?;
+    check_batch(batch, policy)?;
+    let n = policy.n;
+    if let Some(t) = batch.trajectories.iter().find(|t| t.feature_outer.len() != n * n) {
+        return Err(Error::Dimension {
+            what: "a trajectory's feature outer-product sum",
+            got: t.feature_outer.len(),
+            expected: n * n,
+        });
+    }
     if !(ridge.is_finite() && ridge >= 0.0) {
         return Err(Error::InvalidStep { what: "Hessian ridge", value: ridge });
     }

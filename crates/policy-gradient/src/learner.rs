@@ -52,7 +52,7 @@ impl<E: Estimator> PolicyGradient<E> {
         batch: &mut Batch,
     ) -> Result<Iteration> {
         policy.check()?;
-        rollout(env, policy, stream, self.trajectories, batch);
+        rollout(env, policy, stream, self.trajectories, batch)?;
         let estimate = self.estimator.estimate(batch, policy)?;
         let delta = self.step.step(&estimate)?;
         for (t, dt) in policy.theta.iter_mut().zip(&delta) {
@@ -108,7 +108,7 @@ impl<E: Estimator> PolicyGradient<E> {
         };
         combine(coefficients, &mut policy.theta);
         policy.check()?;
-        rollout(env, policy, stream, self.trajectories, &mut buffers.batch);
+        rollout(env, policy, stream, self.trajectories, &mut buffers.batch)?;
         let project = |v: &[f64], out: &mut Vec<f64>| {
             out.clear();
             out.extend((0..k).map(|j| (0..d).map(|i| basis[i + j * d] * v[i]).sum::<f64>()));
@@ -150,14 +150,17 @@ impl<E: Estimator> PolicyGradient<E> {
 
 /// The paper's performance measure: the mean over `episodes` episodes of the average reward
 /// `R(τ)`, with the (stochastic) policy, from its own random stream.
+///
+/// # Errors
+/// [`Error::Dimension`](crate::Error) if the policy does not fit the environment.
 pub fn evaluate<Env: Environment + ?Sized>(
     env: &Env,
     policy: &LinearGaussianPolicy,
     stream: Stream,
     episodes: usize,
     horizon: usize,
-) -> f64 {
-    evaluate_detailed(env, policy, stream, episodes, horizon).average_reward
+) -> Result<f64> {
+    Ok(evaluate_detailed(env, policy, stream, episodes, horizon)?.average_reward)
 }
 
 /// The paper's performance and how many episodes stayed in the domain, from one set of
@@ -172,16 +175,19 @@ pub struct Evaluation {
 
 /// [`evaluate`] together with the fraction of episodes that stayed in bounds, from the same
 /// episodes.
+///
+/// # Errors
+/// As [`evaluate`].
 pub fn evaluate_detailed<Env: Environment + ?Sized>(
     env: &Env,
     policy: &LinearGaussianPolicy,
     stream: Stream,
     episodes: usize,
     horizon: usize,
-) -> Evaluation {
+) -> Result<Evaluation> {
     let mut batch = Batch::new(episodes, horizon, 1.0);
-    rollout(env, policy, stream, episodes, &mut batch);
-    Evaluation { average_reward: batch.mean_average_reward(), in_bounds: batch.in_bounds_fraction() }
+    rollout(env, policy, stream, episodes, &mut batch)?;
+    Ok(Evaluation { average_reward: batch.mean_average_reward(), in_bounds: batch.in_bounds_fraction() })
 }
 
 /// The result of a line search.
@@ -224,6 +230,7 @@ pub fn line_search<E: Estimator + Clone, Env: Environment + ?Sized>(
         }
         let score = if ok {
             evaluate(env, &policy, Stream { seed, task: 1, iteration: u64::MAX }, episodes, learner.horizon)
+                .unwrap_or(f64::NEG_INFINITY)
         } else {
             f64::NEG_INFINITY
         };

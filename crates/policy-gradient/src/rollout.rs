@@ -164,19 +164,28 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// each of its remaining steps earns the environment's [`Environment::worst_reward`], which is
 /// no more than any state inside the bounds earns: leaving is never better than staying.
 ///
-/// # Panics
-/// If the policy's dimensions do not fit the environment.
-#[track_caller]
+/// # Errors
+/// [`Error::Dimension`](crate::Error) if the policy's features or actions do not fit the
+/// environment; the batch is then unchanged.
 pub fn rollout<E: Environment + ?Sized>(
     env: &E,
     policy: &LinearGaussianPolicy,
     stream: Stream,
     count: usize,
     batch: &mut Batch,
-) {
+) -> crate::Result<()> {
     let (p, m) = (env.state_dim(), env.action_dim());
     let (n, d) = (policy.n, policy.dim());
-    assert!(policy.features.dim(p) == n && policy.m == m, "the policy does not fit the environment");
+    if policy.features.dim(p) != n {
+        return Err(crate::Error::Dimension {
+            what: "the policy's features",
+            got: n,
+            expected: policy.features.dim(p),
+        });
+    }
+    if policy.m != m {
+        return Err(crate::Error::Dimension { what: "the policy's actions", got: policy.m, expected: m });
+    }
     batch.trajectories.resize_with(count, || TrajectorySummary::new(d, n));
     let (horizon, gamma) = (batch.horizon, batch.gamma);
     batch.trajectories.par_iter_mut().enumerate().for_each_init(
@@ -195,6 +204,7 @@ pub fn rollout<E: Environment + ?Sized>(
             run_trajectory(env, policy, &mut rng, horizon, gamma, s, summary);
         },
     );
+    Ok(())
 }
 
 fn run_trajectory<E: Environment + ?Sized>(

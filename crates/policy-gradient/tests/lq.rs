@@ -272,7 +272,7 @@ fn sample(
     seed: u64,
 ) -> Batch {
     let mut batch = Batch::new(count, horizon, gamma);
-    rollout(env, pol, Stream { seed, task: 0, iteration: 0 }, count, &mut batch);
+    rollout(env, pol, Stream { seed, task: 0, iteration: 0 }, count, &mut batch).unwrap();
     batch
 }
 
@@ -632,4 +632,37 @@ fn bad_input_is_a_typed_error() {
     assert!(hessian(&batch, &pol, HessianForm::ReturnWeighted, 0.0).is_ok());
     assert_eq!(Reinforce.estimate(&Batch::new(0, 10, 1.0), &pol).unwrap_err(), Error::EmptyBatch);
     assert!(LinearGaussianPolicy::zeros(Features::GoalRelative, 2, vec![0.0]).is_err());
+}
+
+#[test]
+fn batches_and_policies_of_the_wrong_size_are_typed_errors_not_panics() {
+    let env = vector_system();
+    let pol = policy(&env, &faer::mat![[-0.2, 0.1], [0.0, -0.4]], vec![0.3, 0.2]);
+    let batch = sample(&env, &pol, 10, 5, 1.0, 3);
+    // A sampling policy of another dimension (one action instead of two).
+    let other = LinearGaussianPolicy::zeros(Features::GoalRelative, 2, vec![0.3]).unwrap();
+    for result in [
+        Enac { ridge: 1e-3 }.estimate(&batch, &other).map(|_| ()),
+        Reinforce.estimate(&batch, &other).map(|_| ()),
+    ] {
+        assert!(matches!(result, Err(Error::Dimension { got: 4, expected: 2, .. })), "{result:?}");
+    }
+    assert!(matches!(hessian(&batch, &other, HessianForm::Fisher, 0.0), Err(Error::Dimension { .. })));
+    // Score sums cut short, as a hand-built summary might have them.
+    let mut short = batch.clone();
+    short.trajectories[3].discounted_score_sum.pop();
+    assert!(matches!(
+        Enac { ridge: 1e-3 }.estimate(&short, &pol),
+        Err(Error::Dimension { what: "a trajectory's discounted score sum", got: 3, expected: 4 })
+    ));
+    // A horizon of zero.
+    let mut flat = batch.clone();
+    flat.horizon = 0;
+    assert!(matches!(hessian(&flat, &pol, HessianForm::Fisher, 0.0), Err(Error::Dimension { got: 0, .. })));
+    // A policy that does not fit the environment: an error, and the batch untouched.
+    let mut untouched = batch.clone();
+    let three = LinearGaussianPolicy::zeros(Features::GoalRelative, 3, vec![0.3, 0.2]).unwrap();
+    let result = rollout(&env, &three, Stream { seed: 1, task: 0, iteration: 0 }, 10, &mut untouched);
+    assert!(matches!(result, Err(Error::Dimension { what: "the policy's features", got: 3, expected: 2 })));
+    assert_eq!(untouched, batch);
 }

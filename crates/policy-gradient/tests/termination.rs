@@ -59,7 +59,7 @@ fn score(task: &AnyTask, theta: Vec<f64>, seed: u64) -> Evaluation {
     let mut policy =
         LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, task.state_dim(), sigma).unwrap();
     policy.theta = theta;
-    evaluate_detailed(task, &policy, Stream { seed, task: 0, iteration: 0 }, EPISODES, HORIZON)
+    evaluate_detailed(task, &policy, Stream { seed, task: 0, iteration: 0 }, EPISODES, HORIZON).unwrap()
 }
 
 #[test]
@@ -179,7 +179,7 @@ fn coefficient_space_iterations_are_enac_on_the_projected_scores() {
     let mut sampled = template.clone();
     sampled.theta = (0..d).map(|i| (0..k).map(|j| basis[i + j * d] * before[j]).sum()).collect();
     let mut raw = pg.batch();
-    policy_gradient::rollout(&task, &sampled, stream, pg.trajectories, &mut raw);
+    policy_gradient::rollout(&task, &sampled, stream, pg.trajectories, &mut raw).unwrap();
     for t in &mut raw.trajectories {
         let project = |v: &[f64]| -> Vec<f64> {
             (0..k).map(|j| (0..d).map(|i| basis[i + j * d] * v[i]).sum()).collect()

@@ -721,7 +721,10 @@ pub fn evaluate_tasks(
                 if checkpoints.contains(&it) {
                     let stream =
                         Stream { seed: mix(seed, EVALUATION, it as u64), task: t as u64, iteration: 0 };
-                    values.push(evaluate_detailed(task, &policy, stream, ev.episodes, ev.horizon));
+                    values.push(
+                        evaluate_detailed(task, &policy, stream, ev.episodes, ev.horizon)
+                            .with_context(|| format!("evaluating task {t}"))?,
+                    );
                 }
                 if it < ev.iterations {
                     let stream =
