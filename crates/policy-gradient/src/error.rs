@@ -40,6 +40,13 @@ pub enum Error {
         /// The size the policy or environment implies.
         expected: usize,
     },
+    /// A quantity overflowed although its inputs were finite (e.g. the KL step's `dᵀF̂d` for
+    /// returns of order 1e200, when even the rescaled form cannot be computed).
+    #[error("{what} is not representable (overflow); rescale the rewards")]
+    Overflow {
+        /// What overflowed.
+        what: &'static str,
+    },
     /// The batch is empty.
     #[error("the batch holds no trajectories")]
     EmptyBatch,

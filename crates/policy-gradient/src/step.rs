@@ -35,22 +35,44 @@ impl StepRule {
         if value.is_finite() && value > 0.0 { Ok(()) } else { Err(Error::InvalidStep { what, value }) }
     }
 
-    /// The step `Δθ` for an estimate (zero when the direction carries no information).
+    /// The step `Δθ` for an estimate (zero when the direction carries no information: a zero
+    /// direction, or one of zero Fisher norm).
     ///
     /// # Errors
-    /// [`Error::InvalidStep`] for a bad parameter.
+    /// [`Error::InvalidStep`] for a bad parameter; [`Error::Overflow`] when the step cannot be
+    /// represented (never a silent zero step).
     pub fn step(&self, estimate: &Estimate) -> Result<Vec<f64>> {
         self.check()?;
         let d = &estimate.direction;
-        let scale = match *self {
-            Self::Fixed { size } => size,
+        let quad_form = |u: &[f64]| -> f64 {
+            let f = &estimate.fisher;
+            (0..u.len()).map(|r| (0..u.len()).map(|c| u[r] * f[(r, c)] * u[c]).sum::<f64>()).sum()
+        };
+        let step: Vec<f64> = match *self {
+            Self::Fixed { size } => d.iter().map(|v| size * v).collect(),
             Self::KlBounded { epsilon } => {
-                let f = &estimate.fisher;
-                let quad: f64 =
-                    (0..d.len()).map(|r| (0..d.len()).map(|c| d[r] * f[(r, c)] * d[c]).sum::<f64>()).sum();
-                if quad > 0.0 && quad.is_finite() { (2.0 * epsilon / quad).sqrt() } else { 0.0 }
+                let quad = quad_form(d);
+                if quad.is_finite() {
+                    let scale = if quad > 0.0 { (2.0 * epsilon / quad).sqrt() } else { 0.0 };
+                    d.iter().map(|v| scale * v).collect()
+                } else {
+                    // dᵀF̂d overflowed (huge returns make a huge direction): the same step from
+                    // the direction scaled to unit max-norm, u = d/‖d‖∞, since
+                    // √(2ε/dᵀF̂d)·d = √(2ε/uᵀF̂u)·u.
+                    let norm = d.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                    let u: Vec<f64> = d.iter().map(|v| v / norm).collect();
+                    let quad = quad_form(&u);
+                    if !(quad.is_finite() && quad > 0.0) {
+                        return Err(Error::Overflow { what: "the direction's Fisher norm dᵀF̂d" });
+                    }
+                    let scale = (2.0 * epsilon / quad).sqrt();
+                    u.iter().map(|v| scale * v).collect()
+                }
             }
         };
-        Ok(d.iter().map(|v| scale * v).collect())
+        if step.iter().any(|v| !v.is_finite()) {
+            return Err(Error::Overflow { what: "the step" });
+        }
+        Ok(step)
     }
 }

@@ -666,3 +666,27 @@ fn batches_and_policies_of_the_wrong_size_are_typed_errors_not_panics() {
     assert!(matches!(result, Err(Error::Dimension { what: "the policy's features", got: 3, expected: 2 })));
     assert_eq!(untouched, batch);
 }
+
+#[test]
+fn the_kl_step_is_never_a_silent_zero_for_huge_returns() {
+    use policy_gradient::{Estimate, StepRule};
+    let estimate = |scale: f64| Estimate {
+        direction: vec![3.0 * scale, -1.0 * scale],
+        fisher: faer::mat![[2.0, 0.5], [0.5, 1.0]],
+        baseline: vec![0.0; 2],
+    };
+    let rule = StepRule::KlBounded { epsilon: 0.1 };
+    let small = rule.step(&estimate(1.0)).unwrap();
+    // dᵀF̂d overflows at 1e200 (it once made the step zero); the KL step does not depend on
+    // the direction's length, so it must be the same step.
+    let huge = rule.step(&estimate(1e200)).unwrap();
+    for (a, b) in small.iter().zip(&huge) {
+        assert!((a - b).abs() <= 1e-14 * a.abs(), "{small:?} vs {huge:?}");
+    }
+    assert!(small.iter().any(|v| *v != 0.0));
+    // A fixed step whose product overflows is an error, not an infinity.
+    let fixed = StepRule::Fixed { size: 1e300 }.step(&estimate(1e10));
+    assert!(matches!(fixed, Err(Error::Overflow { .. })), "{fixed:?}");
+    // A zero direction is a zero step (no information), not an error.
+    assert_eq!(rule.step(&estimate(0.0)).unwrap(), vec![0.0, 0.0]);
+}
