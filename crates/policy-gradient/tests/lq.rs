@@ -671,7 +671,7 @@ fn batches_and_policies_of_the_wrong_size_are_typed_errors_not_panics() {
 fn the_kl_step_is_never_a_silent_zero_for_huge_returns() {
     use policy_gradient::{Estimate, StepRule};
     let estimate = |scale: f64| Estimate {
-        direction: vec![3.0 * scale, -1.0 * scale],
+        direction: vec![3.0 * scale, -scale],
         fisher: faer::mat![[2.0, 0.5], [0.5, 1.0]],
         baseline: vec![0.0; 2],
     };
