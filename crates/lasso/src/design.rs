@@ -43,7 +43,7 @@ impl<'a> ElasticNet<'a> {
     ///
     /// # Errors
     /// [`Error::NoSamples`], [`Error::DimensionMismatch`], [`Error::NonFinite`],
-    /// [`Error::InvalidPenalty`].
+    /// [`Error::InvalidPenalty`], [`Error::InvalidL1Ratio`].
     pub fn new(
         x: &'a [f64],
         n_samples: usize,
@@ -61,7 +61,7 @@ impl<'a> ElasticNet<'a> {
         check_finite("y", y)?;
         check_penalty("alpha", alpha)?;
         if !(l1_ratio > 0.0 && l1_ratio <= 1.0) {
-            return Err(Error::InvalidPenalty { what: "l1_ratio (must lie in (0, 1])", value: l1_ratio });
+            return Err(Error::InvalidL1Ratio { value: l1_ratio });
         }
         Ok(Self { x, y, n: n_samples, p: n_features, alpha, l1_ratio })
     }

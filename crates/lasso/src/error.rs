@@ -21,6 +21,12 @@ pub enum Error {
         /// The bad value.
         value: f64,
     },
+    /// The elastic net's mixing parameter is outside `(0, 1]`.
+    #[error("l1_ratio = {value}: must lie in (0, 1] (1 is the lasso; 0 would be ridge regression, which this solver does not do)")]
+    InvalidL1Ratio {
+        /// The bad value.
+        value: f64,
+    },
     /// The design-matrix form has no samples: its objective `(1/2n)‖y − Xw‖²` is undefined.
     #[error("the problem has no samples (n_samples = 0): its objective is undefined")]
     NoSamples,

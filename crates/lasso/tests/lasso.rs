@@ -440,3 +440,12 @@ fn an_indefinite_gram_or_an_empty_design_is_an_error_not_a_converged_zero() {
     // No samples: no objective.
     assert_eq!(ElasticNet::new(&[], 0, 3, &[], 0.1, 1.0).unwrap_err(), Error::NoSamples);
 }
+
+#[test]
+fn a_bad_mixing_parameter_is_named_as_such() {
+    for ratio in [0.0, -0.5, 1.5, f64::NAN] {
+        let error = ElasticNet::new(&[1.0, 2.0], 2, 1, &[1.0, 0.0], 0.1, ratio).unwrap_err();
+        assert!(matches!(error, Error::InvalidL1Ratio { .. }), "{error}");
+        assert!(error.to_string().contains("must lie in (0, 1]"), "{error}");
+    }
+}
