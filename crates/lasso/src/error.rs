@@ -22,7 +22,9 @@ pub enum Error {
         value: f64,
     },
     /// The elastic net's mixing parameter is outside `(0, 1]`.
-    #[error("l1_ratio = {value}: must lie in (0, 1] (1 is the lasso; 0 would be ridge regression, which this solver does not do)")]
+    #[error(
+        "l1_ratio = {value}: must lie in (0, 1] (1 is the lasso; 0 would be ridge regression, which this solver does not do)"
+    )]
     InvalidL1Ratio {
         /// The bad value.
         value: f64,

@@ -356,7 +356,10 @@ fn bad_input_is_a_typed_error() {
         ElasticNet::lasso(&x, 2, 1, &[1.0, f64::NAN], 0.1),
         Err(Error::NonFinite { what: "y", .. })
     ));
-    assert!(matches!(ElasticNet::new(&x, 2, 1, &[1.0, 1.0], 0.1, 0.0), Err(Error::InvalidPenalty { .. })));
+    assert!(matches!(
+        ElasticNet::new(&x, 2, 1, &[1.0, 1.0], 0.1, 0.0),
+        Err(Error::InvalidL1Ratio { value: 0.0 })
+    ));
     let p = ElasticNet::lasso(&x, 2, 1, &[1.0, 1.0], 0.1).unwrap();
     assert!(matches!(
         p.solve_warm(&[1.0, 2.0], &tight()),
