@@ -213,6 +213,12 @@ pub mod limits {
     pub const TASKS: usize = 100_000;
     /// Latent components `k` (the basis system holds `(d k / m)²` entries per action block).
     pub const K: usize = 256;
+    /// The range of exploration standard deviations `σ`: the scores carry `ε/σ`, so a tiny `σ`
+    /// overflows them and a huge one drowns every action in noise.
+    pub const SIGMA: [f64; 2] = [1e-6, 1e6];
+    /// The largest step size (`ε` of the KL step, or a fixed step) and first-visit scale:
+    /// beyond them the policy's parameters overflow within a few steps.
+    pub const STEP: f64 = 1e6;
 }
 
 /// The curve name of each fraction: `pgella_<percent>`, the percentage to at most six decimals
@@ -328,6 +334,13 @@ impl Experiment {
         }
         for (i, &s) in self.policy.sigma.iter().enumerate() {
             positive(&format!("policy.sigma[{i}]"), s)?;
+            if !(limits::SIGMA[0]..=limits::SIGMA[1]).contains(&s) {
+                bail!(
+                    "key `policy.sigma[{i}]` = {s:e}: must lie in [{:e}, {:e}] (the scores carry ε/σ)",
+                    limits::SIGMA[0],
+                    limits::SIGMA[1]
+                );
+            }
         }
         for (i, &q) in self.policy.lqr_q.iter().enumerate() {
             non_negative(&format!("policy.lqr_q[{i}]"), q)?;
@@ -338,6 +351,17 @@ impl Experiment {
         }
         non_negative("base.ridge", self.base.ridge)?;
         positive("base.step_size", self.base.step_size)?;
+        for (key, value) in [
+            ("base.step_size", self.base.step_size),
+            ("learning.first_visit_scale", self.learning.first_visit_scale),
+        ] {
+            if value > limits::STEP {
+                bail!(
+                    "key `{key}` = {value:e}: must be at most {:e} (the policy's parameters would overflow)",
+                    limits::STEP
+                );
+            }
+        }
         at_least("learning.trajectories", self.learning.trajectories, 1)?;
         at_least("learning.horizon", self.learning.horizon, 1)?;
         at_least("learning.k", self.learning.k, 1)?;
@@ -517,6 +541,9 @@ mod tests {
         );
         assert!(error("k = 3", "k = 100000").contains("key `learning.k` = 100000: must be at most 256"));
         assert!(error("iterations = 700", "iterations = 100000000").contains("evaluation.iterations"));
+        assert!(error("sigma = [1.0]", "sigma = [1e-200]").contains("key `policy.sigma[0]` = 1e-200"));
+        assert!(error("step_size = 3", "step_size = 1e300").contains("key `base.step_size` = 1e300"));
+        assert!(error("first_visit_scale = 0.1", "first_visit_scale = 1e300").contains("first_visit_scale"));
         let big = sm_with(pair, "trajectories = 100000\nhorizon = 100000");
         assert!(format!("{:#}", big.unwrap_err()).contains("a batch may hold at most"));
     }
