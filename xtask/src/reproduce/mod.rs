@@ -133,6 +133,7 @@ pub fn run_experiment(
     quick: bool,
     progress: &progress::Progress,
 ) -> anyhow::Result<(Summary, Timing)> {
+    let _lock = lock(out)?;
     let protocol::Outcome { curves, timing, learning } =
         protocol::run(experiment, ranges, out, resume, progress)?;
     progress.finish();
@@ -142,4 +143,45 @@ pub fn run_experiment(
     outputs::write_figure(out, experiment, &curves)?;
     outputs::write_report(out, experiment, &summary, &timing, quick)?;
     Ok((summary, timing))
+}
+
+/// An exclusive lock on `out` for the whole run, so that two runs never share an output folder
+/// (their state files would mix). The operating system releases it when the process ends, how
+/// ever it ends, so a killed run can be resumed at once.
+///
+/// # Errors
+/// When `out` cannot be created, or another run holds it.
+pub fn lock(out: &Path) -> anyhow::Result<std::fs::File> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let path = out.join(".lock");
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    match file.try_lock() {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => anyhow::bail!(
+            "{} is in use by another run (it holds {}); wait for it to finish or choose another --out",
+            out.display(),
+            path.display()
+        ),
+        Err(std::fs::TryLockError::Error(e)) => Err(e).with_context(|| format!("locking {}", path.display())),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_second_run_on_the_same_folder_is_refused_until_the_first_ends() {
+        let dir = std::env::temp_dir().join(format!("pgella-lock-{}", std::process::id()));
+        let first = super::lock(&dir).unwrap();
+        let message = format!("{:#}", super::lock(&dir).unwrap_err());
+        assert!(message.contains("is in use by another run"), "{message}");
+        drop(first);
+        let again = super::lock(&dir).unwrap();
+        drop(again);
+        let _ = std::fs::remove_dir_all(dir);
+    }
 }
