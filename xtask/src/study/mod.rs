@@ -183,6 +183,7 @@ impl Study {
                 }
                 Some(other) => bail!("{what}: key `config` = {other}: must be a path"),
             };
+            let unchanged = experiment_table.clone();
             let mut overrides = Vec::new();
             for (key, value) in entry {
                 if ["name", "why", "config"].contains(&key.as_str()) {
@@ -209,7 +210,7 @@ impl Study {
                     );
                 }
             }
-            let (mut experiment, ranges) = validate(&experiment_table, &overrides, &base)
+            let (mut experiment, ranges) = validate(&experiment_table, &overrides, &unchanged)
                 .with_context(|| format!("{what} (config {})", config_path.display()))?;
             if !experiment.evaluation.controls {
                 bail!(
@@ -271,7 +272,8 @@ fn apply(table: &mut toml::Table, key: &str, value: &toml::Value) -> anyhow::Res
 }
 
 /// Validates the overridden experiment. If it is refused, the first override that is refused
-/// on its own is named with its value.
+/// on its own (applied to `base`, the variant's experiment before its overrides) is named with
+/// its value.
 fn validate(
     table: &toml::Table,
     overrides: &[(String, toml::Value)],
