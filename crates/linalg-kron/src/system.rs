@@ -257,11 +257,19 @@ pub struct BasisSystem {
     pending_add: Vec<Pending>,
     pending_remove: Vec<Pending>,
     stats: SolveStats,
+    /// An upper bound on every entry of `A` and `b`: the sum of the contributions' largest
+    /// entries (`max|s|² max|Γ|` and `max|s| max|Γα|`) over every add and remove. An operation
+    /// that would take it past [`MAX_MAGNITUDE`] is refused, so the stored sums never overflow.
+    magnitude: f64,
     /// Scratch for the update vectors `W` of a rank update, kept between solves (a fresh
     /// allocation of this size is a fresh mapping, whose page faults cost more than the update's
     /// bookkeeping).
     scratch: Vec<f64>,
 }
+
+/// The bound on the entries of `A` and `b` that no add or remove may exceed: far below
+/// `f64::MAX`, so that the solve's own sums (of up to `(dk)²` such entries) stay finite too.
+pub const MAX_MAGNITUDE: f64 = 1e290;
 
 impl BasisSystem {
     /// An empty system (`A = 0`, `b = 0`, `T = 0`) for a basis `L ∈ R^{d×k}` with ridge `λ`,
@@ -291,6 +299,7 @@ impl BasisSystem {
             pending_add: Vec::new(),
             pending_remove: Vec::new(),
             stats: SolveStats::default(),
+            magnitude: 0.0,
             scratch: Vec::new(),
         };
         system.reset_blocks(d);
@@ -368,7 +377,8 @@ impl BasisSystem {
     ///
     /// # Errors
     /// [`Error::NotBlockDiagonal`] if the system was declared with [`Structure::ActionBlocks`]
-    /// and `Γ` does not have that structure; [`Error::EigenFailed`]. The system is unchanged.
+    /// and `Γ` does not have that structure; [`Error::EigenFailed`]; [`Error::NonFinite`] if
+    /// the stored sums could exceed [`MAX_MAGNITUDE`]. The system is unchanged.
     ///
     /// # Panics
     /// If the contribution's `d` or `k` differs from the system's.
@@ -518,6 +528,17 @@ impl BasisSystem {
         assert!(c.s.len() == self.k, "contribution has k = {}, system has k = {}", c.s.len(), self.k);
 
         // Everything that can fail happens before the system is touched.
+        let s_max = c.s.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let bound = s_max * s_max * c.gamma.norm_max()
+            + s_max * c.gamma_alpha.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let magnitude = self.magnitude + bound;
+        if magnitude.is_nan() || magnitude > MAX_MAGNITUDE {
+            return Err(Error::NonFinite {
+                what: "the sums A and b (they would overflow)",
+                index: 0,
+                value: magnitude,
+            });
+        }
         let m = self.fitting_blocks(c)?;
         let n = self.d / m;
         let live: Vec<usize> = (0..self.k).filter(|&j| c.s[j] != 0.0).collect();
@@ -538,6 +559,7 @@ impl BasisSystem {
         if m != self.m {
             self.coarsen(m);
         }
+        self.magnitude = magnitude;
         if !live.is_empty() {
             self.terms.push((c.clone(), sign));
         }
@@ -1303,6 +1325,11 @@ impl BasisSystem {
                 Some(block)
             })
             .collect::<Option<Vec<_>>>()?;
+        // The bound restarts from what is stored (an upper bound on every entry).
+        let magnitude = blocks
+            .iter()
+            .map(|b| b.a.norm_max() + b.a_lo.norm_max() + b.b.norm_max() + b.b_lo.norm_max())
+            .sum();
         Some(Self {
             d,
             k,
@@ -1316,6 +1343,7 @@ impl BasisSystem {
             pending_add: Vec::new(),
             pending_remove: Vec::new(),
             stats,
+            magnitude,
             scratch: Vec::new(),
         })
     }

@@ -483,19 +483,29 @@ fn products_that_overflow_are_refused_and_no_basis_is_ever_non_finite() {
     let eye = Mat::<f64>::identity(2, 2);
     let err = Contribution::new(&[1e200], eye.as_ref(), &[0.0, 0.0]).unwrap_err();
     assert!(matches!(err, Error::NonFinite { .. }), "{err}");
-    // Each contribution is finite, their sum is not: solve returns an error, never a basis
-    // with a non-finite entry. (The overflowed sums stay overflowed; the system must be
-    // rebuilt. Refusing the add that overflows is not done yet.)
+    // Each contribution is finite, their sum would not be: the add that would overflow the
+    // stored sums is refused, and the system stays as it was.
     let mut system = BasisSystem::new(2, 1, 1e-3).unwrap();
-    let c = Contribution::new(&[1e154], eye.as_ref(), &[1e154, 1.0]).unwrap();
+    let c = Contribution::new(&[1e144], eye.as_ref(), &[1e144, 1.0]).unwrap();
     system.add(&c).unwrap();
-    system.add(&c).unwrap();
-    system.set_task_count(2);
-    assert!(system.solve().is_err());
-    // Finite sums whose solution overflows: L = b/A = α/s = 1e308/1e-10.
+    let mut refused = 0;
+    for _ in 0..100 {
+        if let Err(err) = system.add(&c) {
+            assert!(
+                matches!(err, Error::NonFinite { what: "the sums A and b (they would overflow)", .. }),
+                "{err}"
+            );
+            refused += 1;
+        }
+    }
+    assert!(refused > 0, "a hundred adds of 1e288 never reached the bound");
+    system.set_task_count(101 - refused);
+    let basis = system.solve().unwrap();
+    assert!((0..2).all(|i| basis[(i, 0)].is_finite()), "{basis:?}");
+    // Finite sums whose solution overflows: L = b/A = α/s = 1e308/1e-100.
     let mut system = BasisSystem::new(1, 1, 1e-300).unwrap();
     let one = Mat::<f64>::identity(1, 1);
-    system.add(&Contribution::new(&[1e-10], one.as_ref(), &[1e308]).unwrap()).unwrap();
+    system.add(&Contribution::new(&[1e-100], one.as_ref(), &[1e308]).unwrap()).unwrap();
     system.set_task_count(1);
     let err = system.solve().unwrap_err();
     assert!(matches!(err, Error::NonFinite { what: "basis", index: 0, .. }), "{err}");
