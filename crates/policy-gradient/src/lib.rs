@@ -13,6 +13,6 @@ pub use learner::{
     CoefficientBatch, Evaluation, Iteration, LineSearch, PolicyGradient, evaluate, evaluate_detailed,
     line_search,
 };
-pub use policy::{Features, LinearGaussianPolicy};
+pub use policy::{Features, LinearGaussianPolicy, MIN_SIGMA};
 pub use rollout::{Batch, Stream, TrajectorySummary, derive_seed, rollout};
 pub use step::StepRule;

@@ -52,6 +52,10 @@ pub struct LinearGaussianPolicy {
     pub sigma: Vec<f64>,
 }
 
+/// The smallest exploration standard deviation a policy may have: the Fisher information
+/// carries `1/σ²`, which overflows below about 1e-154.
+pub const MIN_SIGMA: f64 = 1e-150;
+
 impl LinearGaussianPolicy {
     /// The zero policy for states of dimension `p` and `m` actions, with standard deviations
     /// `sigma`.
@@ -84,6 +88,11 @@ impl LinearGaussianPolicy {
         }
         if self.sigma.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
             return Err(Error::InvalidPolicy { what: "σ must be finite and positive" });
+        }
+        if self.sigma.iter().any(|s| *s < MIN_SIGMA) {
+            return Err(Error::InvalidPolicy {
+                what: "σ is below 1e-150: the scores ε/σ and the Fisher's 1/σ² would overflow",
+            });
         }
         Ok(())
     }

@@ -632,6 +632,10 @@ fn bad_input_is_a_typed_error() {
     assert!(hessian(&batch, &pol, HessianForm::ReturnWeighted, 0.0).is_ok());
     assert_eq!(Reinforce.estimate(&Batch::new(0, 10, 1.0), &pol).unwrap_err(), Error::EmptyBatch);
     assert!(LinearGaussianPolicy::zeros(Features::GoalRelative, 2, vec![0.0]).is_err());
+    // A σ so small that the Fisher's 1/σ² overflows is named as the cause.
+    let tiny = LinearGaussianPolicy::zeros(Features::GoalRelative, 2, vec![1e-200]).unwrap_err();
+    assert!(tiny.to_string().contains("σ is below 1e-150"), "{tiny}");
+    assert!(LinearGaussianPolicy::zeros(Features::GoalRelative, 2, vec![1e-150]).is_ok());
 }
 
 #[test]
