@@ -324,26 +324,35 @@ impl<'a> GramLasso<'a> {
 /// `1.6I − 0.6·11ᵀ` in three dimensions (eigenvalue −0.2).
 fn failed_cholesky(q: &[f64], k: usize, scale: f64) -> Option<usize> {
     let delta = PSD_TOL * k as f64 * scale.max(f64::MIN_POSITIVE);
-    let mut l = vec![0.0; k * k];
+    let mut m = q.to_vec();
     for j in 0..k {
-        let mut pivot = q[j + j * k] + delta;
+        m[j + j * k] += delta;
+    }
+    cholesky_in_place(&mut m, k, |_| 0.0).err()
+}
+
+/// Overwrites the lower triangle of `m` (`n × n`, column-major) with its Cholesky factor, or
+/// returns the first pivot that is not finite or not above `min_pivot(M_jj)`.
+fn cholesky_in_place(m: &mut [f64], n: usize, min_pivot: impl Fn(f64) -> f64) -> Result<(), usize> {
+    for j in 0..n {
+        let mut diag = m[j + j * n];
         for p in 0..j {
-            pivot -= l[j + p * k] * l[j + p * k];
+            diag -= m[j + p * n] * m[j + p * n];
         }
-        if pivot <= 0.0 || !pivot.is_finite() {
-            return Some(j);
+        if !(diag.is_finite() && diag > min_pivot(m[j + j * n])) {
+            return Err(j);
         }
-        let root = pivot.sqrt();
-        l[j + j * k] = root;
-        for i in j + 1..k {
-            let mut v = q[i + j * k];
+        let ljj = diag.sqrt();
+        m[j + j * n] = ljj;
+        for i in j + 1..n {
+            let mut v = m[i + j * n];
             for p in 0..j {
-                v -= l[i + p * k] * l[j + p * k];
+                v -= m[i + p * n] * m[j + p * n];
             }
-            l[i + j * k] = v / root;
+            m[i + j * n] = v / ljj;
         }
     }
-    None
+    Ok(())
 }
 
 struct Certificate {
@@ -357,23 +366,8 @@ struct Certificate {
 /// Solves `M x = b` in place for symmetric positive definite `M` (`n × n`, column-major,
 /// overwritten by its factor). Returns `false` if `M` is not numerically positive definite.
 fn cholesky_solve(m: &mut [f64], n: usize, b: &mut [f64]) -> bool {
-    for j in 0..n {
-        let mut diag = m[j + j * n];
-        for p in 0..j {
-            diag -= m[j + p * n] * m[j + p * n];
-        }
-        if diag.is_nan() || diag <= 1e-14 * m[j + j * n].abs().max(f64::MIN_POSITIVE) {
-            return false;
-        }
-        let ljj = diag.sqrt();
-        m[j + j * n] = ljj;
-        for i in j + 1..n {
-            let mut v = m[i + j * n];
-            for p in 0..j {
-                v -= m[i + p * n] * m[j + p * n];
-            }
-            m[i + j * n] = v / ljj;
-        }
+    if cholesky_in_place(m, n, |diag| 1e-14 * diag.abs().max(f64::MIN_POSITIVE)).is_err() {
+        return false;
     }
     for i in 0..n {
         let mut v = b[i];

@@ -65,12 +65,7 @@ pub struct ReproduceArgs {
 }
 
 pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
-    if let Some(threads) = args.threads {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build_global()
-            .context("configuring the thread pool")?;
-    }
+    configure_threads(args.threads)?;
     let domains: Vec<Domain> = match args.target {
         Target::Sm => vec![Domain::MassSpring],
         Target::Cp => vec![Domain::CartPole],
@@ -119,6 +114,17 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             run_experiment(&experiment, &ranges, &out, args.resume, args.quick, &progress)?;
         println!("{}", outputs::report(&experiment, &summary, &timing, args.quick));
         eprintln!("wrote {}/{{curves.csv, summary.json, figure.svg, report.md}}", out.display());
+    }
+    Ok(())
+}
+
+/// Sizes the global thread pool (`None`: all cores). The results do not depend on it.
+pub fn configure_threads(threads: Option<usize>) -> anyhow::Result<()> {
+    if let Some(threads) = threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build_global()
+            .context("configuring the thread pool")?;
     }
     Ok(())
 }

@@ -40,7 +40,7 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 
 use crate::reproduce::progress::Progress;
-use crate::reproduce::{Experiment, Ranges, run_experiment};
+use crate::reproduce::{Experiment, Ranges, configure_threads, run_experiment};
 
 /// Arguments of `study`.
 #[derive(Debug, clap::Args)]
@@ -299,12 +299,7 @@ fn validate(
 }
 
 pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
-    if let Some(threads) = args.threads {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build_global()
-            .context("configuring the thread pool")?;
-    }
+    configure_threads(args.threads)?;
     let mut study = Study::load(&args.file)?;
     for variant in &mut study.variants {
         if args.quick {
