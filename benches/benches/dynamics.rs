@@ -4,7 +4,7 @@
 
 use benches::criterion_config;
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use dynamics::{Domain, Environment, Rk4};
+use dynamics::{Domain, Environment};
 
 const STEPS: u64 = 1000;
 
@@ -14,7 +14,7 @@ fn bench_steps(c: &mut Criterion) {
     for domain in [Domain::MassSpring, Domain::CartPole, Domain::ThreeLink, Domain::Quadrotor] {
         let task = domain.sample(1);
         let (p, m) = (task.state_dim(), task.action_dim());
-        let mut rk4 = Rk4::new(p);
+        let mut scratch = task.scratch();
         let mut x = vec![0.0; p];
         let action = vec![0.01; m];
         group.bench_function(BenchmarkId::from_parameter(domain.name()), |b| {
@@ -22,7 +22,7 @@ fn bench_steps(c: &mut Criterion) {
                 task.reset(&vec![0.0; p], &mut x);
                 let mut total = 0.0;
                 for _ in 0..STEPS {
-                    let out = task.step(&mut x, &action, &mut rk4);
+                    let out = task.step(&mut x, &action, &mut scratch);
                     total += out.reward;
                     if out.terminated.is_some() {
                         task.reset(&vec![0.0; p], &mut x);

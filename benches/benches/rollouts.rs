@@ -2,8 +2,11 @@
 //!
 //! * `rollouts/single/<system>` and `rollouts/parallel/<system>`: 50 trajectories of 150 steps
 //!   of a linear-Gaussian policy (features, Gaussian noise, RK4 step, reward and score
-//!   accumulation included) into a reused batch, on one thread and on all cores; the throughput
-//!   is environment steps per second, and their ratio is the parallel speedup.
+//!   accumulation included) into a reused batch, on one thread and on all cores, four
+//!   trajectories in lockstep; the throughput is environment steps per second, and their
+//!   ratio is the parallel speedup.
+//! * `rollouts/portable/<system>`: the same on one thread, one trajectory at a time (the
+//!   portable path, `Batch::lockstep = false`, with the same bits).
 //! * `rollouts/reference/cp`: a plain hand-written RK4 loop of the same cart-pole equations on
 //!   stack arrays, with a fixed linear feedback and no noise, no features, no score and no
 //!   bookkeeping: the ceiling the full rollout is measured against.
@@ -42,12 +45,15 @@ const DOMAINS: [Domain; 4] = [Domain::MassSpring, Domain::CartPole, Domain::Thre
 
 fn bench_rollouts(c: &mut Criterion) {
     let single = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
-    for (name, pool) in [("single", Some(&single)), ("parallel", None)] {
+    for (name, pool, lockstep) in
+        [("single", Some(&single), true), ("parallel", None, true), ("portable", Some(&single), false)]
+    {
         let mut group = c.benchmark_group(format!("rollouts/{name}"));
         group.throughput(Throughput::Elements((TRAJECTORIES * HORIZON) as u64));
         for domain in DOMAINS {
             let (task, policy) = setup(domain);
             let mut batch = Batch::new(TRAJECTORIES, HORIZON, 0.99);
+            batch.lockstep = lockstep;
             let mut iteration = 0u64;
             group.bench_function(BenchmarkId::from_parameter(domain.name()), |b| {
                 b.iter(|| {

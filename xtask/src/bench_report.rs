@@ -75,6 +75,24 @@ fn read_results(dir: &Path) -> anyhow::Result<BTreeMap<String, f64>> {
     Ok(out)
 }
 
+/// The share of lane-steps that simulate a trajectory in its domain, on a batch like a
+/// learning iteration's: 50 trajectories of the zero policy (σ = 0.5) on task 1 of the system,
+/// with its bounds (so that lanes end at different steps).
+fn lane_utilization(system: &str) -> Option<f64> {
+    use dynamics::Environment;
+    let task = dynamics::Domain::from_name(system)?.sample(1);
+    let policy = policy_gradient::LinearGaussianPolicy::zeros(
+        policy_gradient::Features::GoalRelativeWithBias,
+        task.state_dim(),
+        vec![0.5; task.action_dim()],
+    )
+    .ok()?;
+    let mut batch = policy_gradient::Batch::new(50, 150, 0.99);
+    let stream = policy_gradient::Stream { seed: 1, task: 1, iteration: 0 };
+    policy_gradient::rollout(&task, &policy, stream, 50, &mut batch).ok()?;
+    Some(batch.lane_utilization())
+}
+
 fn slope(points: &[(f64, f64)]) -> Option<f64> {
     if points.len() < 2 {
         return None;
@@ -138,11 +156,23 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
     let per_batch = 50.0 * 150.0;
     let (mut steps, mut parallel, mut speedup, mut env_steps) =
         (serde_json::Map::new(), serde_json::Map::new(), serde_json::Map::new(), serde_json::Map::new());
+    let (mut portable, mut lockstep_gain, mut utilization) =
+        (serde_json::Map::new(), serde_json::Map::new(), serde_json::Map::new());
     for system in ["sm", "cp", "3cp", "quad"] {
         let single = get(&format!("rollouts/single/{system}"));
         let par = get(&format!("rollouts/parallel/{system}"));
+        let one_at_a_time = get(&format!("rollouts/portable/{system}"));
         if let Some(t) = single {
             steps.insert(system.into(), serde_json::json!(per_batch / (t * 1e-9)));
+        }
+        if let Some(t) = one_at_a_time {
+            portable.insert(system.into(), serde_json::json!(per_batch / (t * 1e-9)));
+        }
+        if let (Some(a), Some(b)) = (one_at_a_time, single) {
+            lockstep_gain.insert(system.into(), serde_json::json!(a / b));
+        }
+        if let Some(u) = lane_utilization(system) {
+            utilization.insert(system.into(), serde_json::json!(u));
         }
         if let Some(t) = par {
             parallel.insert(system.into(), serde_json::json!(per_batch / (t * 1e-9)));
@@ -198,6 +228,10 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
             "parallel_speedup": speedup,
             "threads": rayon::current_num_threads(),
             "environment_steps_per_sec": env_steps,
+            "portable_steps_per_sec": portable,
+            "lockstep_speedup": lockstep_gain,
+            "lane_utilization": utilization,
+            "lane_utilization_batch": "50 trajectories of 150 steps of the zero policy (σ = 0.5) on task 1, inside its bounds",
             "reference_cp_steps_per_sec": reference,
         },
         "cost_vs_tasks_ns": tasks,
@@ -240,15 +274,25 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         )
         .unwrap();
     }
-    writeln!(md, "\n| system | rollout steps/s, 1 thread | all cores | parallel speedup | bare environment steps/s |\n| --- | --- | --- | --- | --- |").unwrap();
+    writeln!(md, "\n| system | rollout steps/s, 1 thread | all cores | parallel speedup | one trajectory at a time | lockstep speedup | lane utilization | bare environment steps/s |\n| --- | --- | --- | --- | --- | --- | --- | --- |").unwrap();
     for system in ["sm", "cp", "3cp", "quad"] {
         let f = |m: &serde_json::Map<String, serde_json::Value>| {
             m.get(system).and_then(serde_json::Value::as_f64)
         };
         let e = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{:.2}M", v / 1e6));
-        let sp = f(&speedup).map_or("n/a".to_string(), |v| format!("{v:.2}×"));
-        writeln!(md, "| {system} | {} | {} | {sp} | {} |", e(f(&steps)), e(f(&parallel)), e(f(&env_steps)))
-            .unwrap();
+        let times = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{v:.2}×"));
+        let share = f(&utilization).map_or("n/a".to_string(), |v| format!("{:.0}%", 100.0 * v));
+        writeln!(
+            md,
+            "| {system} | {} | {} | {} | {} | {} | {share} | {} |",
+            e(f(&steps)),
+            e(f(&parallel)),
+            times(f(&speedup)),
+            e(f(&portable)),
+            times(f(&lockstep_gain)),
+            e(f(&env_steps))
+        )
+        .unwrap();
     }
     if let Some(r) = reference {
         let ratio = steps

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use dynamics::{AnyTask, Domain, Environment, Rk4};
+use dynamics::{AnyTask, Domain, Environment};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -88,7 +88,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             write!(csv, ",{name}")?;
         }
         writeln!(csv, ",reward")?;
-        let mut rk4 = Rk4::new(p);
+        let mut scratch = task.scratch();
         let mut a = vec![0.0; m];
         let scale = action_scale(args.system);
         for h in 0..args.steps {
@@ -99,7 +99,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
                 }
             }
             let row_state = x.clone();
-            let outcome = task.step(&mut x, &a, &mut rk4);
+            let outcome = task.step(&mut x, &a, &mut scratch);
             write!(csv, "{h},{}", h as f64 * task.dt())?;
             for v in row_state.iter().chain(&a) {
                 write!(csv, ",{v}")?;

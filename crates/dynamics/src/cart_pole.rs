@@ -13,6 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::GRAVITY;
+use crate::lanes::{F64x4, Real};
 use crate::system::{System, names};
 use crate::task::Task;
 
@@ -42,6 +43,30 @@ impl CartPole {
     }
 }
 
+impl CartPole {
+    // Inlined into each RK4 stage, the stage values stay in registers: measured 2% more rollout
+    // steps per second than with a call per stage (`rollouts/single/cp`).
+    #[allow(clippy::inline_always)]
+    #[inline(always)]
+    fn eval<T: Real>(&self, x: &[T], u: &[T], dx: &mut [T]) {
+        let p = T::splat;
+        let (xd, th, thd) = (x[1], x[2], x[3]);
+        let (s, c) = th.sincos();
+        let ml = self.mp * self.l;
+        // The 2 × 2 mass matrix, solved by Cramer's rule (its determinant is positive).
+        let m11 = p(self.mc + self.mp);
+        let m12 = p(ml) * c;
+        let m22 = p(self.i + ml * self.l);
+        let r1 = u[0] - p(self.d) * xd + p(ml) * s * thd * thd;
+        let r2 = p(ml * GRAVITY) * s;
+        let inv_det = p(1.0) / (m11 * m22 - m12 * m12);
+        dx[0] = xd;
+        dx[1] = (m22 * r1 - m12 * r2) * inv_det;
+        dx[2] = thd;
+        dx[3] = (m11 * r2 - m12 * r1) * inv_det;
+    }
+}
+
 impl System for CartPole {
     #[inline]
     fn state_dim(&self) -> usize {
@@ -51,25 +76,16 @@ impl System for CartPole {
     fn action_dim(&self) -> usize {
         1
     }
-    // Inlined into each RK4 stage, the stage values stay in registers: measured 2% more rollout
-    // steps per second than with a call per stage (`rollouts/single/cp`).
-    #[allow(clippy::inline_always)]
-    #[inline(always)]
+    #[inline]
     fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
-        let (xd, th, thd) = (x[1], x[2], x[3]);
-        let (s, c) = libm::sincos(th);
-        let ml = self.mp * self.l;
-        // The 2 × 2 mass matrix, solved by Cramer's rule (its determinant is positive).
-        let m11 = self.mc + self.mp;
-        let m12 = ml * c;
-        let m22 = self.i + ml * self.l;
-        let r1 = u[0] - self.d * xd + ml * s * thd * thd;
-        let r2 = ml * GRAVITY * s;
-        let inv_det = 1.0 / (m11 * m22 - m12 * m12);
-        dx[0] = xd;
-        dx[1] = (m22 * r1 - m12 * r2) * inv_det;
-        dx[2] = thd;
-        dx[3] = (m11 * r2 - m12 * r1) * inv_det;
+        self.eval(x, u, dx);
+    }
+    #[inline]
+    fn derivative_lanes(&self, x: &[F64x4], u: &[F64x4], dx: &mut [F64x4]) {
+        self.eval(x, u, dx);
+    }
+    fn vectorized(&self) -> bool {
+        true
     }
     fn state_names(&self) -> Vec<String> {
         names(&["x", "x_dot", "theta", "theta_dot"])

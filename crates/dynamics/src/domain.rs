@@ -3,11 +3,12 @@
 use serde::Serialize;
 
 use crate::cart_pole::{CartPole, CartPoleRanges};
+use crate::lanes::{F64x4, LANES};
 use crate::linear::LinearSystem;
 use crate::mass_spring::{MassSpringDamper, MassSpringRanges};
 use crate::quadrotor::{Quadrotor, QuadrotorRanges};
-use crate::system::{Rk4, System};
-use crate::task::{Environment, StepOutcome, Task};
+use crate::system::System;
+use crate::task::{Environment, StepOutcome, Task, TaskScratch};
 use crate::three_link::{ThreeLinkCartPole, ThreeLinkRanges};
 
 /// A domain of the evaluation, by its short name.
@@ -137,6 +138,12 @@ impl AnyTask {
 }
 
 impl Environment for AnyTask {
+    type Scratch = TaskScratch;
+
+    fn scratch(&self) -> TaskScratch {
+        TaskScratch::new(self.state_dim())
+    }
+
     #[inline]
     fn state_dim(&self) -> usize {
         dispatch!(self, t => t.state_dim())
@@ -154,8 +161,22 @@ impl Environment for AnyTask {
         dispatch!(self, t => t.reset(standard_normal, x));
     }
     #[inline]
-    fn step(&self, x: &mut [f64], a: &[f64], rk4: &mut Rk4) -> StepOutcome {
-        dispatch!(self, t => t.step(x, a, rk4))
+    fn step(&self, x: &mut [f64], a: &[f64], scratch: &mut TaskScratch) -> StepOutcome {
+        dispatch!(self, t => t.step(x, a, scratch))
+    }
+    #[inline]
+    fn lockstep(&self) -> bool {
+        dispatch!(self, t => t.lockstep())
+    }
+    #[inline]
+    fn step_lanes(
+        &self,
+        x: &mut [F64x4],
+        a: &[F64x4],
+        active: [bool; LANES],
+        scratch: &mut TaskScratch,
+    ) -> [StepOutcome; LANES] {
+        dispatch!(self, t => t.step_lanes(x, a, active, scratch))
     }
     #[inline]
     fn worst_reward(&self) -> f64 {

@@ -3,6 +3,7 @@
 pub mod cart_pole;
 mod domain;
 mod error;
+pub mod lanes;
 mod linalg;
 pub mod linear;
 pub mod lqr;
@@ -14,9 +15,10 @@ pub mod three_link;
 
 pub use domain::{AnyTask, Domain};
 pub use error::{Error, MAX_DT, Result};
+pub use lanes::{F64x4, LANES, Real};
 pub use linalg::{discretize, expm};
 pub use system::{Rk4, System};
-pub use task::{Environment, StepOutcome, Task, Termination};
+pub use task::{Environment, StepOutcome, Task, TaskScratch, Termination};
 
 /// Standard gravity, m/s² (SPEC.md §4).
 pub const GRAVITY: f64 = 9.81;

@@ -3,25 +3,27 @@
 
 use faer::Mat;
 
+use crate::lanes::Real;
+
 /// Solves `M z = rhs` in place for a symmetric positive definite `N × N` matrix `M` given as
-/// row-major nested arrays, by Cholesky. Allocates nothing. Returns `false` if `M` is not
-/// numerically positive definite.
-pub(crate) fn solve_spd<const N: usize>(m: &[[f64; N]; N], rhs: &mut [f64; N]) -> bool {
-    let mut l = [[0.0; N]; N];
+/// row-major nested arrays, by Cholesky, for one system or for one per lane. Allocates
+/// nothing. Where `M` is not numerically positive definite (a pivot is not positive, or NaN),
+/// every entry of `z` is NaN.
+pub(crate) fn solve_spd<T: Real, const N: usize>(m: &[[T; N]; N], rhs: &mut [T; N]) {
+    let mut l = [[T::splat(0.0); N]; N];
+    let mut pivots = [T::splat(1.0); N];
     for j in 0..N {
         let mut diag = m[j][j];
         for k in 0..j {
-            diag -= l[j][k] * l[j][k];
+            diag = diag - l[j][k] * l[j][k];
         }
-        if diag.is_nan() || diag <= 0.0 {
-            return false;
-        }
+        pivots[j] = diag;
         let ljj = diag.sqrt();
         l[j][j] = ljj;
         for i in j + 1..N {
             let mut v = m[i][j];
             for k in 0..j {
-                v -= l[i][k] * l[j][k];
+                v = v - l[i][k] * l[j][k];
             }
             l[i][j] = v / ljj;
         }
@@ -29,18 +31,22 @@ pub(crate) fn solve_spd<const N: usize>(m: &[[f64; N]; N], rhs: &mut [f64; N]) -
     for i in 0..N {
         let mut v = rhs[i];
         for k in 0..i {
-            v -= l[i][k] * rhs[k];
+            v = v - l[i][k] * rhs[k];
         }
         rhs[i] = v / l[i][i];
     }
     for i in (0..N).rev() {
         let mut v = rhs[i];
         for k in i + 1..N {
-            v -= l[k][i] * rhs[k];
+            v = v - l[k][i] * rhs[k];
         }
         rhs[i] = v / l[i][i];
     }
-    true
+    for pivot in pivots {
+        for z in rhs.iter_mut() {
+            *z = z.nan_unless_positive(pivot);
+        }
+    }
 }
 
 /// The matrix exponential `exp(A)` by scaling and squaring with a degree-18 Taylor series
@@ -104,13 +110,15 @@ mod tests {
     fn spd_solve_matches_faer() {
         let m = [[4.0, 1.0, 0.5], [1.0, 3.0, 0.2], [0.5, 0.2, 2.0]];
         let mut z = [1.0, 2.0, 3.0];
-        assert!(solve_spd(&m, &mut z));
+        solve_spd(&m, &mut z);
         let mm = Mat::from_fn(3, 3, |i, j| m[i][j]);
         let back = &mm * Mat::from_fn(3, 1, |i, _| z[i]);
         for (i, want) in [1.0, 2.0, 3.0].iter().enumerate() {
             assert!((back[(i, 0)] - want).abs() < 1e-14);
         }
-        assert!(!solve_spd(&[[1.0, 2.0], [2.0, 1.0]], &mut [1.0, 1.0]));
+        let mut z = [1.0, 1.0];
+        solve_spd(&[[1.0, 2.0], [2.0, 1.0]], &mut z);
+        assert!(z.iter().all(|v| v.is_nan()), "{z:?}");
     }
 
     #[test]

@@ -6,6 +6,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
+use crate::lanes::{F64x4, Real, dot};
 use crate::system::System;
 use crate::task::Task;
 
@@ -58,6 +59,18 @@ impl LinearSystem {
     }
 }
 
+impl LinearSystem {
+    #[allow(clippy::inline_always)] // inlined into each RK4 stage
+    #[inline(always)]
+    fn eval<T: Real>(&self, x: &[T], u: &[T], dx: &mut [T]) {
+        for (i, out) in dx.iter_mut().enumerate() {
+            let ax = dot(&self.a[i], x);
+            let bu = dot(&self.b[i], u);
+            *out = ax + bu;
+        }
+    }
+}
+
 impl System for LinearSystem {
     #[inline]
     fn state_dim(&self) -> usize {
@@ -69,10 +82,13 @@ impl System for LinearSystem {
     }
     #[inline]
     fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
-        for (i, out) in dx.iter_mut().enumerate() {
-            let ax: f64 = self.a[i].iter().zip(x).map(|(a, x)| a * x).sum();
-            let bu: f64 = self.b[i].iter().zip(u).map(|(b, u)| b * u).sum();
-            *out = ax + bu;
-        }
+        self.eval(x, u, dx);
+    }
+    #[inline]
+    fn derivative_lanes(&self, x: &[F64x4], u: &[F64x4], dx: &mut [F64x4]) {
+        self.eval(x, u, dx);
+    }
+    fn vectorized(&self) -> bool {
+        true
     }
 }

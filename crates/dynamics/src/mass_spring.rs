@@ -4,6 +4,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::lanes::{F64x4, Real};
 use crate::system::{System, names};
 use crate::task::Task;
 
@@ -21,6 +22,16 @@ pub struct MassSpringDamper {
     pub goal: [f64; 2],
 }
 
+impl MassSpringDamper {
+    #[allow(clippy::inline_always)] // inlined into each RK4 stage
+    #[inline(always)]
+    fn eval<T: Real>(&self, x: &[T], u: &[T], dx: &mut [T]) {
+        let p = T::splat;
+        dx[0] = x[1];
+        dx[1] = (u[0] - p(self.k) * x[0] - p(self.d) * x[1]) / p(self.m);
+    }
+}
+
 impl System for MassSpringDamper {
     #[inline]
     fn state_dim(&self) -> usize {
@@ -32,8 +43,14 @@ impl System for MassSpringDamper {
     }
     #[inline]
     fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
-        dx[0] = x[1];
-        dx[1] = (u[0] - self.k * x[0] - self.d * x[1]) / self.m;
+        self.eval(x, u, dx);
+    }
+    #[inline]
+    fn derivative_lanes(&self, x: &[F64x4], u: &[F64x4], dx: &mut [F64x4]) {
+        self.eval(x, u, dx);
+    }
+    fn vectorized(&self) -> bool {
+        true
     }
     fn state_names(&self) -> Vec<String> {
         names(&["p", "p_dot"])

@@ -15,6 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::GRAVITY;
+use crate::lanes::{F64x4, Real};
 use crate::system::{System, names};
 use crate::task::Task;
 
@@ -70,6 +71,33 @@ impl Quadrotor {
     }
 }
 
+impl Quadrotor {
+    #[allow(clippy::inline_always)] // inlined into each RK4 stage
+    #[inline(always)]
+    fn eval<T: Real>(&self, x: &[T], u: &[T], dx: &mut [T]) {
+        let p = T::splat;
+        let wh = p(self.hover_speed());
+        let w = [wh + u[0], wh + u[1], wh + u[2], wh + u[3]];
+        let sq = [w[0] * w[0], w[1] * w[1], w[2] * w[2], w[3] * w[3]];
+        let u2 = p(self.b) * (sq[3] - sq[1]);
+        let u3 = p(self.b) * (sq[2] - sq[0]);
+        let u4 = p(self.d) * (sq[1] + sq[3] - sq[0] - sq[2]);
+        let omega_r = w[1] + w[3] - w[0] - w[2];
+        let (pd, td, yd) = (x[3], x[4], x[5]);
+        let a1 = p((self.iyy - self.izz) / self.ixx);
+        let a2 = p(self.jr / self.ixx);
+        let a3 = p((self.izz - self.ixx) / self.iyy);
+        let a4 = p(self.jr / self.iyy);
+        let a5 = p((self.ixx - self.iyy) / self.izz);
+        dx[0] = pd;
+        dx[1] = td;
+        dx[2] = yd;
+        dx[3] = a1 * td * yd + a2 * td * omega_r + p(self.l / self.ixx) * u2;
+        dx[4] = a3 * pd * yd - a4 * pd * omega_r + p(self.l / self.iyy) * u3;
+        dx[5] = a5 * pd * td + u4 / p(self.izz);
+    }
+}
+
 impl System for Quadrotor {
     #[inline]
     fn state_dim(&self) -> usize {
@@ -81,25 +109,14 @@ impl System for Quadrotor {
     }
     #[inline]
     fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
-        let wh = self.hover_speed();
-        let w = [wh + u[0], wh + u[1], wh + u[2], wh + u[3]];
-        let sq = [w[0] * w[0], w[1] * w[1], w[2] * w[2], w[3] * w[3]];
-        let u2 = self.b * (sq[3] - sq[1]);
-        let u3 = self.b * (sq[2] - sq[0]);
-        let u4 = self.d * (sq[1] + sq[3] - sq[0] - sq[2]);
-        let omega_r = w[1] + w[3] - w[0] - w[2];
-        let (pd, td, yd) = (x[3], x[4], x[5]);
-        let a1 = (self.iyy - self.izz) / self.ixx;
-        let a2 = self.jr / self.ixx;
-        let a3 = (self.izz - self.ixx) / self.iyy;
-        let a4 = self.jr / self.iyy;
-        let a5 = (self.ixx - self.iyy) / self.izz;
-        dx[0] = pd;
-        dx[1] = td;
-        dx[2] = yd;
-        dx[3] = a1 * td * yd + a2 * td * omega_r + self.l / self.ixx * u2;
-        dx[4] = a3 * pd * yd - a4 * pd * omega_r + self.l / self.iyy * u3;
-        dx[5] = a5 * pd * td + u4 / self.izz;
+        self.eval(x, u, dx);
+    }
+    #[inline]
+    fn derivative_lanes(&self, x: &[F64x4], u: &[F64x4], dx: &mut [F64x4]) {
+        self.eval(x, u, dx);
+    }
+    fn vectorized(&self) -> bool {
+        true
     }
     fn state_names(&self) -> Vec<String> {
         names(&["phi", "theta", "psi", "phi_dot", "theta_dot", "psi_dot"])

@@ -1,4 +1,7 @@
-//! Continuous-time systems and the classical Runge–Kutta step.
+//! Continuous-time systems and the classical Runge–Kutta step, for one state or for
+//! [`LANES`](crate::LANES) states in lockstep.
+
+use crate::lanes::{F64x4, LANES, Real};
 
 /// A continuous-time system `ẋ = f(x, u)`.
 ///
@@ -11,6 +14,28 @@ pub trait System: Send + Sync {
     fn action_dim(&self) -> usize;
     /// Writes `f(x, u)` into `dx`.
     fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]);
+    /// Writes `f(x, u)` into `dx` for [`LANES`] states at once: lane `l` of every component is
+    /// one state. Lane `l` must equal [`System::derivative`] of lane `l` bit for bit.
+    ///
+    /// The default calls [`System::derivative`] once per lane (and allocates). The systems of
+    /// this crate write their derivative once, generically over [`Real`], and evaluate all
+    /// lanes with vector instructions; they say so through [`System::vectorized`].
+    fn derivative_lanes(&self, x: &[F64x4], u: &[F64x4], dx: &mut [F64x4]) {
+        let (mut xs, mut us, mut dxs) = (vec![0.0; x.len()], vec![0.0; u.len()], vec![0.0; dx.len()]);
+        for l in 0..LANES {
+            gather(x, l, &mut xs);
+            gather(u, l, &mut us);
+            self.derivative(&xs, &us, &mut dxs);
+            for (d, v) in dx.iter_mut().zip(&dxs) {
+                d.0[l] = *v;
+            }
+        }
+    }
+    /// Whether [`System::derivative_lanes`] is a vectorized evaluation, so that stepping
+    /// trajectories in lockstep pays; `false` unless overridden.
+    fn vectorized(&self) -> bool {
+        false
+    }
     /// Names of the state components (SPEC.md §4); `x0, x1, …` unless overridden.
     fn state_names(&self) -> Vec<String> {
         (0..self.state_dim()).map(|i| format!("x{i}")).collect()
@@ -21,55 +46,84 @@ pub trait System: Send + Sync {
     }
 }
 
+/// Lane `l` of every component of `x`, into `out`.
+#[inline]
+pub fn gather(x: &[F64x4], l: usize, out: &mut [f64]) {
+    for (o, v) in out.iter_mut().zip(x) {
+        *o = v.0[l];
+    }
+}
+
 pub(crate) fn names(names: &[&str]) -> Vec<String> {
     names.iter().map(|s| (*s).to_string()).collect()
 }
 
-/// Scratch for [`Rk4::step`]: the four stages and the intermediate state, allocated once.
+/// Scratch for [`Rk4::step`]: the four stages and the intermediate state, allocated once;
+/// `Rk4<f64>` for one state, `Rk4<F64x4>` for [`LANES`] in lockstep.
 #[derive(Debug, Clone)]
-pub struct Rk4 {
-    k1: Vec<f64>,
-    k2: Vec<f64>,
-    k3: Vec<f64>,
-    k4: Vec<f64>,
-    tmp: Vec<f64>,
-    /// The state before the last step, kept by [`crate::Task`] to undo a step that left the
-    /// domain.
-    pub(crate) saved: Vec<f64>,
+pub struct Rk4<T = f64> {
+    k1: Vec<T>,
+    k2: Vec<T>,
+    k3: Vec<T>,
+    k4: Vec<T>,
+    tmp: Vec<T>,
 }
 
-impl Rk4 {
+impl<T: Real> Rk4<T> {
     /// Scratch for states of dimension `state_dim`.
     pub fn new(state_dim: usize) -> Self {
-        let z = vec![0.0; state_dim];
-        Self { k1: z.clone(), k2: z.clone(), k3: z.clone(), k4: z.clone(), saved: z.clone(), tmp: z }
+        let z = vec![T::splat(0.0); state_dim];
+        Self { k1: z.clone(), k2: z.clone(), k3: z.clone(), k4: z.clone(), tmp: z }
     }
 
     /// Advances `x` by one classical fourth-order Runge–Kutta step of length `dt`, holding `u`
-    /// constant over the step (zero-order hold). Allocates nothing.
+    /// constant over the step (zero-order hold). Allocates nothing (unless the system's
+    /// [`System::derivative_lanes`] is the default). The same operations in the same order
+    /// for `f64` and for each lane of `F64x4`.
     ///
     /// # Panics
     /// If `x` does not have the dimension this scratch was made for.
     #[track_caller]
     #[inline]
-    pub fn step<S: System + ?Sized>(&mut self, system: &S, x: &mut [f64], u: &[f64], dt: f64) {
+    pub fn step<S: System + ?Sized>(&mut self, system: &S, x: &mut [T], u: &[T], dt: f64) {
         let n = x.len();
         assert!(n == self.tmp.len(), "Rk4 scratch is for dimension {}, state has {n}", self.tmp.len());
-        system.derivative(x, u, &mut self.k1);
+        let (half, whole, sixth, two) = (T::splat(0.5 * dt), T::splat(dt), T::splat(dt / 6.0), T::splat(2.0));
+        T::derivative(system, x, u, &mut self.k1);
         for i in 0..n {
-            self.tmp[i] = x[i] + 0.5 * dt * self.k1[i];
+            self.tmp[i] = x[i] + half * self.k1[i];
         }
-        system.derivative(&self.tmp, u, &mut self.k2);
+        T::derivative(system, &self.tmp, u, &mut self.k2);
         for i in 0..n {
-            self.tmp[i] = x[i] + 0.5 * dt * self.k2[i];
+            self.tmp[i] = x[i] + half * self.k2[i];
         }
-        system.derivative(&self.tmp, u, &mut self.k3);
+        T::derivative(system, &self.tmp, u, &mut self.k3);
         for i in 0..n {
-            self.tmp[i] = x[i] + dt * self.k3[i];
+            self.tmp[i] = x[i] + whole * self.k3[i];
         }
-        system.derivative(&self.tmp, u, &mut self.k4);
+        T::derivative(system, &self.tmp, u, &mut self.k4);
         for i in 0..n {
-            x[i] += dt / 6.0 * (self.k1[i] + 2.0 * self.k2[i] + 2.0 * self.k3[i] + self.k4[i]);
+            x[i] = x[i] + sixth * (self.k1[i] + two * self.k2[i] + two * self.k3[i] + self.k4[i]);
         }
+    }
+}
+
+/// How [`Rk4`] evaluates a system's derivative for each kind of number.
+pub trait Derivative: Sized {
+    /// [`System::derivative`] for `f64`, [`System::derivative_lanes`] for `F64x4`.
+    fn derivative<S: System + ?Sized>(system: &S, x: &[Self], u: &[Self], dx: &mut [Self]);
+}
+
+impl Derivative for f64 {
+    #[inline]
+    fn derivative<S: System + ?Sized>(system: &S, x: &[f64], u: &[f64], dx: &mut [f64]) {
+        system.derivative(x, u, dx);
+    }
+}
+
+impl Derivative for F64x4 {
+    #[inline]
+    fn derivative<S: System + ?Sized>(system: &S, x: &[F64x4], u: &[F64x4], dx: &mut [F64x4]) {
+        system.derivative_lanes(x, u, dx);
     }
 }

@@ -19,6 +19,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::GRAVITY;
+use crate::lanes::{F64x4, Real};
 use crate::linalg::solve_spd;
 use crate::system::{System, names};
 use crate::task::Task;
@@ -45,30 +46,30 @@ pub struct ThreeLinkCartPole {
 /// `sin φ_i` and `cos φ_i` of the three link angles: one `sincos` each, and the differences
 /// `φ_i − φ_j` by the addition formulas (3 trigonometric evaluations per derivative instead of
 /// 18).
-struct Trig {
-    sin: [f64; 3],
-    cos: [f64; 3],
+struct Trig<T> {
+    sin: [T; 3],
+    cos: [T; 3],
 }
 
-impl Trig {
+impl<T: Real> Trig<T> {
     #[inline]
-    fn new(phi: &[f64]) -> Self {
-        let (mut sin, mut cos) = ([0.0; 3], [0.0; 3]);
+    fn new(phi: &[T]) -> Self {
+        let (mut sin, mut cos) = ([T::splat(0.0); 3], [T::splat(0.0); 3]);
         for i in 0..3 {
-            (sin[i], cos[i]) = libm::sincos(phi[i]);
+            (sin[i], cos[i]) = phi[i].sincos();
         }
         Self { sin, cos }
     }
 
     /// `cos(φ_i − φ_j)`.
     #[inline]
-    fn cos_diff(&self, i: usize, j: usize) -> f64 {
+    fn cos_diff(&self, i: usize, j: usize) -> T {
         self.cos[i] * self.cos[j] + self.sin[i] * self.sin[j]
     }
 
     /// `sin(φ_i − φ_j)`.
     #[inline]
-    fn sin_diff(&self, i: usize, j: usize) -> f64 {
+    fn sin_diff(&self, i: usize, j: usize) -> T {
         self.sin[i] * self.cos[j] - self.cos[i] * self.sin[j]
     }
 }
@@ -85,16 +86,18 @@ impl ThreeLinkCartPole {
         self.mass_matrix_from(&self.h(), &Trig::new(&q[1..4]))
     }
 
-    fn mass_matrix_from(&self, h: &[f64; 3], t: &Trig) -> [[f64; 4]; 4] {
-        let mut mm = [[0.0; 4]; 4];
-        mm[0][0] = self.mc + self.m.iter().sum::<f64>();
+    fn mass_matrix_from<T: Real>(&self, h: &[f64; 3], t: &Trig<T>) -> [[T; 4]; 4] {
+        let p = T::splat;
+        let mut mm = [[p(0.0); 4]; 4];
+        mm[0][0] = p(self.mc + self.m.iter().sum::<f64>());
         for i in 0..3 {
             let beyond: f64 = self.m[i + 1..].iter().sum();
-            mm[0][i + 1] = h[i] * t.cos[i];
+            mm[0][i + 1] = p(h[i]) * t.cos[i];
             mm[i + 1][0] = mm[0][i + 1];
-            mm[i + 1][i + 1] = self.i[i] + self.m[i] * self.a[i] * self.a[i] + self.l[i] * self.l[i] * beyond;
+            mm[i + 1][i + 1] =
+                p(self.i[i] + self.m[i] * self.a[i] * self.a[i] + self.l[i] * self.l[i] * beyond);
             for j in i + 1..3 {
-                let v = self.l[i] * h[j] * t.cos_diff(i, j);
+                let v = p(self.l[i] * h[j]) * t.cos_diff(i, j);
                 mm[i + 1][j + 1] = v;
                 mm[j + 1][i + 1] = v;
             }
@@ -153,6 +156,40 @@ impl ThreeLinkCartPole {
     }
 }
 
+impl ThreeLinkCartPole {
+    #[inline]
+    fn eval<T: Real>(&self, x: &[T], u: &[T], dx: &mut [T]) {
+        let p = T::splat;
+        let (q, qd) = (&x[..4], &x[4..8]);
+        let h = self.h();
+        let t = Trig::new(&q[1..4]);
+        let mm = self.mass_matrix_from(&h, &t);
+        let rate = [qd[1], qd[2], qd[3]];
+        let d = self.d;
+        let torque = [
+            p(-d[0]) * rate[0] + p(d[1]) * (rate[1] - rate[0]),
+            p(-d[1]) * (rate[1] - rate[0]) + p(d[2]) * (rate[2] - rate[1]),
+            p(-d[2]) * (rate[2] - rate[1]),
+        ];
+        let mut rhs = [p(0.0); 4];
+        let centripetal = (0..3).fold(p(-0.0), |acc, i| acc + p(h[i]) * t.sin[i] * rate[i] * rate[i]);
+        rhs[0] = u[0] - p(self.dc) * qd[0] + centripetal;
+        for i in 0..3 {
+            let mut v = torque[i] + p(GRAVITY * h[i]) * t.sin[i];
+            for j in (0..3).filter(|&j| j != i) {
+                let (lo, hi) = (i.min(j), i.max(j));
+                v = v - p(self.l[lo] * h[hi]) * t.sin_diff(i, j) * rate[j] * rate[j];
+            }
+            rhs[i + 1] = v;
+        }
+        // Only non-finite states make M lose definiteness; the solve then gives NaN, which
+        // the episode layer reports.
+        solve_spd(&mm, &mut rhs);
+        dx[..4].copy_from_slice(qd);
+        dx[4..8].copy_from_slice(&rhs);
+    }
+}
+
 impl System for ThreeLinkCartPole {
     #[inline]
     fn state_dim(&self) -> usize {
@@ -164,33 +201,14 @@ impl System for ThreeLinkCartPole {
     }
     #[inline]
     fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
-        let (q, qd) = (&x[..4], &x[4..8]);
-        let h = self.h();
-        let t = Trig::new(&q[1..4]);
-        let mm = self.mass_matrix_from(&h, &t);
-        let rate = [qd[1], qd[2], qd[3]];
-        let torque = [
-            -self.d[0] * rate[0] + self.d[1] * (rate[1] - rate[0]),
-            -self.d[1] * (rate[1] - rate[0]) + self.d[2] * (rate[2] - rate[1]),
-            -self.d[2] * (rate[2] - rate[1]),
-        ];
-        let mut rhs = [0.0; 4];
-        rhs[0] = u[0] - self.dc * qd[0] + (0..3).map(|i| h[i] * t.sin[i] * rate[i] * rate[i]).sum::<f64>();
-        for i in 0..3 {
-            let mut v = torque[i] + GRAVITY * h[i] * t.sin[i];
-            for j in (0..3).filter(|&j| j != i) {
-                let (lo, hi) = (i.min(j), i.max(j));
-                v -= self.l[lo] * h[hi] * t.sin_diff(i, j) * rate[j] * rate[j];
-            }
-            rhs[i + 1] = v;
-        }
-        if !solve_spd(&mm, &mut rhs) {
-            // Only non-finite states make M lose definiteness; propagate that as NaN so the
-            // episode layer reports it.
-            rhs = [f64::NAN; 4];
-        }
-        dx[..4].copy_from_slice(qd);
-        dx[4..8].copy_from_slice(&rhs);
+        self.eval(x, u, dx);
+    }
+    #[inline]
+    fn derivative_lanes(&self, x: &[F64x4], u: &[F64x4], dx: &mut [F64x4]) {
+        self.eval(x, u, dx);
+    }
+    fn vectorized(&self) -> bool {
+        true
     }
     fn state_names(&self) -> Vec<String> {
         names(&["x", "phi1", "phi2", "phi3", "x_dot", "phi1_dot", "phi2_dot", "phi3_dot"])

@@ -244,11 +244,11 @@ fn lqr_stabilizes_every_quadrotor_task() {
         assert!(lqr.spectral_radius < 1.0 && lqr.residual < 1e-8);
         // On the nonlinear model from the initial mean, the attitude settles.
         let mut x = task.initial_mean.clone();
-        let mut rk4 = Rk4::new(6);
+        let mut scratch = task.scratch();
         let start = x.iter().map(|v| v * v).sum::<f64>().sqrt();
         for _ in 0..300 {
             let u: Vec<f64> = (0..4).map(|i| -(0..6).map(|j| lqr.gain[(i, j)] * x[j]).sum::<f64>()).collect();
-            let out = task.step(&mut x, &u, &mut rk4);
+            let out = task.step(&mut x, &u, &mut scratch);
             assert!(out.terminated.is_none());
         }
         let end = x.iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -268,11 +268,11 @@ fn lqr_rejects_an_uncontrollable_unstable_pair() {
 #[test]
 fn leaving_the_domain_is_reported_and_the_state_stays_finite() {
     let task = CartPoleRanges::default().sample(0).unwrap();
-    let mut rk4 = Rk4::new(4);
+    let mut scratch = task.scratch();
     let mut x = task.initial_mean.clone();
     let mut ended = None;
     for _ in 0..150 {
-        let out = task.step(&mut x, &[50.0], &mut rk4);
+        let out = task.step(&mut x, &[50.0], &mut scratch);
         assert!(out.reward.is_finite() && x.iter().all(|v| v.is_finite()));
         if out.terminated.is_some() {
             ended = out.terminated;
@@ -280,7 +280,7 @@ fn leaving_the_domain_is_reported_and_the_state_stays_finite() {
         }
     }
     assert!(matches!(ended, Some(Termination::OutOfBounds { .. })), "{ended:?}");
-    let out = task.step(&mut x, &[f64::NAN], &mut rk4);
+    let out = task.step(&mut x, &[f64::NAN], &mut scratch);
     assert_eq!(out.terminated, Some(Termination::NonFinite));
     assert!(x.iter().all(|v| v.is_finite()));
 }
@@ -318,12 +318,12 @@ fn three_link_substeps_resolve_the_stiff_joint_damping() {
     // fast damped transient, which shrinks like (hλ)^5), while a fixed 1 ms step, stable for
     // most tasks, diverges on the corner (its λ_max h exceeds RK4's stability limit 2.785).
     let run = |task: &dynamics::Task<ThreeLinkCartPole>| {
-        let mut rk4 = Rk4::new(8);
+        let mut scratch = task.scratch();
         let mut x = task.initial_mean.clone();
         let mut out = Vec::new();
         for h in 0..40 {
             let f = [(f64::from(h) * 0.3).sin() * 0.5];
-            if task.step(&mut x, &f, &mut rk4).terminated.is_some() {
+            if task.step(&mut x, &f, &mut scratch).terminated.is_some() {
                 break;
             }
             out.push(x.clone());

@@ -70,13 +70,13 @@ fn reversed_non_finite_and_unphysical_ranges_are_typed_errors() {
 #[test]
 fn a_non_finite_state_steps_to_a_finite_reward_and_a_bad_linearization_step_is_an_error() {
     use dynamics::lqr::linearize;
-    use dynamics::{Environment, Rk4, Termination};
+    use dynamics::{Environment, Termination};
     for domain in Domain::ALL {
         let task = domain.sample(2);
         let p = task.state_dim();
         let mut x = vec![f64::NAN; p];
         let a = vec![0.0; task.action_dim()];
-        let outcome = task.step(&mut x, &a, &mut Rk4::new(p));
+        let outcome = task.step(&mut x, &a, &mut task.scratch());
         assert_eq!(outcome.reward, task.worst_reward(), "{domain}");
         assert_eq!(outcome.terminated, Some(Termination::NonFinite), "{domain}");
     }

@@ -5,8 +5,18 @@
 //! mix of `(s, t, k, i)`. Trajectories are simulated in parallel with rayon but each writes only
 //! its own summary, and every sum over trajectories runs in index order afterwards, so a batch
 //! is bit-identical on one thread or many.
+//!
+//! On an environment that steps [`LANES`] states with vector instructions
+//! ([`Environment::lockstep`]), trajectories `4g … 4g + 3` run in lockstep, one per lane:
+//! policy, noise, integration, reward, bounds and records are the one-trajectory operations
+//! applied lanewise, a lane that has left the domain is masked (it stops drawing noise and
+//! its state is held), and each lane keeps its own random stream. Lane `l`'s summary is
+//! therefore bit-identical to the same trajectory simulated alone ([`Batch::lockstep`] `=
+//! false` forces that path); `lockstep_is_bit_identical_to_one_trajectory_at_a_time` checks
+//! it on every system.
 
-use dynamics::{Environment, Rk4};
+use dynamics::lanes::dot as lane_dot;
+use dynamics::{Environment, F64x4, LANES, Real};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -92,12 +102,15 @@ pub struct Batch {
     pub horizon: usize,
     /// The discount `γ` of the returns and discounted scores.
     pub gamma: f64,
+    /// Whether to step [`LANES`] trajectories in lockstep where the environment supports it
+    /// (the default); `false` simulates one trajectory at a time, with the same bits.
+    pub lockstep: bool,
 }
 
 impl Batch {
     /// An empty batch for `count` trajectories of `horizon` steps.
     pub fn new(count: usize, horizon: usize, gamma: f64) -> Self {
-        Self { trajectories: Vec::with_capacity(count), horizon, gamma }
+        Self { trajectories: Vec::with_capacity(count), horizon, gamma, lockstep: true }
     }
 
     /// Number of trajectories.
@@ -119,23 +132,45 @@ impl Batch {
     pub fn in_bounds_fraction(&self) -> f64 {
         self.trajectories.iter().filter(|t| !t.terminated).count() as f64 / self.len() as f64
     }
+
+    /// The share of lane-steps that simulated a trajectory still in its domain when the
+    /// batch runs in lockstep: actions taken over [`LANES`] × the steps of each group's
+    /// longest trajectory. Lanes idle after their trajectory has left the domain, and in a
+    /// last group of fewer than four trajectories.
+    pub fn lane_utilization(&self) -> f64 {
+        let taken: usize = self.trajectories.iter().map(|t| t.steps).sum();
+        let slots: usize = self
+            .trajectories
+            .chunks(LANES)
+            .map(|g| LANES * g.iter().map(|t| t.steps).max().unwrap_or(0))
+            .sum();
+        taken as f64 / slots as f64
+    }
 }
 
-/// Per-thread scratch of a rollout: the state, features, action and integrator buffers, and
-/// the trajectory's record (features and score weights per step, one row per component) from
-/// which its sums are formed once it ends.
-struct Scratch {
-    x: Vec<f64>,
-    phi: Vec<f64>,
-    a: Vec<f64>,
-    noise: Vec<f64>,
-    rk4: Rk4,
+/// One trajectory's record (features and score weights per step, one row per component),
+/// from which its sums are formed once it ends.
+struct Record {
     /// `φ_h[i]` at `i·H + h`.
     features: Vec<f64>,
     /// `ε_hj/σ_j` at `j·H + h`.
     weights: Vec<f64>,
     /// `γ^h ε_hj/σ_j` at `j·H + h`.
     discounted_weights: Vec<f64>,
+}
+
+/// Per-thread scratch of a rollout: the environment's scratch, the state, features, action
+/// and noise buffers for one trajectory and for [`LANES`], and one record per lane.
+struct Scratch<S> {
+    env: S,
+    x: Vec<f64>,
+    phi: Vec<f64>,
+    a: Vec<f64>,
+    noise: Vec<f64>,
+    lx: Vec<F64x4>,
+    lphi: Vec<F64x4>,
+    la: Vec<F64x4>,
+    records: [Record; LANES],
 }
 
 /// Component `i`'s first `steps` entries of a record with rows of length `horizon`.
@@ -188,23 +223,150 @@ pub fn rollout<E: Environment + ?Sized>(
     }
     batch.trajectories.resize_with(count, || TrajectorySummary::new(d, n));
     let (horizon, gamma) = (batch.horizon, batch.gamma);
-    batch.trajectories.par_iter_mut().enumerate().for_each_init(
-        || Scratch {
-            x: vec![0.0; p],
-            phi: vec![0.0; n],
-            a: vec![0.0; m],
-            noise: vec![0.0; p.max(m)],
-            rk4: Rk4::new(p),
+    let scratch = || Scratch {
+        env: env.scratch(),
+        x: vec![0.0; p],
+        phi: vec![0.0; n],
+        a: vec![0.0; m],
+        noise: vec![0.0; p.max(m)],
+        lx: vec![F64x4::default(); p],
+        lphi: vec![F64x4::default(); n],
+        la: vec![F64x4::default(); m],
+        records: std::array::from_fn(|_| Record {
             features: vec![0.0; n * horizon],
             weights: vec![0.0; m * horizon],
             discounted_weights: vec![0.0; m * horizon],
-        },
-        |s, (index, summary)| {
+        }),
+    };
+    if batch.lockstep && env.lockstep() {
+        batch.trajectories.par_chunks_mut(LANES).enumerate().for_each_init(scratch, |s, (group, out)| {
+            run_lanes(env, policy, stream, group * LANES, horizon, gamma, s, out);
+        });
+    } else {
+        batch.trajectories.par_iter_mut().enumerate().for_each_init(scratch, |s, (index, summary)| {
             let mut rng = stream.trajectory_rng(index as u64);
             run_trajectory(env, policy, &mut rng, horizon, gamma, s, summary);
-        },
-    );
+        });
+    }
     Ok(())
+}
+
+/// The running sums of one trajectory.
+#[derive(Clone, Copy)]
+struct Sums {
+    discounted_return: f64,
+    total: f64,
+    steps: usize,
+    terminated: bool,
+}
+
+impl Sums {
+    const ZERO: Self = Self { discounted_return: 0.0, total: 0.0, steps: 0, terminated: false };
+
+    /// Adds step `h`'s reward at discount `γ^h`; if the step left the domain, also the worst
+    /// reward of each remaining step.
+    #[inline]
+    fn add<E: Environment + ?Sized>(
+        &mut self,
+        env: &E,
+        h: usize,
+        horizon: usize,
+        gamma: f64,
+        discount: f64,
+        outcome: dynamics::StepOutcome,
+    ) {
+        self.discounted_return += discount * outcome.reward;
+        self.total += outcome.reward;
+        self.steps += 1;
+        if outcome.terminated.is_some() {
+            // The remaining steps earn the worst reward inside the bounds.
+            let worst = env.worst_reward();
+            let mut discount = discount * gamma;
+            for _ in h + 1..horizon {
+                self.discounted_return += discount * worst;
+                self.total += worst;
+                discount *= gamma;
+            }
+            self.terminated = true;
+        }
+    }
+}
+
+/// Trajectories `first …` (one per entry of `out`, at most [`LANES`]) in lockstep.
+#[allow(clippy::too_many_arguments)]
+fn run_lanes<E: Environment + ?Sized>(
+    env: &E,
+    policy: &LinearGaussianPolicy,
+    stream: Stream,
+    first: usize,
+    horizon: usize,
+    gamma: f64,
+    s: &mut Scratch<E::Scratch>,
+    out: &mut [TrajectorySummary],
+) {
+    let (n, m, p) = (policy.n, policy.m, s.x.len());
+    let count = out.len();
+    let mut rngs: [ChaCha8Rng; LANES] = std::array::from_fn(|l| stream.trajectory_rng((first + l) as u64));
+    let mut active = [false; LANES];
+    for l in 0..LANES {
+        if l < count {
+            for v in &mut s.noise[..p] {
+                *v = StandardNormal.sample(&mut rngs[l]);
+            }
+            env.reset(&s.noise[..p], &mut s.x);
+            active[l] = true;
+        }
+        // A lane without a trajectory idles at the last trajectory's initial state.
+        for i in 0..p {
+            s.lx[i].0[l] = s.x[i];
+        }
+    }
+    let goal = env.goal();
+    let mut sums = [Sums::ZERO; LANES];
+    let mut discount = 1.0;
+    for h in 0..horizon {
+        if !active.contains(&true) {
+            break;
+        }
+        for i in 0..p {
+            s.lphi[i] = s.lx[i] - F64x4::splat(goal[i]);
+        }
+        if n > p {
+            s.lphi[p] = F64x4::splat(1.0);
+        }
+        for l in (0..LANES).filter(|&l| active[l]) {
+            for (i, f) in s.lphi.iter().enumerate() {
+                s.records[l].features[i * horizon + h] = f.0[l];
+            }
+        }
+        for j in 0..m {
+            let mut eps = [0.0; LANES];
+            for l in (0..LANES).filter(|&l| active[l]) {
+                eps[l] = StandardNormal.sample(&mut rngs[l]);
+            }
+            let eps = F64x4(eps);
+            let sigma = F64x4::splat(policy.sigma[j]);
+            let mean: F64x4 = lane_dot(&policy.theta[j * n..(j + 1) * n], &s.lphi);
+            s.la[j] = mean + sigma * eps;
+            let w = eps / sigma;
+            let dw = F64x4::splat(discount) * w;
+            for l in (0..LANES).filter(|&l| active[l]) {
+                s.records[l].weights[j * horizon + h] = w.0[l];
+                s.records[l].discounted_weights[j * horizon + h] = dw.0[l];
+            }
+        }
+        let outcomes = env.step_lanes(&mut s.lx, &s.la, active, &mut s.env);
+        for l in 0..LANES {
+            if active[l] {
+                sums[l].add(env, h, horizon, gamma, discount, outcomes[l]);
+                active[l] = !sums[l].terminated;
+            }
+        }
+        discount *= gamma;
+    }
+    for (l, summary) in out.iter_mut().enumerate() {
+        summarize(&s.records[l], sums[l], n, m, horizon, summary);
+    }
 }
 
 fn run_trajectory<E: Environment + ?Sized>(
@@ -213,7 +375,7 @@ fn run_trajectory<E: Environment + ?Sized>(
     rng: &mut ChaCha8Rng,
     horizon: usize,
     gamma: f64,
-    s: &mut Scratch,
+    s: &mut Scratch<E::Scratch>,
     out: &mut TrajectorySummary,
 ) {
     let (n, m) = (policy.n, policy.m);
@@ -222,58 +384,54 @@ fn run_trajectory<E: Environment + ?Sized>(
         *v = StandardNormal.sample(rng);
     }
     env.reset(&s.noise[..p], &mut s.x);
-    let (mut ret, mut total, mut discount) = (0.0, 0.0, 1.0);
-    let (mut steps, mut terminated) = (0, false);
+    let record = &mut s.records[0];
+    let mut sums = Sums::ZERO;
+    let mut discount = 1.0;
     for h in 0..horizon {
         policy.features.write(&s.x, env.goal(), &mut s.phi);
         for (i, &f) in s.phi.iter().enumerate() {
-            s.features[i * horizon + h] = f;
+            record.features[i * horizon + h] = f;
         }
         for j in 0..m {
             let eps: f64 = StandardNormal.sample(rng);
-            let theta = &policy.theta[j * n..(j + 1) * n];
-            let mean: f64 = theta.iter().zip(&s.phi).map(|(t, f)| t * f).sum();
+            let mean: f64 = lane_dot(&policy.theta[j * n..(j + 1) * n], &s.phi);
             s.a[j] = mean + policy.sigma[j] * eps;
             // ψ for action j: φ (a_j − μ_j)/σ_j² = φ ε_j/σ_j.
             let w = eps / policy.sigma[j];
-            s.weights[j * horizon + h] = w;
-            s.discounted_weights[j * horizon + h] = discount * w;
+            record.weights[j * horizon + h] = w;
+            record.discounted_weights[j * horizon + h] = discount * w;
         }
-        let outcome = env.step(&mut s.x, &s.a, &mut s.rk4);
-        ret += discount * outcome.reward;
-        total += outcome.reward;
+        let outcome = env.step(&mut s.x, &s.a, &mut s.env);
+        sums.add(env, h, horizon, gamma, discount, outcome);
         discount *= gamma;
-        steps += 1;
-        if outcome.terminated.is_some() {
-            // The remaining steps earn the worst reward inside the bounds.
-            let worst = env.worst_reward();
-            for _ in h + 1..horizon {
-                ret += discount * worst;
-                total += worst;
-                discount *= gamma;
-            }
-            terminated = true;
+        if sums.terminated {
             break;
         }
     }
-    // The sums over the steps taken: Σ_h φ_h w_hj, Σ_h φ_h γ^h w_hj and Σ_h φ_h φ_hᵀ.
+    summarize(record, sums, n, m, horizon, out);
+}
+
+/// The sums over the steps taken: `Σ_h φ_h w_hj`, `Σ_h φ_h γ^h w_hj` and `Σ_h φ_h φ_hᵀ`.
+fn summarize(record: &Record, sums: Sums, n: usize, m: usize, horizon: usize, out: &mut TrajectorySummary) {
+    let steps = sums.steps;
     for j in 0..m {
-        let (w, dw) = (row(&s.weights, j, horizon, steps), row(&s.discounted_weights, j, horizon, steps));
+        let w = row(&record.weights, j, horizon, steps);
+        let dw = row(&record.discounted_weights, j, horizon, steps);
         for i in 0..n {
-            let f = row(&s.features, i, horizon, steps);
+            let f = row(&record.features, i, horizon, steps);
             out.score_sum[j * n + i] = dot(f, w);
             out.discounted_score_sum[j * n + i] = dot(f, dw);
         }
     }
     for c in 0..n {
         for r in 0..=c {
-            let v = dot(row(&s.features, r, horizon, steps), row(&s.features, c, horizon, steps));
+            let v = dot(row(&record.features, r, horizon, steps), row(&record.features, c, horizon, steps));
             out.feature_outer[r + c * n] = v;
             out.feature_outer[c + r * n] = v;
         }
     }
-    out.discounted_return = ret;
-    out.average_reward = total / horizon as f64;
+    out.discounted_return = sums.discounted_return;
+    out.average_reward = sums.total / horizon as f64;
     out.steps = steps;
-    out.terminated = terminated;
+    out.terminated = sums.terminated;
 }

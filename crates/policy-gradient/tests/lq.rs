@@ -13,7 +13,7 @@
 //! wrong estimators).
 
 use dynamics::lqr::dlqr;
-use dynamics::{Environment, Rk4, StepOutcome};
+use dynamics::{Environment, StepOutcome};
 use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
 use policy_gradient::{
@@ -33,6 +33,8 @@ struct Lq {
 }
 
 impl Environment for Lq {
+    type Scratch = ();
+    fn scratch(&self) {}
     fn state_dim(&self) -> usize {
         self.a.nrows()
     }
@@ -47,7 +49,7 @@ impl Environment for Lq {
             x[i] = self.mu0[i] + self.std0[i] * xi[i];
         }
     }
-    fn step(&self, x: &mut [f64], a: &[f64], _: &mut Rk4) -> StepOutcome {
+    fn step(&self, x: &mut [f64], a: &[f64], (): &mut ()) -> StepOutcome {
         let (p, m) = (self.state_dim(), self.action_dim());
         let xq: f64 = (0..p).map(|i| (0..p).map(|j| x[i] * self.q[(i, j)] * x[j]).sum::<f64>()).sum();
         let ar: f64 = (0..m).map(|i| (0..m).map(|j| a[i] * self.r[(i, j)] * a[j]).sum::<f64>()).sum();

@@ -1,0 +1,414 @@
+//! Lockstep arithmetic: the same elementwise code for one trajectory (`f64`) and for
+//! [`LANES`] trajectories side by side ([`F64x4`], structure of arrays).
+//!
+//! The systems write their derivatives once, generically over [`Real`]. [`Real`] offers only
+//! IEEE-754 basic operations (`+ − × ÷ √`, which are correctly rounded, and Rust never fuses
+//! them into FMAs) and [`Real::sincos`], whose lane version gives the same bits as
+//! `libm::sincos`. So lane `l` of a lockstep computation is bit-identical to the same
+//! computation on `f64` alone, on every instruction set the compiler targets; the tests check
+//! it on every system.
+
+// Every operation here is a handful of instructions inside the integrator's innermost loop; a
+// call per operation would keep the lanes out of registers.
+#![allow(clippy::inline_always)]
+
+use std::ops::{Add, Div, Mul, Neg, Sub};
+
+/// Trajectories stepped together in one [`F64x4`].
+pub const LANES: usize = 4;
+
+/// The numbers a system's derivative is written in: `f64` for one trajectory, [`F64x4`] for
+/// [`LANES`] of them in lockstep.
+pub trait Real:
+    Copy
+    + Send
+    + Sync
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + crate::system::Derivative
+{
+    /// `v` in every lane.
+    fn splat(v: f64) -> Self;
+    /// The square root, correctly rounded.
+    #[must_use]
+    fn sqrt(self) -> Self;
+    /// `(sin x, cos x)`, bit for bit `libm::sincos` in every lane.
+    fn sincos(self) -> (Self, Self);
+    /// NaN in each lane where `pivot` is not positive (or is NaN), `self` elsewhere.
+    #[must_use]
+    fn nan_unless_positive(self, pivot: Self) -> Self;
+}
+
+impl Real for f64 {
+    #[inline(always)]
+    fn splat(v: f64) -> Self {
+        v
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
+    #[inline(always)]
+    fn sincos(self) -> (Self, Self) {
+        libm::sincos(self)
+    }
+    #[inline(always)]
+    fn nan_unless_positive(self, pivot: Self) -> Self {
+        if pivot > 0.0 { self } else { f64::NAN }
+    }
+}
+
+/// [`LANES`] `f64`s operated on elementwise; the compiler keeps them in vector registers.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[repr(align(32))]
+pub struct F64x4(pub [f64; LANES]);
+
+/// `Self(out)` with `out[l] = $e` for every lane `l`: a plain loop over the lanes, which the
+/// compiler turns into one vector instruction per operation.
+macro_rules! lanewise {
+    (|$l:ident| $e:expr) => {{
+        let mut out = [0.0; LANES];
+        for $l in 0..LANES {
+            out[$l] = $e;
+        }
+        F64x4(out)
+    }};
+}
+
+/// `[e(0), …, e(LANES − 1)]` of lane masks or integers, by the same plain loop.
+macro_rules! each {
+    ($zero:expr, |$l:ident| $e:expr) => {{
+        let mut out = [$zero; LANES];
+        for $l in 0..LANES {
+            out[$l] = $e;
+        }
+        out
+    }};
+}
+
+impl F64x4 {
+    /// Lane `l` of `if_true` where `mask[l]`, of `if_false` elsewhere.
+    #[inline(always)]
+    #[must_use]
+    pub fn select(mask: [bool; LANES], if_true: Self, if_false: Self) -> Self {
+        lanewise!(|l| if mask[l] { if_true.0[l] } else { if_false.0[l] })
+    }
+
+    /// The lanewise absolute value.
+    #[inline(always)]
+    #[must_use]
+    pub fn abs(self) -> Self {
+        lanewise!(|l| self.0[l].abs())
+    }
+
+    /// The lanewise magnitude of `self` with the sign of `sign`.
+    #[inline(always)]
+    #[must_use]
+    pub fn copysign(self, sign: Self) -> Self {
+        lanewise!(|l| self.0[l].copysign(sign.0[l]))
+    }
+}
+
+macro_rules! binary {
+    ($trait:ident, $method:ident, $op:tt) => {
+        impl $trait for F64x4 {
+            type Output = Self;
+            #[inline(always)]
+            fn $method(self, rhs: Self) -> Self {
+                lanewise!(|l| self.0[l] $op rhs.0[l])
+            }
+        }
+    };
+}
+binary!(Add, add, +);
+binary!(Sub, sub, -);
+binary!(Mul, mul, *);
+binary!(Div, div, /);
+
+impl Neg for F64x4 {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        lanewise!(|l| -self.0[l])
+    }
+}
+
+impl Real for F64x4 {
+    #[inline(always)]
+    fn splat(v: f64) -> Self {
+        Self([v; LANES])
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        lanewise!(|l| self.0[l].sqrt())
+    }
+    #[inline(always)]
+    fn sincos(self) -> (Self, Self) {
+        sincos4(self)
+    }
+    #[inline(always)]
+    fn nan_unless_positive(self, pivot: Self) -> Self {
+        lanewise!(|l| if pivot.0[l] > 0.0 { self.0[l] } else { f64::NAN })
+    }
+}
+
+/// `Σ_i c_i v_i` in index order from `−0.0`, exactly as `f64`'s `Sum` adds.
+#[inline(always)]
+pub fn dot<T: Real>(c: &[f64], v: &[T]) -> T {
+    c.iter().zip(v).fold(T::splat(-0.0), |acc, (c, v)| acc + T::splat(*c) * *v)
+}
+
+// fdlibm's constants (libm's rem_pio2, k_sin and k_cos), by their bits: 2/π, π/2 in three
+// 33-bit parts with their tails, and the sine and cosine kernels' minimax coefficients.
+const TO_INT: f64 = 1.5 / f64::EPSILON;
+const INV_PIO2: f64 = f64::from_bits(0x3fe4_5f30_6dc9_c883);
+const PIO2_1: f64 = f64::from_bits(0x3ff9_21fb_5440_0000);
+const PIO2_1T: f64 = f64::from_bits(0x3dd0_b461_1a62_6331);
+const PIO2_2: f64 = f64::from_bits(0x3dd0_b461_1a60_0000);
+const PIO2_2T: f64 = f64::from_bits(0x3ba3_198a_2e03_7073);
+const PIO2_3: f64 = f64::from_bits(0x3ba3_198a_2e00_0000);
+const PIO2_3T: f64 = f64::from_bits(0x397b_839a_2520_49c1);
+const S1: f64 = f64::from_bits(0xbfc5_5555_5555_5549);
+const S2: f64 = f64::from_bits(0x3f81_1111_1110_f8a6);
+const S3: f64 = f64::from_bits(0xbf2a_01a0_19c1_61d5);
+const S4: f64 = f64::from_bits(0x3ec7_1de3_57b1_fe7d);
+const S5: f64 = f64::from_bits(0xbe5a_e5e6_8a2b_9ceb);
+const S6: f64 = f64::from_bits(0x3de5_d93a_5acf_d57c);
+const C1: f64 = f64::from_bits(0x3fa5_5555_5555_554c);
+const C2: f64 = f64::from_bits(0xbf56_c16c_16c1_5177);
+const C3: f64 = f64::from_bits(0x3efa_01a0_19cb_1590);
+const C4: f64 = f64::from_bits(0xbe92_7e4f_809c_52ad);
+const C5: f64 = f64::from_bits(0x3e21_ee9e_bdb4_b1c4);
+const C6: f64 = f64::from_bits(0xbda8_fae9_be88_38d4);
+
+/// The smallest `|x|` whose high word exceeds `high`: `|x| ≤ w` in fdlibm's high-word tests
+/// (`ix <= high`) is `|x| < hi(high + 1)`.
+const fn above(high: u64) -> f64 {
+    f64::from_bits((high + 1) << 32)
+}
+
+/// Lanewise `a < t`.
+#[inline(always)]
+fn below(a: F64x4, t: f64) -> [bool; LANES] {
+    each!(false, |l| a.0[l] < t)
+}
+
+/// Lanewise `a && b`, `a || b`, `!a`.
+#[inline(always)]
+fn and(a: [bool; LANES], b: [bool; LANES]) -> [bool; LANES] {
+    each!(false, |l| a[l] & b[l])
+}
+#[inline(always)]
+fn or(a: [bool; LANES], b: [bool; LANES]) -> [bool; LANES] {
+    each!(false, |l| a[l] | b[l])
+}
+#[inline(always)]
+fn not(a: [bool; LANES]) -> [bool; LANES] {
+    each!(false, |l| !a[l])
+}
+
+/// Whether `|x|`'s high word equals `high`, lanewise.
+#[inline(always)]
+fn high_is(ax: F64x4, high: u64) -> [bool; LANES] {
+    and(not(below(ax, f64::from_bits(high << 32))), below(ax, above(high)))
+}
+
+/// fdlibm's test `ex − ey > gap` on the biased exponents of `|x|` and of a reduced argument.
+#[inline(always)]
+fn exponent_gap_exceeds(ax: F64x4, y: F64x4, gap: i64) -> [bool; LANES] {
+    each!(false, |l| {
+        let ex = (ax.0[l].to_bits() >> 52).cast_signed();
+        let ey = ((y.0[l].to_bits() >> 52) & 0x7ff).cast_signed();
+        ex - ey > gap
+    })
+}
+
+/// fdlibm's kernels on the reduced argument `y0 + y1`: `k_sin` (with `iy = 0` where the
+/// argument was not reduced, 1 elsewhere) and `k_cos`; `x` itself where it is tiny.
+#[inline(always)]
+fn kernels(x: F64x4, y0: F64x4, y1: F64x4, small: [bool; LANES], tiny: [bool; LANES]) -> (F64x4, F64x4) {
+    let splat = F64x4::splat;
+    let z = y0 * y0;
+    let zz = z * z;
+    let rs = splat(S2) + z * (splat(S3) + z * splat(S4)) + z * zz * (splat(S5) + z * splat(S6));
+    let vv = z * y0;
+    let s = F64x4::select(
+        small,
+        y0 + vv * (splat(S1) + z * rs),
+        y0 - ((z * (splat(0.5) * y1 - vv * rs) - y1) - vv * splat(S1)),
+    );
+    let rc = z * (splat(C1) + z * (splat(C2) + z * splat(C3)))
+        + zz * zz * (splat(C4) + z * (splat(C5) + z * splat(C6)));
+    let hz = splat(0.5) * z;
+    let wc = splat(1.0) - hz;
+    let c = wc + (((splat(1.0) - wc) - hz) + (z * rc - y0 * y1));
+    let s = F64x4::select(tiny, x, s);
+    let c = F64x4::select(tiny, splat(1.0), c);
+    (s, c)
+}
+
+/// `(sin x, cos x)` for each lane, with libm's algorithm (fdlibm's argument reduction by
+/// `π/2` in up to three rounds, then its degree-13 sine and degree-14 cosine kernels), written
+/// without a branch per lane: every lane computes every case and keeps its own by a select.
+/// Bit for bit equal to `libm::sincos`, so its error is libm's (under 1 ulp);
+/// `sincos_matches_libm` checks the bits on six million arguments. Only arguments beyond
+/// `2²⁰ π/2` or not finite (never reached by a trajectory inside the bounds) take libm's own
+/// path, one lane at a time.
+#[inline(always)]
+#[allow(clippy::similar_names)]
+pub fn sincos4(x: F64x4) -> (F64x4, F64x4) {
+    let splat = F64x4::splat;
+    let ax = x.abs();
+    let small = below(ax, above(0x3fe9_21fb)); // |x| ≲ π/4: no reduction
+    let tiny = below(ax, f64::from_bits(0x3e46_a09e << 32));
+    if !small.contains(&false) {
+        // Every lane below π/4 (a pendulum near upright): the kernels alone, as in libm.
+        return kernels(x, x, splat(0.0), small, tiny);
+    }
+    // fdlibm's direct reductions by ±1…±4 quadrants for |x| ≲ 9π/4, except next to a
+    // multiple of π/2, where its medium case (up to three rounds) is taken.
+    let near_multiple = or(
+        or(high_is(ax, 0x3ff9_21fb), high_is(ax, 0x4009_21fb)),
+        or(high_is(ax, 0x4012_d97c), high_is(ax, 0x4019_21fb)),
+    );
+    let quadrants = F64x4::select(
+        below(ax, above(0x4002_d97c)),
+        splat(1.0),
+        F64x4::select(
+            below(ax, above(0x400f_6a7a)),
+            splat(2.0),
+            F64x4::select(below(ax, above(0x4015_fdbc)), splat(3.0), splat(4.0)),
+        ),
+    );
+    let direct = and(not(near_multiple), below(ax, above(0x401c_463b)));
+    let rounded = (x * splat(INV_PIO2) + splat(TO_INT)) - splat(TO_INT);
+    let f_n = F64x4::select(direct, quadrants.copysign(x), rounded);
+    // The first round (the direct cases are exactly this round with f_n = ±1…±4), then the
+    // second and the third, each kept only where fdlibm takes it.
+    let r1 = x - f_n * splat(PIO2_1);
+    let w1 = f_n * splat(PIO2_1T);
+    let y01 = r1 - w1;
+    let r2 = r1 - f_n * splat(PIO2_2);
+    let w2 = f_n * splat(PIO2_2T) - ((r1 - r2) - f_n * splat(PIO2_2));
+    let y02 = r2 - w2;
+    let r3 = r2 - f_n * splat(PIO2_3);
+    let w3 = f_n * splat(PIO2_3T) - ((r2 - r3) - f_n * splat(PIO2_3));
+    let y03 = r3 - w3;
+    let second = and(not(direct), exponent_gap_exceeds(ax, y01, 16));
+    let third = and(second, exponent_gap_exceeds(ax, y02, 49));
+    let pick = |a: F64x4, b: F64x4, c: F64x4| F64x4::select(third, c, F64x4::select(second, b, a));
+    let (r, w, y0) = (pick(r1, r2, r3), pick(w1, w2, w3), pick(y01, y02, y03));
+    let y1 = F64x4::select(small, splat(0.0), (r - y0) - w);
+    let y0 = F64x4::select(small, x, y0);
+    let quadrant: [u64; LANES] = each!(0, |l| if small[l] { 0 } else { (f_n.0[l] + TO_INT).to_bits() & 3 });
+    let (s, c) = kernels(x, y0, y1, small, tiny);
+    // Quadrants 0…3: (s, c), (c, −s), (−s, −c), (−c, s).
+    let swap = each!(false, |l| quadrant[l] & 1 == 1);
+    let sin = F64x4::select(swap, c, s);
+    let cos = F64x4::select(swap, s, c);
+    let sin = F64x4::select(each!(false, |l| quadrant[l] & 2 == 2), -sin, sin);
+    let cos = F64x4::select(each!(false, |l| (quadrant[l] + 1) & 2 == 2), -cos, cos);
+    let (mut sin, mut cos) = (sin, cos);
+    let medium = below(ax, above(0x4139_21fa)); // false for NaN
+    if medium.contains(&false) {
+        for l in (0..LANES).filter(|&l| !medium[l]) {
+            (sin.0[l], cos.0[l]) = libm::sincos(x.0[l]);
+        }
+    }
+    (sin, cos)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    fn check(values: &[f64]) {
+        for chunk in values.chunks(LANES) {
+            let mut x = [0.0; LANES];
+            x[..chunk.len()].copy_from_slice(chunk);
+            let (s, c) = sincos4(F64x4(x));
+            for l in 0..chunk.len() {
+                let (es, ec) = libm::sincos(x[l]);
+                assert!(
+                    s.0[l].to_bits() == es.to_bits() || (s.0[l].is_nan() && es.is_nan()),
+                    "sin({:e}) = {:e}, libm {:e}",
+                    x[l],
+                    s.0[l],
+                    es
+                );
+                assert!(
+                    c.0[l].to_bits() == ec.to_bits() || (c.0[l].is_nan() && ec.is_nan()),
+                    "cos({:e}) = {:e}, libm {:e}",
+                    x[l],
+                    c.0[l],
+                    ec
+                );
+            }
+        }
+    }
+
+    /// Bit-identical to libm: uniform arguments at every scale up to 2²⁰ π/2 and beyond, the
+    /// neighbourhoods (±64 ulps) of every multiple of π/4 up to 64 π and of every threshold of
+    /// fdlibm's case analysis, the doubles next to every multiple of π/2 below 2²⁰ π/2, tiny
+    /// and subnormal arguments, zeros, infinities and NaN.
+    #[test]
+    fn sincos_matches_libm() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut values = Vec::new();
+        for scale in [1e-9, 1e-4, 0.5, 1.0, 2.0, 4.0, 8.0, 30.0, 1e3, 1e5, 1.6e6, 1e7, 1e300] {
+            for _ in 0..200_000 {
+                values.push(rng.random_range(-scale..=scale));
+            }
+        }
+        let mut around = |centre: f64| {
+            for k in -64_i64..=64 {
+                let v = f64::from_bits(centre.to_bits().wrapping_add_signed(k));
+                values.push(v);
+                values.push(-v);
+            }
+        };
+        for k in 1..=256 {
+            around(f64::from(k) * std::f64::consts::FRAC_PI_4);
+        }
+        for high in [
+            0x3e46_a09e_u64,
+            0x3fe9_21fb,
+            0x3ff9_21fb,
+            0x4002_d97c,
+            0x4009_21fb,
+            0x400f_6a7a,
+            0x4012_d97c,
+            0x4015_fdbc,
+            0x4019_21fb,
+            0x401c_463b,
+            0x4139_21fb,
+        ] {
+            around(f64::from_bits(high << 32));
+            around(f64::from_bits((high + 1) << 32));
+        }
+        // The doubles nearest to every multiple of π/2 below 2²⁰ π/2, where the reduction
+        // cancels most and fdlibm's second and third rounds are taken.
+        for k in 1..(1 << 20) {
+            let v = f64::from(k) * std::f64::consts::FRAC_PI_2;
+            for bits in [v.to_bits() - 1, v.to_bits(), v.to_bits() + 1] {
+                values.push(f64::from_bits(bits));
+            }
+        }
+        values.extend([
+            0.0,
+            -0.0,
+            1e-310,
+            -1e-310,
+            f64::MIN_POSITIVE,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ]);
+        check(&values);
+    }
+}

@@ -1,0 +1,129 @@
+//! Lockstep rollouts (four trajectories per vector of lanes) are bit-identical to the portable
+//! path that simulates one trajectory at a time, on every system, on one thread or many.
+
+use dynamics::{Domain, Environment};
+use policy_gradient::{Batch, Features, LinearGaussianPolicy, Stream, TrajectorySummary, rollout};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const HORIZON: usize = 150;
+
+fn bits(t: &TrajectorySummary) -> Vec<u64> {
+    let mut v: Vec<u64> = t
+        .score_sum
+        .iter()
+        .chain(&t.discounted_score_sum)
+        .chain(&t.feature_outer)
+        .chain([&t.discounted_return, &t.average_reward])
+        .map(|x| x.to_bits())
+        .collect();
+    v.extend([t.steps as u64, u64::from(t.terminated)]);
+    v
+}
+
+fn run(
+    task: &dynamics::AnyTask,
+    policy: &LinearGaussianPolicy,
+    count: usize,
+    lockstep: bool,
+    threads: usize,
+) -> Batch {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    let mut batch = Batch::new(count, HORIZON, 0.99);
+    batch.lockstep = lockstep;
+    let stream = Stream { seed: 42, task: 3, iteration: 7 };
+    pool.install(|| rollout(task, policy, stream, count, &mut batch)).unwrap();
+    batch
+}
+
+/// For each system: the zero policy, and random policies from gentle to ones that leave the
+/// domain within a few steps, so that lanes end at different steps and are masked; batch sizes
+/// that fill the last group of four and ones that do not.
+#[test]
+fn lockstep_is_bit_identical_to_one_trajectory_at_a_time() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    for domain in Domain::ALL {
+        let task = domain.sample(11);
+        assert!(task.lockstep(), "{domain}: this crate's systems step in lockstep");
+        let p = task.state_dim();
+        let mut terminated = 0;
+        let mut mixed = 0;
+        for (k, scale) in [0.0, 0.3, 3.0, 30.0].into_iter().enumerate() {
+            let mut policy =
+                LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, p, vec![1.0; task.action_dim()])
+                    .unwrap();
+            for t in &mut policy.theta {
+                *t = scale * rng.random_range(-1.0..=1.0);
+            }
+            for count in [1, 4, 13] {
+                let reference = run(&task, &policy, count, false, 1);
+                for threads in [1, 2] {
+                    let lanes = run(&task, &policy, count, true, threads);
+                    for (i, (a, b)) in lanes.trajectories.iter().zip(&reference.trajectories).enumerate() {
+                        assert_eq!(
+                            bits(a),
+                            bits(b),
+                            "{domain}, policy {k}, {count} trajectories, trajectory {i}, {threads} threads"
+                        );
+                    }
+                }
+                terminated += reference.trajectories.iter().filter(|t| t.terminated).count();
+                let steps: Vec<usize> = reference.trajectories.iter().map(|t| t.steps).collect();
+                mixed += usize::from(steps.iter().any(|&s| s != steps[0]));
+            }
+        }
+        // The comparison covered masked lanes: trajectories that left early, next to ones that
+        // did not (the linear system's bounds are wide, so it may have neither).
+        if domain != Domain::Linear {
+            assert!(
+                terminated > 0 && mixed > 0,
+                "{domain}: {terminated} left, {mixed} batches of mixed lengths"
+            );
+        }
+    }
+}
+
+/// An environment that does not vectorize runs the portable path whatever the batch asks.
+#[test]
+fn an_environment_without_lanes_runs_one_trajectory_at_a_time() {
+    struct Drift;
+    impl Environment for Drift {
+        type Scratch = ();
+        fn scratch(&self) {}
+        fn state_dim(&self) -> usize {
+            1
+        }
+        fn action_dim(&self) -> usize {
+            1
+        }
+        fn goal(&self) -> &[f64] {
+            &[0.0]
+        }
+        fn reset(&self, xi: &[f64], x: &mut [f64]) {
+            x[0] = xi[0];
+        }
+        fn step(&self, x: &mut [f64], a: &[f64], (): &mut ()) -> dynamics::StepOutcome {
+            let reward = -x[0].abs();
+            x[0] += 0.1 * a[0];
+            dynamics::StepOutcome { reward, terminated: None }
+        }
+        fn worst_reward(&self) -> f64 {
+            -1e3
+        }
+    }
+    let policy = LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, 1, vec![0.5]).unwrap();
+    let stream = Stream { seed: 1, task: 0, iteration: 0 };
+    let mut a = Batch::new(6, 20, 0.9);
+    let mut b = Batch::new(6, 20, 0.9);
+    b.lockstep = false;
+    rollout(&Drift, &policy, stream, 6, &mut a).unwrap();
+    rollout(&Drift, &policy, stream, 6, &mut b).unwrap();
+    assert_eq!(a.trajectories, b.trajectories);
+    // The default lane step is the one-state step per active lane; inactive lanes keep their
+    // state.
+    let mut x = [dynamics::F64x4([1.0, -2.0, 3.0, 0.5])];
+    let u = [dynamics::F64x4([0.5, 0.5, -1.0, 2.0])];
+    let out = Drift.step_lanes(&mut x, &u, [true, false, true, true], &mut ());
+    assert_eq!(x[0].0, [1.05, -2.0, 2.9, 0.7]);
+    assert_eq!([out[0].reward, out[2].reward, out[3].reward], [-1.0, -3.0, -0.5]);
+}
