@@ -89,12 +89,51 @@ macro_rules! each {
     }};
 }
 
+/// A lane mask: all ones where a condition holds, zero elsewhere, so that selecting is
+/// bitwise arithmetic and never a branch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Mask(pub [u64; LANES]);
+
+impl Mask {
+    /// The mask of `condition(l)` for each lane.
+    #[inline(always)]
+    fn from_lanes(condition: impl Fn(usize) -> bool) -> Self {
+        Self(each!(0, |l| u64::from(condition(l)).wrapping_neg()))
+    }
+    #[inline(always)]
+    fn and(self, other: Self) -> Self {
+        Self(each!(0, |l| self.0[l] & other.0[l]))
+    }
+    #[inline(always)]
+    fn or(self, other: Self) -> Self {
+        Self(each!(0, |l| self.0[l] | other.0[l]))
+    }
+    #[inline(always)]
+    fn not(self) -> Self {
+        Self(each!(0, |l| !self.0[l]))
+    }
+    /// Whether every lane is set.
+    #[inline(always)]
+    fn all(self) -> bool {
+        self.0.iter().fold(!0, |acc, m| acc & m) == !0
+    }
+}
+
 impl F64x4 {
-    /// Lane `l` of `if_true` where `mask[l]`, of `if_false` elsewhere.
+    /// Lane `l` of `if_true` where `mask` is set, of `if_false` elsewhere.
     #[inline(always)]
     #[must_use]
-    pub fn select(mask: [bool; LANES], if_true: Self, if_false: Self) -> Self {
-        lanewise!(|l| if mask[l] { if_true.0[l] } else { if_false.0[l] })
+    pub fn select(mask: Mask, if_true: Self, if_false: Self) -> Self {
+        lanewise!(|l| f64::from_bits(
+            (mask.0[l] & if_true.0[l].to_bits()) | (!mask.0[l] & if_false.0[l].to_bits())
+        ))
+    }
+
+    /// `-self` where `mask` is set (the sign bit flipped, as negation does), `self` elsewhere.
+    #[inline(always)]
+    #[must_use]
+    fn negate_where(self, mask: Mask) -> Self {
+        lanewise!(|l| f64::from_bits(self.0[l].to_bits() ^ (mask.0[l] & (1 << 63))))
     }
 
     /// The lanewise absolute value.
@@ -192,44 +231,31 @@ const fn above(high: u64) -> f64 {
 
 /// Lanewise `a < t`.
 #[inline(always)]
-fn below(a: F64x4, t: f64) -> [bool; LANES] {
-    each!(false, |l| a.0[l] < t)
-}
-
-/// Lanewise `a && b`, `a || b`, `!a`.
-#[inline(always)]
-fn and(a: [bool; LANES], b: [bool; LANES]) -> [bool; LANES] {
-    each!(false, |l| a[l] & b[l])
-}
-#[inline(always)]
-fn or(a: [bool; LANES], b: [bool; LANES]) -> [bool; LANES] {
-    each!(false, |l| a[l] | b[l])
-}
-#[inline(always)]
-fn not(a: [bool; LANES]) -> [bool; LANES] {
-    each!(false, |l| !a[l])
+fn below(a: F64x4, t: f64) -> Mask {
+    Mask::from_lanes(|l| a.0[l] < t)
 }
 
 /// Whether `|x|`'s high word equals `high`, lanewise.
 #[inline(always)]
-fn high_is(ax: F64x4, high: u64) -> [bool; LANES] {
-    and(not(below(ax, f64::from_bits(high << 32))), below(ax, above(high)))
+fn high_is(ax: F64x4, high: u64) -> Mask {
+    below(ax, f64::from_bits(high << 32)).not().and(below(ax, above(high)))
 }
 
-/// fdlibm's test `ex − ey > gap` on the biased exponents of `|x|` and of a reduced argument.
+/// fdlibm's test `ex − ey > gap` on the biased exponents of `|x|` and of a reduced argument,
+/// lanewise (the sign of `gap − (ex − ey)` spread over the lane).
 #[inline(always)]
-fn exponent_gap_exceeds(ax: F64x4, y: F64x4, gap: i64) -> [bool; LANES] {
-    each!(false, |l| {
+fn exponent_gap_exceeds(ax: F64x4, y: F64x4, gap: i64) -> Mask {
+    Mask(each!(0, |l| {
         let ex = (ax.0[l].to_bits() >> 52).cast_signed();
         let ey = ((y.0[l].to_bits() >> 52) & 0x7ff).cast_signed();
-        ex - ey > gap
-    })
+        ((gap - (ex - ey)) >> 63).cast_unsigned()
+    }))
 }
 
 /// fdlibm's kernels on the reduced argument `y0 + y1`: `k_sin` (with `iy = 0` where the
 /// argument was not reduced, 1 elsewhere) and `k_cos`; `x` itself where it is tiny.
 #[inline(always)]
-fn kernels(x: F64x4, y0: F64x4, y1: F64x4, small: [bool; LANES], tiny: [bool; LANES]) -> (F64x4, F64x4) {
+fn kernels(x: F64x4, y0: F64x4, y1: F64x4, small: Mask, tiny: Mask) -> (F64x4, F64x4) {
     let splat = F64x4::splat;
     let z = y0 * y0;
     let zz = z * z;
@@ -264,16 +290,14 @@ pub fn sincos4(x: F64x4) -> (F64x4, F64x4) {
     let ax = x.abs();
     let small = below(ax, above(0x3fe9_21fb)); // |x| ≲ π/4: no reduction
     let tiny = below(ax, f64::from_bits(0x3e46_a09e << 32));
-    if !small.contains(&false) {
+    if small.all() {
         // Every lane below π/4 (a pendulum near upright): the kernels alone, as in libm.
         return kernels(x, x, splat(0.0), small, tiny);
     }
     // fdlibm's direct reductions by ±1…±4 quadrants for |x| ≲ 9π/4, except next to a
     // multiple of π/2, where its medium case (up to three rounds) is taken.
-    let near_multiple = or(
-        or(high_is(ax, 0x3ff9_21fb), high_is(ax, 0x4009_21fb)),
-        or(high_is(ax, 0x4012_d97c), high_is(ax, 0x4019_21fb)),
-    );
+    let near_multiple = (high_is(ax, 0x3ff9_21fb).or(high_is(ax, 0x4009_21fb)))
+        .or(high_is(ax, 0x4012_d97c).or(high_is(ax, 0x4019_21fb)));
     let quadrants = F64x4::select(
         below(ax, above(0x4002_d97c)),
         splat(1.0),
@@ -283,7 +307,7 @@ pub fn sincos4(x: F64x4) -> (F64x4, F64x4) {
             F64x4::select(below(ax, above(0x4015_fdbc)), splat(3.0), splat(4.0)),
         ),
     );
-    let direct = and(not(near_multiple), below(ax, above(0x401c_463b)));
+    let direct = near_multiple.not().and(below(ax, above(0x401c_463b)));
     let rounded = (x * splat(INV_PIO2) + splat(TO_INT)) - splat(TO_INT);
     let f_n = F64x4::select(direct, quadrants.copysign(x), rounded);
     // The first round (the direct cases are exactly this round with f_n = ±1…±4), then the
@@ -291,32 +315,41 @@ pub fn sincos4(x: F64x4) -> (F64x4, F64x4) {
     let r1 = x - f_n * splat(PIO2_1);
     let w1 = f_n * splat(PIO2_1T);
     let y01 = r1 - w1;
-    let r2 = r1 - f_n * splat(PIO2_2);
-    let w2 = f_n * splat(PIO2_2T) - ((r1 - r2) - f_n * splat(PIO2_2));
-    let y02 = r2 - w2;
-    let r3 = r2 - f_n * splat(PIO2_3);
-    let w3 = f_n * splat(PIO2_3T) - ((r2 - r3) - f_n * splat(PIO2_3));
-    let y03 = r3 - w3;
-    let second = and(not(direct), exponent_gap_exceeds(ax, y01, 16));
-    let third = and(second, exponent_gap_exceeds(ax, y02, 49));
-    let pick = |a: F64x4, b: F64x4, c: F64x4| F64x4::select(third, c, F64x4::select(second, b, a));
-    let (r, w, y0) = (pick(r1, r2, r3), pick(w1, w2, w3), pick(y01, y02, y03));
+    let (r, w, y0) = if direct.all() {
+        // Every lane reduced directly (|x| ≲ 9π/4 away from multiples of π/2): one round.
+        (r1, w1, y01)
+    } else {
+        let r2 = r1 - f_n * splat(PIO2_2);
+        let w2 = f_n * splat(PIO2_2T) - ((r1 - r2) - f_n * splat(PIO2_2));
+        let y02 = r2 - w2;
+        let r3 = r2 - f_n * splat(PIO2_3);
+        let w3 = f_n * splat(PIO2_3T) - ((r2 - r3) - f_n * splat(PIO2_3));
+        let y03 = r3 - w3;
+        let second = direct.not().and(exponent_gap_exceeds(ax, y01, 16));
+        let third = second.and(exponent_gap_exceeds(ax, y02, 49));
+        let pick = |a: F64x4, b: F64x4, c: F64x4| F64x4::select(third, c, F64x4::select(second, b, a));
+        (pick(r1, r2, r3), pick(w1, w2, w3), pick(y01, y02, y03))
+    };
     let y1 = F64x4::select(small, splat(0.0), (r - y0) - w);
     let y0 = F64x4::select(small, x, y0);
-    let quadrant: [u64; LANES] = each!(0, |l| if small[l] { 0 } else { (f_n.0[l] + TO_INT).to_bits() & 3 });
+    let quadrant: [u64; LANES] = each!(0, |l| (f_n.0[l] + TO_INT).to_bits() & 3 & !small.0[l]);
     let (s, c) = kernels(x, y0, y1, small, tiny);
     // Quadrants 0…3: (s, c), (c, −s), (−s, −c), (−c, s).
-    let swap = each!(false, |l| quadrant[l] & 1 == 1);
-    let sin = F64x4::select(swap, c, s);
-    let cos = F64x4::select(swap, s, c);
-    let sin = F64x4::select(each!(false, |l| quadrant[l] & 2 == 2), -sin, sin);
-    let cos = F64x4::select(each!(false, |l| (quadrant[l] + 1) & 2 == 2), -cos, cos);
-    let (mut sin, mut cos) = (sin, cos);
-    let medium = below(ax, above(0x4139_21fa)); // false for NaN
-    if medium.contains(&false) {
-        for l in (0..LANES).filter(|&l| !medium[l]) {
-            (sin.0[l], cos.0[l]) = libm::sincos(x.0[l]);
-        }
+    let swap = Mask(each!(0, |l| (quadrant[l] & 1).wrapping_neg()));
+    let sin =
+        F64x4::select(swap, c, s).negate_where(Mask(each!(0, |l| ((quadrant[l] >> 1) & 1).wrapping_neg())));
+    let cos = F64x4::select(swap, s, c)
+        .negate_where(Mask(each!(0, |l| (((quadrant[l] + 1) >> 1) & 1).wrapping_neg())));
+    let medium = below(ax, above(0x4139_21fa)); // unset for NaN
+    if medium.all() { (sin, cos) } else { large(x, medium, sin, cos) }
+}
+
+/// libm's own `sincos` in the lanes outside `medium` (beyond `2²⁰ π/2`, or not finite).
+#[cold]
+#[inline(never)]
+fn large(x: F64x4, medium: Mask, mut sin: F64x4, mut cos: F64x4) -> (F64x4, F64x4) {
+    for l in (0..LANES).filter(|&l| medium.0[l] == 0) {
+        (sin.0[l], cos.0[l]) = libm::sincos(x.0[l]);
     }
     (sin, cos)
 }

@@ -244,12 +244,23 @@ impl<S: System> Environment for Task<S> {
         for _ in 0..self.substeps {
             scratch.lanes.step(&self.system, x, a, h);
         }
+        // One vector test of every bound and of finiteness finds the lanes to look at; only
+        // those take the one-state test, which names why.
+        let mut inside = [true; LANES];
+        for (i, v) in x.iter().enumerate() {
+            let (g, b) = (self.goal[i], self.bounds[i]);
+            for l in 0..LANES {
+                inside[l] &= v.0[l].is_finite() & ((v.0[l] - g).abs() <= b);
+            }
+        }
         let mut out = [StepOutcome { reward: 0.0, terminated: None }; LANES];
         for l in 0..LANES {
             let outcome = if !active[l] {
                 None
             } else if !reward.0[l].is_finite() {
                 Some(StepOutcome { reward: self.worst_reward(), terminated: Some(Termination::NonFinite) })
+            } else if inside[l] {
+                Some(StepOutcome { reward: reward.0[l], terminated: None })
             } else {
                 let terminated = self.violation_at(x.len(), |i| x[i].0[l]);
                 Some(StepOutcome { reward: reward.0[l], terminated })

@@ -334,9 +334,10 @@ fn run_lanes<E: Environment + ?Sized>(
         if n > p {
             s.lphi[p] = F64x4::splat(1.0);
         }
-        for l in (0..LANES).filter(|&l| active[l]) {
-            for (i, f) in s.lphi.iter().enumerate() {
-                s.records[l].features[i * horizon + h] = f.0[l];
+        // Every lane is recorded (a lane that has left is never read past its last step).
+        for (i, f) in s.lphi.iter().enumerate() {
+            for (l, record) in s.records.iter_mut().enumerate() {
+                record.features[i * horizon + h] = f.0[l];
             }
         }
         for j in 0..m {
@@ -350,9 +351,9 @@ fn run_lanes<E: Environment + ?Sized>(
             s.la[j] = mean + sigma * eps;
             let w = eps / sigma;
             let dw = F64x4::splat(discount) * w;
-            for l in (0..LANES).filter(|&l| active[l]) {
-                s.records[l].weights[j * horizon + h] = w.0[l];
-                s.records[l].discounted_weights[j * horizon + h] = dw.0[l];
+            for (l, record) in s.records.iter_mut().enumerate() {
+                record.weights[j * horizon + h] = w.0[l];
+                record.discounted_weights[j * horizon + h] = dw.0[l];
             }
         }
         let outcomes = env.step_lanes(&mut s.lx, &s.la, active, &mut s.env);

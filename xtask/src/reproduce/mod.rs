@@ -1,5 +1,6 @@
 //! `cargo xtask reproduce`: the paper's experiments, with figures and a summary.
 
+mod claim;
 mod config;
 mod outputs;
 pub mod progress;
@@ -12,6 +13,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use dynamics::Domain;
 
+pub use claim::Shard;
 pub use config::StepKind;
 pub use config::{Experiment, Ranges};
 pub use outputs::{CurveSummary, Summary, decimals, reading_text};
@@ -59,6 +61,12 @@ pub struct ReproduceArgs {
     /// Continue an interrupted run from the state saved in the output directory.
     #[arg(long)]
     resume: bool,
+    /// Compute only shard `I` of `N` (`I/N`, from `0/N`) of the units, into the state folder
+    /// of `--out`; shards may run at the same time, on one machine or on many sharing the
+    /// folder. A shard implies `--resume` and writes no outputs: a final `--resume` without
+    /// `--shard` does, byte for byte those of one process.
+    #[arg(long)]
+    shard: Option<Shard>,
     /// Read the experiment from this file instead of `experiments/<domain>.toml` (one domain).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -110,10 +118,17 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             experiment.seeds,
             out.display()
         ));
-        let (summary, timing) =
-            run_experiment(&experiment, &ranges, &out, args.resume, args.quick, &progress)?;
-        println!("{}", outputs::report(&experiment, &summary, &timing, args.quick));
-        eprintln!("wrote {}/{{curves.csv, summary.json, figure.svg, report.md}}", out.display());
+        match run_experiment(&experiment, &ranges, &out, args.resume, args.shard, args.quick, &progress)? {
+            Some((summary, timing)) => {
+                println!("{}", outputs::report(&experiment, &summary, &timing, args.quick));
+                eprintln!("wrote {}/{{curves.csv, summary.json, figure.svg, report.md}}", out.display());
+            }
+            None => eprintln!(
+                "shard {} of {domain}: its units are in {}/state; `--resume` without `--shard` writes the outputs once every shard is done",
+                args.shard.map_or_else(String::new, |s| s.to_string()),
+                out.display()
+            ),
+        }
     }
     Ok(())
 }
@@ -136,28 +151,36 @@ pub fn run_experiment(
     ranges: &Ranges,
     out: &Path,
     resume: bool,
+    shard: Option<Shard>,
     quick: bool,
     progress: &progress::Progress,
-) -> anyhow::Result<(Summary, Timing)> {
-    let _lock = lock(out)?;
-    let protocol::Outcome { curves, timing, learning } =
-        protocol::run(experiment, ranges, out, resume, progress)?;
+) -> anyhow::Result<Option<(Summary, Timing)>> {
+    let _lock = lock(out, shard.is_some())?;
+    let Some(protocol::Outcome { curves, timing, learning }) =
+        protocol::run_shard(experiment, ranges, out, resume, shard, progress)?
+    else {
+        progress.finish();
+        return Ok(None);
+    };
     progress.finish();
     let summary = outputs::summarize(experiment, &curves, &learning);
     outputs::write_curves(out, &curves)?;
     outputs::write_summary(out, experiment, &summary, &timing, quick)?;
     outputs::write_figure(out, experiment, &curves)?;
     outputs::write_report(out, experiment, &summary, &timing, quick)?;
-    Ok((summary, timing))
+    Ok(Some((summary, timing)))
 }
 
-/// An exclusive lock on `out` for the whole run, so that two runs never share an output folder
-/// (their state files would mix). The operating system releases it when the process ends, how
-/// ever it ends, so a killed run can be resumed at once.
+/// A lock on `out` for the whole run: exclusive for a run without shards, so that two such runs
+/// never share an output folder, and shared by the shards of one run, so that a run without
+/// shards is refused while shards are at work (and the other way round). The operating system
+/// releases it when the process ends, how ever it ends, so a killed run can be resumed at
+/// once. Across machines, where the filesystem may not share such locks, the per-unit claims
+/// (`state/locks/`) keep the units apart.
 ///
 /// # Errors
-/// When `out` cannot be created, or another run holds it.
-pub fn lock(out: &Path) -> anyhow::Result<std::fs::File> {
+/// When `out` cannot be created, or a run it excludes holds it.
+pub fn lock(out: &Path, shared: bool) -> anyhow::Result<std::fs::File> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let path = out.join(".lock");
     let file = std::fs::OpenOptions::new()
@@ -166,11 +189,13 @@ pub fn lock(out: &Path) -> anyhow::Result<std::fs::File> {
         .write(true)
         .open(&path)
         .with_context(|| format!("opening {}", path.display()))?;
-    match file.try_lock() {
+    let attempt = if shared { file.try_lock_shared() } else { file.try_lock() };
+    match attempt {
         Ok(()) => Ok(file),
         Err(std::fs::TryLockError::WouldBlock) => anyhow::bail!(
-            "{} is in use by another run (it holds {}); wait for it to finish or choose another --out",
+            "{} is in use by another run{} (it holds {}); wait for it to finish or choose another --out",
             out.display(),
+            if shared { " without --shard" } else { "" },
             path.display()
         ),
         Err(std::fs::TryLockError::Error(e)) => Err(e).with_context(|| format!("locking {}", path.display())),
@@ -182,11 +207,17 @@ mod tests {
     #[test]
     fn a_second_run_on_the_same_folder_is_refused_until_the_first_ends() {
         let dir = std::env::temp_dir().join(format!("pgella-lock-{}", std::process::id()));
-        let first = super::lock(&dir).unwrap();
-        let message = format!("{:#}", super::lock(&dir).unwrap_err());
+        let first = super::lock(&dir, false).unwrap();
+        let message = format!("{:#}", super::lock(&dir, false).unwrap_err());
         assert!(message.contains("is in use by another run"), "{message}");
+        let message = format!("{:#}", super::lock(&dir, true).unwrap_err());
+        assert!(message.contains("in use by another run without --shard"), "{message}");
         drop(first);
-        let again = super::lock(&dir).unwrap();
+        // Shards share the folder, and keep a run without shards out.
+        let (a, b) = (super::lock(&dir, true).unwrap(), super::lock(&dir, true).unwrap());
+        assert!(super::lock(&dir, false).is_err());
+        drop((a, b));
+        let again = super::lock(&dir, false).unwrap();
         drop(again);
         let _ = std::fs::remove_dir_all(dir);
     }

@@ -19,6 +19,7 @@ use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::claim::{self, Shard};
 use super::config::{
     AlphaKind, Experiment, FirstVisitKind, InitialPolicy, Ranges, SpaceKind, fraction_names,
 };
@@ -286,6 +287,7 @@ fn unit_time(seconds: f64) -> UnitTime {
 }
 
 /// Runs the whole protocol and returns every curve of every seed.
+#[cfg(test)]
 pub fn run(
     experiment: &Experiment,
     ranges: &Ranges,
@@ -293,62 +295,141 @@ pub fn run(
     resume: bool,
     progress: &Progress,
 ) -> anyhow::Result<Outcome> {
+    let outcome = run_shard(experiment, ranges, out, resume, None, progress)?;
+    Ok(outcome.expect("a run without shards computes every unit"))
+}
+
+/// One seed's tasks, initial policies and learning phase.
+struct SeedRun {
+    seed: u64,
+    tasks: Vec<AnyTask>,
+    initial: Vec<Vec<f64>>,
+    snapshots: Snapshots,
+}
+
+/// Runs shard `shard` of the protocol (every unit if `None`). Units are numbered seed by seed,
+/// curve by curve (`u = seed · curves + curve`); each is computed under its claim
+/// (`state/locks/`), so that shards running at once into one directory, on one machine or
+/// many, never compute the same unit twice; each seed's learning phase is computed by the
+/// first shard that needs it while the others wait for it. A shard implies `resume` and
+/// returns `None`; without a shard, the units other processes hold are waited for, and every
+/// curve is returned.
+pub fn run_shard(
+    experiment: &Experiment,
+    ranges: &Ranges,
+    out: &Path,
+    resume: bool,
+    shard: Option<Shard>,
+    progress: &Progress,
+) -> anyhow::Result<Option<Outcome>> {
     let state = out.join("state");
     if resume && std::fs::read_dir(&state).map_or(true, |mut d| d.next().is_none()) {
         progress
             .log(&format!("--resume: no saved state in {}, starting from the beginning", state.display()));
     }
     std::fs::create_dir_all(&state).with_context(|| format!("creating {}", state.display()))?;
+    let locks = claim::lock_dir(&state)?;
+    let resume = resume || shard.is_some();
     let fingerprint = fingerprint(experiment);
     let names = curve_names(experiment);
-    let mut curves = Vec::new();
-    let mut timing = Timing::default();
-    let mut learning = Vec::new();
+    let mut seeds: Vec<Option<SeedRun>> = Vec::with_capacity(experiment.seeds);
+    let mut units: Vec<Option<SavedCurve>> = vec![None; experiment.seeds * names.len()];
+    let unit_path = |seed_index: usize, name: &str| state.join(format!("seed{seed_index}-{name}.json"));
+    let evaluate = |run: &SeedRun, seed_index: usize, index: usize, wait: bool| {
+        let name = &names[index];
+        let path = unit_path(seed_index, name);
+        let lock = locks.join(format!("seed{seed_index}-{name}.lock"));
+        claim::exclusive(
+            &lock,
+            wait,
+            || load::<SavedCurve>(&path, resume, fingerprint),
+            || {
+                let space = experiment.evaluation.space;
+                let starts = match name.as_str() {
+                    "pg" => Start::Parameters(run.initial.clone()),
+                    OWN_ALPHA => Start::Parameters(run.snapshots.own_alpha.clone()),
+                    RANDOM_BASIS_CURVE => run.snapshots.random.start(space, &run.initial),
+                    _ => run.snapshots.bases[index - 1].start(space, &run.initial),
+                };
+                progress.phase(
+                    &format!("seed {} of {}: evaluating {name}", seed_index + 1, experiment.seeds),
+                    experiment.tasks as u64,
+                );
+                let clock = Instant::now();
+                let (points, in_bounds) =
+                    evaluate_curve(experiment, &run.tasks, &starts, run.seed, progress)?;
+                let saved = SavedCurve {
+                    curve: Curve { name: name.clone(), seed: seed_index, points, in_bounds },
+                    time: Some(unit_time(clock.elapsed().as_secs_f64())),
+                };
+                save(&path, fingerprint, &saved)?;
+                Ok(saved)
+            },
+        )
+    };
     for seed_index in 0..experiment.seeds {
+        let mine: Vec<usize> = (0..names.len())
+            .filter(|&c| shard.is_none_or(|s| s.owns(seed_index * names.len() + c)))
+            .collect();
+        if mine.is_empty() {
+            seeds.push(None);
+            continue;
+        }
         let (seed, tasks, initial) = seed_tasks(experiment, ranges, seed_index)?;
-        let snapshots = learning_phase(&Phase {
+        let prefix = state.join(format!("seed{seed_index}-learning"));
+        let done = with_suffix(&prefix, ".json");
+        let phase = Phase {
             experiment,
             tasks: &tasks,
             initial: &initial,
             seed,
-            prefix: state.join(format!("seed{seed_index}-learning")),
+            prefix,
             fingerprint,
             resume,
             progress,
-        })?;
-        timing.add(seed_index, snapshots.time);
-        learning.push(LearningSummary { sessions: snapshots.sessions, trajectories: snapshots.trajectories });
-        let space = experiment.evaluation.space;
-        for (index, name) in names.iter().enumerate() {
-            let path = state.join(format!("seed{seed_index}-{name}.json"));
-            let starts = match name.as_str() {
-                "pg" => Start::Parameters(initial.clone()),
-                OWN_ALPHA => Start::Parameters(snapshots.own_alpha.clone()),
-                RANDOM_BASIS_CURVE => snapshots.random.start(space, &initial),
-                _ => snapshots.bases[index - 1].start(space, &initial),
-            };
-            let saved = match load::<SavedCurve>(&path, resume, fingerprint)? {
-                Some(saved) => saved,
-                None => {
-                    progress.phase(
-                        &format!("seed {} of {}: evaluating {name}", seed_index + 1, experiment.seeds),
-                        experiment.tasks as u64,
-                    );
-                    let clock = Instant::now();
-                    let (points, in_bounds) = evaluate_curve(experiment, &tasks, &starts, seed, progress)?;
-                    let saved = SavedCurve {
-                        curve: Curve { name: name.clone(), seed: seed_index, points, in_bounds },
-                        time: Some(unit_time(clock.elapsed().as_secs_f64())),
-                    };
-                    save(&path, fingerprint, &saved)?;
-                    saved
-                }
-            };
-            timing.add(seed_index, saved.time);
-            curves.push(saved.curve);
+        };
+        let snapshots = claim::exclusive(
+            &locks.join(format!("seed{seed_index}-learning.lock")),
+            true,
+            || load::<Snapshots>(&done, resume, fingerprint),
+            || learning_phase(&phase),
+        )?
+        .expect("waited for");
+        let run = SeedRun { seed, tasks, initial, snapshots };
+        for index in mine {
+            units[seed_index * names.len() + index] = evaluate(&run, seed_index, index, false)?;
+        }
+        seeds.push(Some(run));
+    }
+    if shard.is_some() {
+        return Ok(None);
+    }
+    // Units another process holds: wait for them (or take them over if it is gone).
+    for (unit, slot) in units.iter_mut().enumerate() {
+        if slot.is_none() {
+            let (seed_index, index) = (unit / names.len(), unit % names.len());
+            let run = seeds[seed_index].as_ref().expect("a run without shards prepares every seed");
+            progress.log(&format!("waiting for seed{seed_index}-{}, held by another process", names[index]));
+            *slot = evaluate(run, seed_index, index, true)?;
         }
     }
-    Ok(Outcome { curves, timing, learning })
+    let mut curves = Vec::new();
+    let mut timing = Timing::default();
+    let mut learning = Vec::new();
+    for (seed_index, run) in seeds.iter().enumerate() {
+        let run = run.as_ref().expect("a run without shards prepares every seed");
+        timing.add(seed_index, run.snapshots.time);
+        learning.push(LearningSummary {
+            sessions: run.snapshots.sessions,
+            trajectories: run.snapshots.trajectories,
+        });
+        for saved in &units[seed_index * names.len()..(seed_index + 1) * names.len()] {
+            let saved = saved.as_ref().expect("waited for");
+            timing.add(seed_index, saved.time);
+            curves.push(saved.curve.clone());
+        }
+    }
+    Ok(Some(Outcome { curves, timing, learning }))
 }
 
 fn fingerprint(experiment: &Experiment) -> u64 {

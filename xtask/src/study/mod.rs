@@ -66,6 +66,10 @@ pub struct StudyArgs {
     /// Continue an interrupted study from the state saved in the output directory.
     #[arg(long)]
     resume: bool,
+    /// Compute only shard `I` of `N` (`I/N`) of every variant's units (as `reproduce
+    /// --shard`); a final `--resume` without it writes the outputs.
+    #[arg(long)]
+    shard: Option<crate::reproduce::Shard>,
 }
 
 /// A validated study: its variants' experiments, ready to run.
@@ -336,9 +340,25 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
             variant.experiment.seeds,
             dir.display()
         ));
-        let (summary, timing) =
-            run_experiment(&variant.experiment, &variant.ranges, &dir, args.resume, args.quick, &progress)?;
-        rows.push(outputs::Row::new(variant, &summary, &timing));
+        if let Some((summary, timing)) = run_experiment(
+            &variant.experiment,
+            &variant.ranges,
+            &dir,
+            args.resume,
+            args.shard,
+            args.quick,
+            &progress,
+        )? {
+            rows.push(outputs::Row::new(variant, &summary, &timing));
+        }
+    }
+    if let Some(shard) = args.shard {
+        eprintln!(
+            "shard {shard} of study {}: its units are in {}/*/state; `--resume` without `--shard` writes the outputs once every shard is done",
+            study.name,
+            out.display()
+        );
+        return Ok(());
     }
     outputs::write(&out, &study, &rows, args.quick)?;
     println!("{}", outputs::markdown(&study, &rows, args.quick));

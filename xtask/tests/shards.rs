@@ -1,0 +1,156 @@
+//! `reproduce --shard I/N` as separate processes: shards running at once into one directory,
+//! then a final `--resume`, write the same `curves.csv` as one process, byte for byte, with
+//! every unit computed once; a shard killed in the middle of a unit and started again changes
+//! nothing; two runs without shards on one directory never mix: the second is refused.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("pgella-shards-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn reproduce(out: &Path, extra: &[&str]) -> Command {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_xtask"));
+    cmd.current_dir(workspace())
+        .args(["reproduce", "sm", "--threads", "1", "--out"])
+        .arg(out)
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    if !extra.contains(&"--config") {
+        cmd.arg("--quick");
+    }
+    cmd
+}
+
+/// The SM experiment cut to 2 seeds × 6 tasks, with evaluation units of about a second, long
+/// enough to be killed in the middle of one.
+fn slow_config(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(workspace().join("experiments/sm.toml")).unwrap();
+    let mut cut = text.clone();
+    for (from, to) in [
+        ("tasks = 30", "tasks = 6"),
+        ("seeds = 5", "seeds = 2"),
+        ("trajectories = 50", "trajectories = 20"),
+        ("iterations = 700", "iterations = 600"),
+    ] {
+        assert!(cut.contains(from), "{from}");
+        cut = cut.replacen(from, to, 1);
+    }
+    std::fs::create_dir_all(dir).unwrap();
+    let path = dir.join("sm-cut.toml");
+    std::fs::write(&path, cut).unwrap();
+    path
+}
+
+fn finish(child: Child) -> Output {
+    let output = child.wait_with_output().unwrap();
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    output
+}
+
+/// The `(seed, curve)` units a process's log says it evaluated.
+fn evaluated(output: &Output) -> Vec<String> {
+    String::from_utf8_lossy(&output.stderr)
+        .lines()
+        .filter_map(|l| l.strip_prefix("[reproduce] "))
+        .filter(|l| l.contains(": evaluating ") && l.ends_with(" units)"))
+        .map(|l| l.split(" (").next().unwrap().to_string())
+        .collect()
+}
+
+fn curves(dir: &Path) -> Vec<u8> {
+    std::fs::read(dir.join("curves.csv")).unwrap()
+}
+
+#[test]
+fn concurrent_shards_then_resume_write_one_process_curves() {
+    let single = scratch("single");
+    let whole = finish(reproduce(&single, &[]).spawn().unwrap());
+    let units = evaluated(&whole);
+    assert!(units.len() >= 6, "{units:?}");
+
+    let shared = scratch("three");
+    let shards: Vec<Child> =
+        (0..3).map(|i| reproduce(&shared, &["--shard", &format!("{i}/3")]).spawn().unwrap()).collect();
+    let mut seen: Vec<String> = shards.into_iter().flat_map(|c| evaluated(&finish(c))).collect();
+    assert!(!shared.join("curves.csv").exists(), "a shard writes no outputs");
+    seen.sort();
+    let mut expected = units.clone();
+    expected.sort();
+    assert_eq!(seen, expected, "every unit computed once, by one shard");
+    let last = finish(reproduce(&shared, &["--resume"]).spawn().unwrap());
+    assert!(evaluated(&last).is_empty(), "the final --resume only collects");
+    assert_eq!(curves(&shared), curves(&single));
+    assert_eq!(std::fs::read_dir(shared.join("state/locks")).unwrap().count(), 0, "no lock is left");
+
+    for dir in [single, shared] {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
+#[test]
+fn a_shard_killed_in_the_middle_of_a_unit_and_restarted_changes_nothing() {
+    let configs = scratch("configs");
+    let config = slow_config(&configs);
+    let config = config.to_str().unwrap();
+    let single = scratch("slow-single");
+    finish(reproduce(&single, &["--config", config]).spawn().unwrap());
+
+    let killed = scratch("killed");
+    let mut victim = reproduce(&killed, &["--config", config, "--shard", "0/2"]).spawn().unwrap();
+    let locks = killed.join("state/locks");
+    let evaluating = || {
+        std::fs::read_dir(&locks).map_or(Vec::new(), |d| {
+            d.filter_map(Result::ok)
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| !n.contains("learning"))
+                .collect::<Vec<_>>()
+        })
+    };
+    let clock = Instant::now();
+    while evaluating().is_empty() {
+        assert!(clock.elapsed() < Duration::from_secs(120), "the shard never claimed an evaluation unit");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    victim.kill().unwrap();
+    victim.wait().unwrap();
+    let left = evaluating();
+    assert_eq!(left.len(), 1, "killed holding its claim: {left:?}");
+    // Started again, the shard takes over its own stale claim (its process is gone).
+    finish(reproduce(&killed, &["--config", config, "--shard", "0/2"]).spawn().unwrap());
+    finish(reproduce(&killed, &["--config", config, "--shard", "1/2"]).spawn().unwrap());
+    finish(reproduce(&killed, &["--config", config, "--resume"]).spawn().unwrap());
+    assert_eq!(curves(&killed), curves(&single));
+    for dir in [configs, single, killed] {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
+#[test]
+fn two_runs_without_shards_on_one_folder_never_mix() {
+    let reference = scratch("reference");
+    finish(reproduce(&reference, &[]).spawn().unwrap());
+    let dir = scratch("twice");
+    let (a, b) = (reproduce(&dir, &[]).spawn().unwrap(), reproduce(&dir, &[]).spawn().unwrap());
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    let refused: Vec<&Output> = [&a, &b].into_iter().filter(|o| !o.status.success()).collect();
+    // Either one was refused while the other ran, or they did not overlap at all.
+    for o in &refused {
+        let message = String::from_utf8_lossy(&o.stderr);
+        assert!(message.contains("is in use by another run"), "{message}");
+    }
+    assert!(refused.len() < 2, "one of them runs");
+    assert_eq!(curves(&dir), curves(&reference));
+    for dir in [reference, dir] {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
