@@ -88,7 +88,7 @@ fn bench_domain_sessions(c: &mut Criterion) {
         // The same session's (α, Γ), for the update alone.
         let mut batch = base.batch();
         let mut policy = template.clone();
-        policy.theta = learner.policy("t0");
+        policy.theta = learner.policy("t0").expect("t0 was observed");
         rollout(&tasks[0], &policy, Stream { seed: 9, task: 0, iteration: 0 }, trajectories, &mut batch)
             .unwrap();
         let estimate = base.estimator.estimate(&batch, &policy).unwrap();

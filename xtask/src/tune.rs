@@ -118,7 +118,7 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
                 for &t in &held {
                     learner.session(&format!("t{t}"), &tasks[t], &base, &template, Some(&initial[t]))?;
                     let mut policy = template.clone();
-                    policy.theta = learner.policy(&format!("t{t}"));
+                    policy.theta = learner.policy_or_zero(&format!("t{t}"));
                     score += evaluate(
                         &tasks[t],
                         &policy,

@@ -151,12 +151,23 @@ impl Learner {
         self.tasks.iter().map(|(k, v)| (k.as_str(), v))
     }
 
-    /// The policy for task `key`: `θ(t) = L s(t)`, with `s = 0` for a task never observed.
-    pub fn policy(&self, key: &str) -> Vec<f64> {
-        let Some(state) = self.tasks.get(key) else { return vec![0.0; self.d] };
-        (0..self.d)
-            .map(|i| (0..self.basis.ncols()).map(|j| self.basis[(i, j)] * state.coefficients[j]).sum())
-            .collect()
+    /// The policy of an observed task `key`, `θ(t) = L s(t)`; `None` for a key never observed
+    /// (a typo, or a task still to come: [`Learner::policy_or_zero`] gives the paper's start
+    /// for those).
+    pub fn policy(&self, key: &str) -> Option<Vec<f64>> {
+        let state = self.tasks.get(key)?;
+        Some(
+            (0..self.d)
+                .map(|i| (0..self.basis.ncols()).map(|j| self.basis[(i, j)] * state.coefficients[j]).sum())
+                .collect(),
+        )
+    }
+
+    /// [`Learner::policy`], with `θ = L · 0 = 0` for a task never observed: the paper's
+    /// initialization of an unobserved task from "the recent `L` with a zero initialization of
+    /// `s(t)`".
+    pub fn policy_or_zero(&self, key: &str) -> Vec<f64> {
+        self.policy(key).unwrap_or_else(|| vec![0.0; self.d])
     }
 
     /// One session from given single-task parameters `α(t)` and Hessian `Γ(t)` (Algorithm 1
@@ -368,7 +379,7 @@ impl Learner {
         count: usize,
     ) -> Result<()> {
         let mut policy = template.clone();
-        policy.theta = self.policy(key);
+        policy.theta = self.policy_or_zero(key);
         rollout(env, &policy, stream, count, batch)
             .map_err(|source| Error::BaseLearner { task: key.into(), source })
     }

@@ -216,7 +216,7 @@ fn a_planted_basis_is_recovered_and_early_tasks_improve_without_retraining() {
         }
         if t == 4 {
             for e in &mut early {
-                e.2 = dist(&l.policy(&e.0), &e.1);
+                e.2 = dist(&l.policy(&e.0).unwrap(), &e.1);
             }
         }
     }
@@ -225,7 +225,7 @@ fn a_planted_basis_is_recovered_and_early_tasks_improve_without_retraining() {
     // Reverse transfer: the first five tasks, never revisited, end closer to their true
     // parameters than right after they were learned.
     let after: Vec<(f64, f64)> =
-        early.iter().map(|(key, truth, before)| (*before, dist(&l.policy(key), truth))).collect();
+        early.iter().map(|(key, truth, before)| (*before, dist(&l.policy(key).unwrap(), truth))).collect();
     let improved = after.iter().filter(|(b, a)| a < b).count();
     assert!(improved >= 4, "errors before and after: {after:?}");
 }
@@ -363,7 +363,7 @@ fn a_resumed_run_on_real_tasks_continues_bit_identically() {
 
     assert_eq!(resumed.to_checkpoint_bytes(), straight.to_checkpoint_bytes());
     for t in 0..4 {
-        assert_eq!(resumed.policy(&format!("sm{t}")), straight.policy(&format!("sm{t}")));
+        assert_eq!(resumed.policy(&format!("sm{t}")).unwrap(), straight.policy(&format!("sm{t}")).unwrap());
     }
 }
 

@@ -14,5 +14,5 @@ pub use learner::{
     line_search,
 };
 pub use policy::{Features, LinearGaussianPolicy, MIN_SIGMA};
-pub use rollout::{Batch, Stream, TrajectorySummary, derive_seed, rollout};
+pub use rollout::{Batch, Stream, Trajectory, TrajectorySummary, derive_seed, rollout, rollout_recorded};
 pub use step::StepRule;

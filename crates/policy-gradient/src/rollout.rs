@@ -93,6 +93,28 @@ impl TrajectorySummary {
     }
 }
 
+/// One trajectory as a user logs it: the state each action was taken in, the actions, the
+/// rewards, and whether it left the domain (at its last step). Row `h` of `states` (length
+/// `p`) and of `actions` (length `m`) belong to step `h`; all three hold `steps` rows.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Trajectory {
+    /// `x_h`, row-major, `steps × p`.
+    pub states: Vec<f64>,
+    /// `a_h`, row-major, `steps × m`.
+    pub actions: Vec<f64>,
+    /// `r_{h+1} = R(x_h, a_h)`.
+    pub rewards: Vec<f64>,
+    /// Whether the trajectory left the domain at its last step.
+    pub terminated: bool,
+}
+
+impl Trajectory {
+    /// The number of steps taken.
+    pub fn steps(&self) -> usize {
+        self.rewards.len()
+    }
+}
+
 /// `N` trajectory summaries of horizon `H`, reused from iteration to iteration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Batch {
@@ -145,6 +167,96 @@ impl Batch {
             .map(|g| LANES * g.iter().map(|t| t.steps).max().unwrap_or(0))
             .sum();
         taken as f64 / slots as f64
+    }
+
+    /// The estimators' input from logged trajectories of `policy` (states, actions, rewards,
+    /// termination; nothing of this crate's internal conventions): each summary's features
+    /// `φ(x_h)` relative to `goal`, scores `ψ_h = φ (a_h − μ_h)/σ²`, `Σφφᵀ`, and returns over
+    /// `horizon` steps at discount `gamma`, where every step after a trajectory left earns
+    /// `worst_reward` (as [`rollout`] does; for this crate's systems,
+    /// `Environment::worst_reward`). The same numbers as a [`rollout`] that sampled those
+    /// trajectories, to rounding: `rollout` forms `ψ` from its noise `ε/σ`, this from the
+    /// actions.
+    ///
+    /// # Errors
+    /// [`Error::Dimension`](crate::Error) if a trajectory's rows do not fit the policy and the
+    /// goal, is longer than `horizon` or has no step; [`Error::InvalidPolicy`](crate::Error) if
+    /// a value is not finite.
+    pub fn from_trajectories(
+        policy: &LinearGaussianPolicy,
+        goal: &[f64],
+        trajectories: &[Trajectory],
+        horizon: usize,
+        gamma: f64,
+        worst_reward: f64,
+    ) -> crate::Result<Self> {
+        policy.check()?;
+        let (n, m, p) = (policy.n, policy.m, goal.len());
+        if policy.features.dim(p) != n {
+            return Err(crate::Error::Dimension { what: "the goal (state dimension)", got: p, expected: n });
+        }
+        if !(gamma.is_finite() && worst_reward.is_finite()) {
+            return Err(crate::Error::InvalidPolicy { what: "γ and the worst reward must be finite" });
+        }
+        let mut batch = Self::new(trajectories.len(), horizon, gamma);
+        let mut record = Record {
+            features: vec![0.0; n * horizon],
+            weights: vec![0.0; m * horizon],
+            discounted_weights: vec![0.0; m * horizon],
+        };
+        let (mut phi, mut mean) = (vec![0.0; n], vec![0.0; m]);
+        for t in trajectories {
+            let steps = t.steps();
+            if steps == 0 || steps > horizon {
+                return Err(crate::Error::Dimension {
+                    what: "a trajectory's steps (1 to the horizon)",
+                    got: steps,
+                    expected: horizon,
+                });
+            }
+            if t.states.len() != steps * p {
+                return Err(crate::Error::Dimension {
+                    what: "a trajectory's states (steps × p)",
+                    got: t.states.len(),
+                    expected: steps * p,
+                });
+            }
+            if t.actions.len() != steps * m {
+                return Err(crate::Error::Dimension {
+                    what: "a trajectory's actions (steps × m)",
+                    got: t.actions.len(),
+                    expected: steps * m,
+                });
+            }
+            if t.states.iter().chain(&t.actions).chain(&t.rewards).any(|v| !v.is_finite()) {
+                return Err(crate::Error::InvalidPolicy {
+                    what: "a logged state, action or reward is not finite",
+                });
+            }
+            let mut sums = Sums::ZERO;
+            let mut discount = 1.0;
+            for h in 0..steps {
+                policy.features.write(&t.states[h * p..(h + 1) * p], goal, &mut phi);
+                for (i, &f) in phi.iter().enumerate() {
+                    record.features[i * horizon + h] = f;
+                }
+                policy.mean(&phi, &mut mean);
+                for j in 0..m {
+                    let sigma = policy.sigma[j];
+                    let w = (t.actions[h * m + j] - mean[j]) / (sigma * sigma);
+                    record.weights[j * horizon + h] = w;
+                    record.discounted_weights[j * horizon + h] = discount * w;
+                }
+                let terminated = (t.terminated && h + 1 == steps).then_some(dynamics::Termination::NonFinite);
+                let outcome = dynamics::StepOutcome { reward: t.rewards[h], terminated };
+                sums.add_with(worst_reward, h, horizon, gamma, discount, outcome);
+                discount *= gamma;
+            }
+            let mut summary = TrajectorySummary::new(policy.dim(), n);
+            summarize(&record, sums, n, m, horizon, &mut summary);
+            batch.trajectories.push(summary);
+        }
+        Ok(batch)
     }
 }
 
@@ -209,18 +321,9 @@ pub fn rollout<E: Environment + ?Sized>(
     count: usize,
     batch: &mut Batch,
 ) -> crate::Result<()> {
+    check_fit(env, policy)?;
     let (p, m) = (env.state_dim(), env.action_dim());
     let (n, d) = (policy.n, policy.dim());
-    if policy.features.dim(p) != n {
-        return Err(crate::Error::Dimension {
-            what: "the policy's features",
-            got: n,
-            expected: policy.features.dim(p),
-        });
-    }
-    if policy.m != m {
-        return Err(crate::Error::Dimension { what: "the policy's actions", got: policy.m, expected: m });
-    }
     batch.trajectories.resize_with(count, || TrajectorySummary::new(d, n));
     let (horizon, gamma) = (batch.horizon, batch.gamma);
     let scratch = || Scratch {
@@ -245,8 +348,68 @@ pub fn rollout<E: Environment + ?Sized>(
     } else {
         batch.trajectories.par_iter_mut().enumerate().for_each_init(scratch, |s, (index, summary)| {
             let mut rng = stream.trajectory_rng(index as u64);
-            run_trajectory(env, policy, &mut rng, horizon, gamma, s, summary);
+            run_trajectory(env, policy, &mut rng, horizon, gamma, s, summary, None);
         });
+    }
+    Ok(())
+}
+
+/// [`rollout`], recording every trajectory (its states, actions, rewards and termination) as
+/// well as its summary: the same random streams, so the same trajectories and the same batch,
+/// bit for bit. One trajectory at a time, with the allocation of the records.
+///
+/// # Errors
+/// As [`rollout`].
+pub fn rollout_recorded<E: Environment + ?Sized>(
+    env: &E,
+    policy: &LinearGaussianPolicy,
+    stream: Stream,
+    count: usize,
+    batch: &mut Batch,
+) -> crate::Result<Vec<Trajectory>> {
+    check_fit(env, policy)?;
+    let (p, m) = (env.state_dim(), env.action_dim());
+    let (n, d) = (policy.n, policy.dim());
+    let (horizon, gamma) = (batch.horizon, batch.gamma);
+    batch.trajectories.resize_with(count, || TrajectorySummary::new(d, n));
+    let mut recorded = vec![Trajectory::default(); count];
+    let scratch = || Scratch {
+        env: env.scratch(),
+        x: vec![0.0; p],
+        phi: vec![0.0; n],
+        a: vec![0.0; m],
+        noise: vec![0.0; p.max(m)],
+        lx: Vec::new(),
+        lphi: Vec::new(),
+        la: Vec::new(),
+        records: std::array::from_fn(|_| Record {
+            features: vec![0.0; n * horizon],
+            weights: vec![0.0; m * horizon],
+            discounted_weights: vec![0.0; m * horizon],
+        }),
+    };
+    batch.trajectories.par_iter_mut().zip(recorded.par_iter_mut()).enumerate().for_each_init(
+        scratch,
+        |s, (index, (summary, trajectory))| {
+            let mut rng = stream.trajectory_rng(index as u64);
+            run_trajectory(env, policy, &mut rng, horizon, gamma, s, summary, Some(trajectory));
+        },
+    );
+    Ok(recorded)
+}
+
+/// Whether the policy's features and actions fit the environment.
+fn check_fit<E: Environment + ?Sized>(env: &E, policy: &LinearGaussianPolicy) -> crate::Result<()> {
+    let (p, m, n) = (env.state_dim(), env.action_dim(), policy.n);
+    if policy.features.dim(p) != n {
+        return Err(crate::Error::Dimension {
+            what: "the policy's features",
+            got: n,
+            expected: policy.features.dim(p),
+        });
+    }
+    if policy.m != m {
+        return Err(crate::Error::Dimension { what: "the policy's actions", got: policy.m, expected: m });
     }
     Ok(())
 }
@@ -263,12 +426,27 @@ struct Sums {
 impl Sums {
     const ZERO: Self = Self { discounted_return: 0.0, total: 0.0, steps: 0, terminated: false };
 
-    /// Adds step `h`'s reward at discount `γ^h`; if the step left the domain, also the worst
-    /// reward of each remaining step.
+    /// Adds step `h`'s reward at discount `γ^h`; if the step left the domain, also the
+    /// environment's worst reward for each remaining step.
     #[inline]
     fn add<E: Environment + ?Sized>(
         &mut self,
         env: &E,
+        h: usize,
+        horizon: usize,
+        gamma: f64,
+        discount: f64,
+        outcome: dynamics::StepOutcome,
+    ) {
+        let worst = if outcome.terminated.is_some() { env.worst_reward() } else { 0.0 };
+        self.add_with(worst, h, horizon, gamma, discount, outcome);
+    }
+
+    /// [`Sums::add`] with the worst reward given.
+    #[inline]
+    fn add_with(
+        &mut self,
+        worst: f64,
         h: usize,
         horizon: usize,
         gamma: f64,
@@ -280,7 +458,6 @@ impl Sums {
         self.steps += 1;
         if outcome.terminated.is_some() {
             // The remaining steps earn the worst reward inside the bounds.
-            let worst = env.worst_reward();
             let mut discount = discount * gamma;
             for _ in h + 1..horizon {
                 self.discounted_return += discount * worst;
@@ -370,6 +547,7 @@ fn run_lanes<E: Environment + ?Sized>(
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run_trajectory<E: Environment + ?Sized>(
     env: &E,
     policy: &LinearGaussianPolicy,
@@ -378,6 +556,7 @@ fn run_trajectory<E: Environment + ?Sized>(
     gamma: f64,
     s: &mut Scratch<E::Scratch>,
     out: &mut TrajectorySummary,
+    mut recorded: Option<&mut Trajectory>,
 ) {
     let (n, m) = (policy.n, policy.m);
     let p = s.x.len();
@@ -402,7 +581,15 @@ fn run_trajectory<E: Environment + ?Sized>(
             record.weights[j * horizon + h] = w;
             record.discounted_weights[j * horizon + h] = discount * w;
         }
+        if let Some(t) = recorded.as_deref_mut() {
+            t.states.extend_from_slice(&s.x);
+            t.actions.extend_from_slice(&s.a);
+        }
         let outcome = env.step(&mut s.x, &s.a, &mut s.env);
+        if let Some(t) = recorded.as_deref_mut() {
+            t.rewards.push(outcome.reward);
+            t.terminated = outcome.terminated.is_some();
+        }
         sums.add(env, h, horizon, gamma, discount, outcome);
         discount *= gamma;
         if sums.terminated {

@@ -127,3 +127,65 @@ fn an_environment_without_lanes_runs_one_trajectory_at_a_time() {
     assert_eq!(x[0].0, [1.05, -2.0, 2.9, 0.7]);
     assert_eq!([out[0].reward, out[2].reward, out[3].reward], [-1.0, -3.0, -0.5]);
 }
+
+/// Recorded trajectories: the same batch as a plain rollout, bit for bit; and the batch built
+/// from them as logged data gives the same eNAC estimate as the direct rollout, to rounding
+/// (the scores come from the actions, `(a − μ)/σ²`, instead of the noise, `ε/σ`: relative
+/// differences of a few ulps per score, so 1e-9 on the estimate, whose least squares amplify
+/// them by its condition number, is a bound with room; a wrong sign, factor or goal moves it
+/// by order one).
+#[test]
+fn recorded_trajectories_rebuild_the_batch_and_the_estimate() {
+    use policy_gradient::{Enac, Estimator, rollout_recorded};
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    for domain in [Domain::MassSpring, Domain::CartPole, Domain::Quadrotor] {
+        let task = domain.sample(4);
+        let p = task.state_dim();
+        let mut policy =
+            LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, p, vec![0.7; task.action_dim()])
+                .unwrap();
+        for t in &mut policy.theta {
+            *t = 0.5 * rng.random_range(-1.0..=1.0);
+        }
+        let stream = Stream { seed: 3, task: 1, iteration: 2 };
+        let count = 4 * policy.dim() + 3;
+        let mut direct = Batch::new(count, HORIZON, 0.99);
+        rollout(&task, &policy, stream, count, &mut direct).unwrap();
+        let mut again = Batch::new(count, HORIZON, 0.99);
+        let recorded = rollout_recorded(&task, &policy, stream, count, &mut again).unwrap();
+        assert_eq!(again.trajectories, direct.trajectories, "{domain}");
+        assert_eq!(recorded.len(), count);
+        for (t, s) in recorded.iter().zip(&direct.trajectories) {
+            assert_eq!((t.steps(), t.terminated), (s.steps, s.terminated), "{domain}");
+            assert_eq!(t.states.len(), t.steps() * p);
+        }
+        let rebuilt =
+            Batch::from_trajectories(&policy, task.goal(), &recorded, HORIZON, 0.99, task.worst_reward())
+                .unwrap();
+        let (a, b) = (
+            Enac { ridge: 1e-6 }.estimate(&direct, &policy).unwrap(),
+            Enac { ridge: 1e-6 }.estimate(&rebuilt, &policy).unwrap(),
+        );
+        let scale = a.direction.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        for (x, y) in a.direction.iter().zip(&b.direction) {
+            assert!((x - y).abs() <= 1e-9 * scale, "{domain}: {x} against {y}");
+        }
+        for (s, r) in direct.trajectories.iter().zip(&rebuilt.trajectories) {
+            assert_eq!(
+                (s.discounted_return, s.average_reward, s.steps),
+                (r.discounted_return, r.average_reward, r.steps)
+            );
+        }
+    }
+    // Logged data that does not fit is refused, naming what.
+    let task = Domain::CartPole.sample(1);
+    let policy = LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, 4, vec![1.0]).unwrap();
+    let short = policy_gradient::Trajectory {
+        states: vec![0.0; 3],
+        actions: vec![0.0],
+        rewards: vec![-1.0],
+        terminated: false,
+    };
+    let err = Batch::from_trajectories(&policy, task.goal(), &[short], HORIZON, 0.99, -1.0).unwrap_err();
+    assert!(err.to_string().contains("states"), "{err}");
+}

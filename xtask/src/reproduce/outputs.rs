@@ -186,7 +186,7 @@ pub fn write_summary(
         "untimed_units": timing.untimed,
         "versions": {
             "pg-ella-rs": env!("CARGO_PKG_VERSION"),
-            "rustc": option_env!("RUSTC_VERSION").unwrap_or("see `rustc --version`"),
+            "rustc": env!("RUSTC_VERSION"),
             "git": git_revision(),
         },
         "statistics": "mean and 95% confidence interval (Student's t) over seeds; performance is the mean over tasks of the average reward over episodes; paired_differences are, per seed, a curve's value minus standard eNAC's on the same tasks; transfer rows are, per seed, transfer_curve's value minus own_alpha's (beyond_own_alpha) and minus random_basis's (beyond_random_basis); in_bounds is the mean over tasks of the fraction of evaluation episodes that reached the horizon without leaving the domain",
@@ -576,6 +576,12 @@ fn fmt_share(iv: &Interval) -> String {
 mod tests {
     use super::*;
     use crate::reproduce::protocol::experiment_path;
+
+    #[test]
+    fn the_summary_names_the_compiler_it_was_built_with() {
+        // Set by build.rs from `rustc --version`; "unknown" if that failed.
+        assert!(env!("RUSTC_VERSION").starts_with("rustc 1."), "{}", env!("RUSTC_VERSION"));
+    }
     use dynamics::Domain;
 
     fn curve(name: &str, seed: usize, start: f64, end: f64) -> Curve {
