@@ -143,12 +143,15 @@ fn two_runs_without_shards_on_one_folder_never_mix() {
     let (a, b) = (reproduce(&dir, &[]).spawn().unwrap(), reproduce(&dir, &[]).spawn().unwrap());
     let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
     let refused: Vec<&Output> = [&a, &b].into_iter().filter(|o| !o.status.success()).collect();
-    // Either one was refused while the other ran, or they did not overlap at all.
+    // One was refused: while the other ran (the folder's lock), or after it (its saved state).
     for o in &refused {
         let message = String::from_utf8_lossy(&o.stderr);
-        assert!(message.contains("is in use by another run"), "{message}");
+        assert!(
+            message.contains("is in use by another run") || message.contains("earlier run; pass --resume"),
+            "{message}"
+        );
     }
-    assert!(refused.len() < 2, "one of them runs");
+    assert_eq!(refused.len(), 1, "the second run is refused");
     assert_eq!(curves(&dir), curves(&reference));
     for dir in [reference, dir] {
         let _ = std::fs::remove_dir_all(dir);

@@ -2,6 +2,7 @@
 
 pub mod cart_pole;
 mod domain;
+mod episode;
 mod error;
 pub mod lanes;
 mod linalg;
@@ -14,6 +15,7 @@ mod task;
 pub mod three_link;
 
 pub use domain::{AnyTask, Domain};
+pub use episode::{Episode, Transition};
 pub use error::{Error, MAX_DT, Result};
 pub use lanes::{F64x4, LANES, Real};
 pub use linalg::{discretize, expm};

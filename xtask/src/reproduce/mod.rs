@@ -105,9 +105,8 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
         if let Some(seed) = args.seed {
             experiment.seed = seed;
         }
-        let default_dir = format!("results/{}{}", domain.name(), if args.quick { "-quick" } else { "" });
         let out = args.out.clone().map_or_else(
-            || PathBuf::from(default_dir),
+            || default_out(domain, args.config.as_deref(), args.seed, args.quick),
             |o| if args.target == Target::All { o.join(domain.name()) } else { o },
         );
         let progress = progress::Progress::new();
@@ -134,6 +133,17 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
 }
 
 /// Sizes the global thread pool (`None`: all cores). The results do not depend on it.
+/// The default output folder: `results/<domain>`, or `results/<config file stem>` for a
+/// `--config`, then `-seed<S>` for a `--seed` and `-quick` for `--quick`, so that a variant, a
+/// seed or a smoke test never lands on the paper's run.
+fn default_out(domain: Domain, config: Option<&Path>, seed: Option<u64>, quick: bool) -> PathBuf {
+    let stem = config
+        .and_then(|c| c.file_stem())
+        .map_or_else(|| domain.name().to_string(), |s| s.to_string_lossy().into_owned());
+    let seed = seed.map_or_else(String::new, |s| format!("-seed{s}"));
+    PathBuf::from(format!("results/{stem}{seed}{}", if quick { "-quick" } else { "" }))
+}
+
 pub fn configure_threads(threads: Option<usize>) -> anyhow::Result<()> {
     if let Some(threads) = threads {
         rayon::ThreadPoolBuilder::new()
@@ -204,6 +214,21 @@ pub fn lock(out: &Path, shared: bool) -> anyhow::Result<std::fs::File> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_default_folder_names_the_variant_the_seed_and_quick() {
+        use dynamics::Domain;
+        use std::path::{Path, PathBuf};
+        let out = |config: Option<&str>, seed, quick| {
+            super::default_out(Domain::CartPole, config.map(Path::new), seed, quick)
+        };
+        assert_eq!(out(None, None, false), PathBuf::from("results/cp"));
+        assert_eq!(
+            out(Some("experiments/variants/cp-balances.toml"), None, false),
+            PathBuf::from("results/cp-balances")
+        );
+        assert_eq!(out(None, Some(2026), true), PathBuf::from("results/cp-seed2026-quick"));
+    }
+
     #[test]
     fn a_second_run_on_the_same_folder_is_refused_until_the_first_ends() {
         let dir = std::env::temp_dir().join(format!("pgella-lock-{}", std::process::id()));

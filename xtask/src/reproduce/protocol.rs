@@ -327,9 +327,21 @@ pub fn run_shard(
         progress
             .log(&format!("--resume: no saved state in {}, starting from the beginning", state.display()));
     }
+    let resume = resume || shard.is_some();
+    if !resume {
+        let earlier = std::fs::read_dir(&state).map_or(0, |d| {
+            d.filter_map(Result::ok).filter(|e| e.path().extension().is_some_and(|x| x == "json")).count()
+        });
+        if earlier > 0 {
+            bail!(
+                "{} holds {earlier} saved units of an earlier run; pass --resume to continue it (the same configuration and seed), or remove {} or choose another --out to start again",
+                state.display(),
+                state.display()
+            );
+        }
+    }
     std::fs::create_dir_all(&state).with_context(|| format!("creating {}", state.display()))?;
     let locks = claim::lock_dir(&state)?;
-    let resume = resume || shard.is_some();
     let fingerprint = fingerprint(experiment);
     let names = curve_names(experiment);
     let mut seeds: Vec<Option<SeedRun>> = Vec::with_capacity(experiment.seeds);
@@ -1038,6 +1050,7 @@ mod tests {
         // The same unit from a run with another base seed.
         let mut seed9 = experiment.clone();
         seed9.seed = 9;
+        let other = scratch("foreign-seed9");
         run(&seed9, &ranges, &other, false, &progress).unwrap();
         std::fs::copy(other.join("state/seed1-pg.json"), state.join("seed1-pg.json")).unwrap();
         refused("another configuration or base seed");
@@ -1046,6 +1059,21 @@ mod tests {
         run(&experiment, &ranges, &dir, true, &progress).unwrap();
         let _ = std::fs::remove_dir_all(dir);
         let _ = std::fs::remove_dir_all(other);
+        let _ = std::fs::remove_dir_all(scratch("foreign-other"));
+    }
+
+    #[test]
+    fn a_second_run_without_resume_is_refused_and_destroys_nothing() {
+        let (experiment, ranges) = quick_sm();
+        let progress = Progress::new();
+        let dir = scratch("again");
+        let first = run(&experiment, &ranges, &dir, false, &progress).unwrap();
+        let before = std::fs::read(dir.join("state/seed0-pg.json")).unwrap();
+        let message = format!("{:#}", run(&experiment, &ranges, &dir, false, &progress).unwrap_err());
+        assert!(message.contains("saved units of an earlier run; pass --resume"), "{message}");
+        assert_eq!(std::fs::read(dir.join("state/seed0-pg.json")).unwrap(), before);
+        assert_eq!(run(&experiment, &ranges, &dir, true, &progress).unwrap().curves, first.curves);
+        let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]
