@@ -13,8 +13,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::GRAVITY;
-use crate::lanes::{F64x4, Real};
-use crate::system::{System, names};
+use crate::lanes::Real;
+use crate::system::{System, derivative_from_eval, names};
 use crate::task::Task;
 
 /// Parameters (SPEC.md §4 names).
@@ -76,17 +76,7 @@ impl System for CartPole {
     fn action_dim(&self) -> usize {
         1
     }
-    #[inline]
-    fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
-        self.eval(x, u, dx);
-    }
-    #[inline]
-    fn derivative_lanes(&self, x: &[F64x4], u: &[F64x4], dx: &mut [F64x4]) {
-        self.eval(x, u, dx);
-    }
-    fn vectorized(&self) -> bool {
-        true
-    }
+    derivative_from_eval!();
     fn state_names(&self) -> Vec<String> {
         names(&["x", "x_dot", "theta", "theta_dot"])
     }

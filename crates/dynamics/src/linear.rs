@@ -6,8 +6,8 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::lanes::{F64x4, Real, dot};
-use crate::system::System;
+use crate::lanes::{Real, dot};
+use crate::system::{System, derivative_from_eval};
 use crate::task::Task;
 
 /// `ẋ = Ax + Bu`, with `a` and `b` stored by rows (SPEC.md §4 names).
@@ -80,15 +80,5 @@ impl System for LinearSystem {
     fn action_dim(&self) -> usize {
         self.b.first().map_or(0, Vec::len)
     }
-    #[inline]
-    fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
-        self.eval(x, u, dx);
-    }
-    #[inline]
-    fn derivative_lanes(&self, x: &[F64x4], u: &[F64x4], dx: &mut [F64x4]) {
-        self.eval(x, u, dx);
-    }
-    fn vectorized(&self) -> bool {
-        true
-    }
+    derivative_from_eval!();
 }

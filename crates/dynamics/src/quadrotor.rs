@@ -15,8 +15,8 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::GRAVITY;
-use crate::lanes::{F64x4, Real};
-use crate::system::{System, names};
+use crate::lanes::Real;
+use crate::system::{System, derivative_from_eval, names};
 use crate::task::Task;
 
 /// Parameters (SPEC.md §4 names; OS4 defaults for those the paper does not vary).
@@ -107,17 +107,7 @@ impl System for Quadrotor {
     fn action_dim(&self) -> usize {
         4
     }
-    #[inline]
-    fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
-        self.eval(x, u, dx);
-    }
-    #[inline]
-    fn derivative_lanes(&self, x: &[F64x4], u: &[F64x4], dx: &mut [F64x4]) {
-        self.eval(x, u, dx);
-    }
-    fn vectorized(&self) -> bool {
-        true
-    }
+    derivative_from_eval!();
     fn state_names(&self) -> Vec<String> {
         names(&["phi", "theta", "psi", "phi_dot", "theta_dot", "psi_dot"])
     }

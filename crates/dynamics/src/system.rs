@@ -54,6 +54,31 @@ pub fn gather(x: &[F64x4], l: usize, out: &mut [f64]) {
     }
 }
 
+/// The three [`System`] methods of a system whose derivative is written once, as
+/// `fn eval<T: Real>(&self, x: &[T], u: &[T], dx: &mut [T])`: both derivatives call it, and it
+/// is vectorized.
+macro_rules! derivative_from_eval {
+    () => {
+        #[inline]
+        fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
+            self.eval(x, u, dx);
+        }
+        #[inline]
+        fn derivative_lanes(
+            &self,
+            x: &[crate::lanes::F64x4],
+            u: &[crate::lanes::F64x4],
+            dx: &mut [crate::lanes::F64x4],
+        ) {
+            self.eval(x, u, dx);
+        }
+        fn vectorized(&self) -> bool {
+            true
+        }
+    };
+}
+pub(crate) use derivative_from_eval;
+
 pub(crate) fn names(names: &[&str]) -> Vec<String> {
     names.iter().map(|s| (*s).to_string()).collect()
 }

@@ -19,9 +19,9 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::GRAVITY;
-use crate::lanes::{F64x4, Real};
+use crate::lanes::Real;
 use crate::linalg::solve_spd;
-use crate::system::{System, names};
+use crate::system::{System, derivative_from_eval, names};
 use crate::task::Task;
 
 /// Parameters (SPEC.md §4 names).
@@ -199,17 +199,7 @@ impl System for ThreeLinkCartPole {
     fn action_dim(&self) -> usize {
         1
     }
-    #[inline]
-    fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]) {
-        self.eval(x, u, dx);
-    }
-    #[inline]
-    fn derivative_lanes(&self, x: &[F64x4], u: &[F64x4], dx: &mut [F64x4]) {
-        self.eval(x, u, dx);
-    }
-    fn vectorized(&self) -> bool {
-        true
-    }
+    derivative_from_eval!();
     fn state_names(&self) -> Vec<String> {
         names(&["x", "phi1", "phi2", "phi3", "x_dot", "phi1_dot", "phi2_dot", "phi3_dot"])
     }

@@ -285,6 +285,30 @@ struct Scratch<S> {
     records: [Record; LANES],
 }
 
+impl<S> Scratch<S> {
+    /// Scratch for `n` features and horizon `horizon` on `env` (the lane buffers only if
+    /// `lanes`).
+    fn new<E: Environment<Scratch = S> + ?Sized>(env: &E, n: usize, horizon: usize, lanes: bool) -> Self {
+        let (p, m) = (env.state_dim(), env.action_dim());
+        let width = usize::from(lanes);
+        Self {
+            env: env.scratch(),
+            x: vec![0.0; p],
+            phi: vec![0.0; n],
+            a: vec![0.0; m],
+            noise: vec![0.0; p.max(m)],
+            lx: vec![F64x4::default(); width * p],
+            lphi: vec![F64x4::default(); width * n],
+            la: vec![F64x4::default(); width * m],
+            records: std::array::from_fn(|_| Record {
+                features: vec![0.0; n * horizon],
+                weights: vec![0.0; m * horizon],
+                discounted_weights: vec![0.0; m * horizon],
+            }),
+        }
+    }
+}
+
 /// Component `i`'s first `steps` entries of a record with rows of length `horizon`.
 #[inline]
 fn row(buffer: &[f64], i: usize, horizon: usize, steps: usize) -> &[f64] {
@@ -322,26 +346,12 @@ pub fn rollout<E: Environment + ?Sized>(
     batch: &mut Batch,
 ) -> crate::Result<()> {
     check_fit(env, policy)?;
-    let (p, m) = (env.state_dim(), env.action_dim());
     let (n, d) = (policy.n, policy.dim());
     batch.trajectories.resize_with(count, || TrajectorySummary::new(d, n));
     let (horizon, gamma) = (batch.horizon, batch.gamma);
-    let scratch = || Scratch {
-        env: env.scratch(),
-        x: vec![0.0; p],
-        phi: vec![0.0; n],
-        a: vec![0.0; m],
-        noise: vec![0.0; p.max(m)],
-        lx: vec![F64x4::default(); p],
-        lphi: vec![F64x4::default(); n],
-        la: vec![F64x4::default(); m],
-        records: std::array::from_fn(|_| Record {
-            features: vec![0.0; n * horizon],
-            weights: vec![0.0; m * horizon],
-            discounted_weights: vec![0.0; m * horizon],
-        }),
-    };
-    if batch.lockstep && env.lockstep() {
+    let lockstep = batch.lockstep && env.lockstep();
+    let scratch = || Scratch::new(env, n, horizon, lockstep);
+    if lockstep {
         batch.trajectories.par_chunks_mut(LANES).enumerate().for_each_init(scratch, |s, (group, out)| {
             run_lanes(env, policy, stream, group * LANES, horizon, gamma, s, out);
         });
@@ -368,26 +378,11 @@ pub fn rollout_recorded<E: Environment + ?Sized>(
     batch: &mut Batch,
 ) -> crate::Result<Vec<Trajectory>> {
     check_fit(env, policy)?;
-    let (p, m) = (env.state_dim(), env.action_dim());
     let (n, d) = (policy.n, policy.dim());
     let (horizon, gamma) = (batch.horizon, batch.gamma);
     batch.trajectories.resize_with(count, || TrajectorySummary::new(d, n));
     let mut recorded = vec![Trajectory::default(); count];
-    let scratch = || Scratch {
-        env: env.scratch(),
-        x: vec![0.0; p],
-        phi: vec![0.0; n],
-        a: vec![0.0; m],
-        noise: vec![0.0; p.max(m)],
-        lx: Vec::new(),
-        lphi: Vec::new(),
-        la: Vec::new(),
-        records: std::array::from_fn(|_| Record {
-            features: vec![0.0; n * horizon],
-            weights: vec![0.0; m * horizon],
-            discounted_weights: vec![0.0; m * horizon],
-        }),
-    };
+    let scratch = || Scratch::new(env, n, horizon, false);
     batch.trajectories.par_iter_mut().zip(recorded.par_iter_mut()).enumerate().for_each_init(
         scratch,
         |s, (index, (summary, trajectory))| {
