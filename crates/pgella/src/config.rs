@@ -83,6 +83,11 @@ fn bad(field: &'static str, value: impl std::fmt::Display, reason: &'static str)
     Error::Config { field, value: value.to_string(), reason }
 }
 
+/// The largest first-visit scale [`Config::check`] accepts: parameters of that size square to
+/// 1e200, far inside `f64`'s range; at 1e300 their squares overflowed and the error named an
+/// internal sum (`y_sq`) instead of this field.
+const MAX_FIRST_VISIT_SCALE: f64 = 1e100;
+
 impl Config {
     /// Validates every field.
     ///
@@ -105,9 +110,13 @@ impl Config {
             return Err(bad("inner_steps", self.inner_steps, "must be at least 1"));
         }
         if let FirstVisit::Random { scale } = self.first_visit
-            && !(scale.is_finite() && scale >= 0.0)
+            && !(scale.is_finite() && (0.0..=MAX_FIRST_VISIT_SCALE).contains(&scale))
         {
-            return Err(bad("first_visit.scale", scale, "must be finite and ≥ 0"));
+            return Err(bad(
+                "first_visit.scale",
+                scale,
+                "must be finite, ≥ 0 and at most 1e100: the first visit's parameters are drawn at this scale, and their squares overflow far beyond it",
+            ));
         }
         if !(self.reinit_tolerance.is_finite() && self.reinit_tolerance >= 0.0) {
             return Err(bad("reinit_tolerance", self.reinit_tolerance, "must be finite and ≥ 0"));

@@ -291,6 +291,10 @@ fn configuration_errors_name_the_field() {
             .contains("first_visit.scale")
     );
     assert!(err(Config { hessian_ridge: -1e-3, ..Config::default() }).contains("hessian_ridge"));
+    // A scale whose draws overflow the basis system is refused as the cause.
+    let huge = err(Config { first_visit: FirstVisit::Random { scale: 1e300 }, ..Config::default() });
+    assert!(huge.contains("first_visit.scale") && huge.contains("at most 1e100"), "{huge}");
+    assert!(Config { first_visit: FirstVisit::Random { scale: 1e100 }, ..Config::default() }.check().is_ok());
 }
 
 #[test]
