@@ -66,19 +66,8 @@ impl Real for f64 {
 #[repr(align(32))]
 pub struct F64x4(pub [f64; LANES]);
 
-/// `Self(out)` with `out[l] = $e` for every lane `l`: a plain loop over the lanes, which the
-/// compiler turns into one vector instruction per operation.
-macro_rules! lanewise {
-    (|$l:ident| $e:expr) => {{
-        let mut out = [0.0; LANES];
-        for $l in 0..LANES {
-            out[$l] = $e;
-        }
-        F64x4(out)
-    }};
-}
-
-/// `[e(0), …, e(LANES − 1)]` of lane masks or integers, by the same plain loop.
+/// `[e(0), …, e(LANES − 1)]` (of `f64`s, lane masks or integers) by a plain loop over the
+/// lanes, which the compiler turns into one vector instruction per operation.
 macro_rules! each {
     ($zero:expr, |$l:ident| $e:expr) => {{
         let mut out = [$zero; LANES];
@@ -87,6 +76,13 @@ macro_rules! each {
         }
         out
     }};
+}
+
+/// `F64x4` of `e(l)` for every lane `l`.
+macro_rules! lanewise {
+    (|$l:ident| $e:expr) => {
+        F64x4(each!(0.0, |$l| $e))
+    };
 }
 
 /// A lane mask: all ones where a condition holds, zero elsewhere, so that selecting is

@@ -60,7 +60,8 @@ pub trait Environment: Send + Sync {
     /// [`Environment::step`] for [`LANES`] states at once (lane `l` of every component is one
     /// state), for the lanes where `active` is set; the other lanes' states are left as they
     /// were and their outcomes are meaningless. Lane `l` must equal [`Environment::step`] of
-    /// lane `l` bit for bit. The default calls [`Environment::step`] once per active lane.
+    /// lane `l` bit for bit. The default calls [`Environment::step`] once per active lane (and
+    /// allocates; rollouts call it only where [`Environment::lockstep`] is true).
     fn step_lanes(
         &self,
         x: &mut [F64x4],
