@@ -6,7 +6,9 @@ use dynamics::Environment;
 use faer::{Mat, MatRef};
 use lasso::{GramLasso, Options};
 use linalg_kron::{BasisSystem, Contribution};
-use policy_gradient::{Estimator, LinearGaussianPolicy, PolicyGradient, Stream, hessian, rollout};
+use policy_gradient::{
+    Batch, Estimator, LinearGaussianPolicy, PolicyGradient, Stream, Summaries, hessian, rollout,
+};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -318,7 +320,8 @@ impl Learner {
         let mut policy = template.clone();
         policy.theta = self.sampling_parameters(key, initial)?;
         let visit = self.tasks.get(key).map_or(0, |t| t.sessions);
-        let mut batch = base.batch();
+        // Γ needs Σφφᵀ, which the base learner's own batch leaves out.
+        let mut batch = Batch { summaries: Summaries::Full, ..base.batch() };
         let fail = |source| Error::BaseLearner { task: key.into(), source };
         let mut sampled_reward = 0.0;
         let mut gamma = None;

@@ -66,17 +66,21 @@ fn check_batch(batch: &Batch, policy: &LinearGaussianPolicy) -> Result<()> {
     Ok(())
 }
 
+/// `F = (1/N) Σ_i ψ_i ψ_iᵀ`, accumulated in trajectory order. Entry `(r, c)` adds
+/// `ψ_r ψ_c / N` and entry `(c, r)` adds `ψ_c ψ_r / N`, the same bits, so only the lower
+/// triangle is summed and then mirrored.
 fn fisher_of(scores: &[&[f64]], d: usize) -> Mat<f64> {
     let count = scores.len() as f64;
-    let mut f = Mat::zeros(d, d);
+    let mut lower = vec![0.0; d * d];
     for psi in scores {
-        for c in 0..d {
-            for r in 0..d {
-                f[(r, c)] += psi[r] * psi[c] / count;
+        let psi = &psi[..d];
+        for (c, &pc) in psi.iter().enumerate() {
+            for (f, &pr) in lower[c * d + c..(c + 1) * d].iter_mut().zip(&psi[c..]) {
+                *f += pr * pc / count;
             }
         }
     }
-    f
+    Mat::from_fn(d, d, |r, c| if r >= c { lower[c * d + r] } else { lower[r * d + c] })
 }
 
 /// Episodic REINFORCE (Williams 1992) with the optimal per-component baseline of Peters and

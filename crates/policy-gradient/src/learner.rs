@@ -6,7 +6,7 @@ use dynamics::Environment;
 use crate::error::Result;
 use crate::estimator::Estimator;
 use crate::policy::LinearGaussianPolicy;
-use crate::rollout::{Batch, Stream, rollout};
+use crate::rollout::{Batch, Stream, Summaries, rollout};
 use crate::step::StepRule;
 
 /// A policy-gradient learner: `trajectories` rollouts of `horizon` steps per iteration,
@@ -35,9 +35,11 @@ pub struct Iteration {
 }
 
 impl<E: Estimator> PolicyGradient<E> {
-    /// A batch buffer sized for this learner.
+    /// A batch buffer sized for this learner, holding what its estimator reads
+    /// ([`Summaries::Scores`]: the score sums, not `Σφφᵀ`; set [`Batch::summaries`] to
+    /// [`Summaries::Full`] to take PG-ELLA's [`hessian`](crate::hessian) from it too).
     pub fn batch(&self) -> Batch {
-        Batch::new(self.trajectories, self.horizon, self.gamma)
+        Batch { summaries: Summaries::Scores, ..Batch::new(self.trajectories, self.horizon, self.gamma) }
     }
 
     /// One iteration: roll out, estimate, step `policy` in place.
@@ -185,7 +187,7 @@ pub fn evaluate_detailed<Env: Environment + ?Sized>(
     episodes: usize,
     horizon: usize,
 ) -> Result<Evaluation> {
-    let mut batch = Batch::new(episodes, horizon, 1.0);
+    let mut batch = Batch { summaries: Summaries::Rewards, ..Batch::new(episodes, horizon, 1.0) };
     rollout(env, policy, stream, episodes, &mut batch)?;
     Ok(Evaluation { average_reward: batch.mean_average_reward(), in_bounds: batch.in_bounds_fraction() })
 }

@@ -14,5 +14,7 @@ pub use learner::{
     line_search,
 };
 pub use policy::{Features, LinearGaussianPolicy, MIN_SIGMA};
-pub use rollout::{Batch, Stream, Trajectory, TrajectorySummary, derive_seed, rollout, rollout_recorded};
+pub use rollout::{
+    Batch, Stream, Summaries, Trajectory, TrajectorySummary, derive_seed, rollout, rollout_recorded,
+};
 pub use step::StepRule;

@@ -115,6 +115,21 @@ impl Trajectory {
     }
 }
 
+/// What a rollout accumulates of each trajectory besides its rewards, steps and termination.
+/// What is not accumulated is left empty (length 0) in every [`TrajectorySummary`], so a
+/// reader that needs it gets a dimension error, never stale numbers.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Summaries {
+    /// The score sums and `Σ_h φ_h φ_hᵀ`: everything, for PG-ELLA's Hessian
+    /// ([`hessian`](crate::hessian)). The default.
+    #[default]
+    Full,
+    /// The score sums, without `Σ_h φ_h φ_hᵀ`: what REINFORCE and eNAC read.
+    Scores,
+    /// Neither: the rewards alone, for evaluation episodes.
+    Rewards,
+}
+
 /// `N` trajectory summaries of horizon `H`, reused from iteration to iteration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Batch {
@@ -127,12 +142,21 @@ pub struct Batch {
     /// Whether to step [`LANES`] trajectories in lockstep where the environment supports it
     /// (the default); `false` simulates one trajectory at a time, with the same bits.
     pub lockstep: bool,
+    /// What each trajectory's summary holds ([`Summaries::Full`] unless set); the sums left
+    /// out are not computed, and the rest have the same bits either way.
+    pub summaries: Summaries,
 }
 
 impl Batch {
     /// An empty batch for `count` trajectories of `horizon` steps.
     pub fn new(count: usize, horizon: usize, gamma: f64) -> Self {
-        Self { trajectories: Vec::with_capacity(count), horizon, gamma, lockstep: true }
+        Self {
+            trajectories: Vec::with_capacity(count),
+            horizon,
+            gamma,
+            lockstep: true,
+            summaries: Summaries::Full,
+        }
     }
 
     /// Number of trajectories.
@@ -253,7 +277,7 @@ impl Batch {
                 discount *= gamma;
             }
             let mut summary = TrajectorySummary::new(policy.dim(), n);
-            summarize(&record, sums, n, m, horizon, &mut summary);
+            summarize(&record, sums, (n, m, horizon, Summaries::Full), &mut summary);
             batch.trajectories.push(summary);
         }
         Ok(batch)
@@ -348,17 +372,17 @@ pub fn rollout<E: Environment + ?Sized>(
     check_fit(env, policy)?;
     let (n, d) = (policy.n, policy.dim());
     batch.trajectories.resize_with(count, || TrajectorySummary::new(d, n));
-    let (horizon, gamma) = (batch.horizon, batch.gamma);
+    let (horizon, gamma, summaries) = (batch.horizon, batch.gamma, batch.summaries);
     let lockstep = batch.lockstep && env.lockstep();
     let scratch = || Scratch::new(env, n, horizon, lockstep);
     if lockstep {
         batch.trajectories.par_chunks_mut(LANES).enumerate().for_each_init(scratch, |s, (group, out)| {
-            run_lanes(env, policy, stream, group * LANES, horizon, gamma, s, out);
+            run_lanes(env, policy, stream, group * LANES, (horizon, gamma, summaries), s, out);
         });
     } else {
         batch.trajectories.par_iter_mut().enumerate().for_each_init(scratch, |s, (index, summary)| {
             let mut rng = stream.trajectory_rng(index as u64);
-            run_trajectory(env, policy, &mut rng, horizon, gamma, s, summary, None);
+            run_trajectory(env, policy, &mut rng, (horizon, gamma, summaries), s, summary, None);
         });
     }
     Ok(())
@@ -379,7 +403,7 @@ pub fn rollout_recorded<E: Environment + ?Sized>(
 ) -> crate::Result<Vec<Trajectory>> {
     check_fit(env, policy)?;
     let (n, d) = (policy.n, policy.dim());
-    let (horizon, gamma) = (batch.horizon, batch.gamma);
+    let (horizon, gamma, summaries) = (batch.horizon, batch.gamma, batch.summaries);
     batch.trajectories.resize_with(count, || TrajectorySummary::new(d, n));
     let mut recorded = vec![Trajectory::default(); count];
     let scratch = || Scratch::new(env, n, horizon, false);
@@ -387,7 +411,7 @@ pub fn rollout_recorded<E: Environment + ?Sized>(
         scratch,
         |s, (index, (summary, trajectory))| {
             let mut rng = stream.trajectory_rng(index as u64);
-            run_trajectory(env, policy, &mut rng, horizon, gamma, s, summary, Some(trajectory));
+            run_trajectory(env, policy, &mut rng, (horizon, gamma, summaries), s, summary, Some(trajectory));
         },
     );
     Ok(recorded)
@@ -471,8 +495,7 @@ fn run_lanes<E: Environment + ?Sized>(
     policy: &LinearGaussianPolicy,
     stream: Stream,
     first: usize,
-    horizon: usize,
-    gamma: f64,
+    (horizon, gamma, summaries): (usize, f64, Summaries),
     s: &mut Scratch<E::Scratch>,
     out: &mut [TrajectorySummary],
 ) {
@@ -538,7 +561,7 @@ fn run_lanes<E: Environment + ?Sized>(
         discount *= gamma;
     }
     for (l, summary) in out.iter_mut().enumerate() {
-        summarize(&s.records[l], sums[l], n, m, horizon, summary);
+        summarize(&s.records[l], sums[l], (n, m, horizon, summaries), summary);
     }
 }
 
@@ -547,8 +570,7 @@ fn run_trajectory<E: Environment + ?Sized>(
     env: &E,
     policy: &LinearGaussianPolicy,
     rng: &mut ChaCha8Rng,
-    horizon: usize,
-    gamma: f64,
+    (horizon, gamma, summaries): (usize, f64, Summaries),
     s: &mut Scratch<E::Scratch>,
     out: &mut TrajectorySummary,
     mut recorded: Option<&mut Trajectory>,
@@ -591,27 +613,46 @@ fn run_trajectory<E: Environment + ?Sized>(
             break;
         }
     }
-    summarize(record, sums, n, m, horizon, out);
+    summarize(record, sums, (n, m, horizon, summaries), out);
 }
 
-/// The sums over the steps taken: `Σ_h φ_h w_hj`, `Σ_h φ_h γ^h w_hj` and `Σ_h φ_h φ_hᵀ`.
-fn summarize(record: &Record, sums: Sums, n: usize, m: usize, horizon: usize, out: &mut TrajectorySummary) {
+/// The sums over the steps taken that `summaries` asks for: `Σ_h φ_h w_hj`, `Σ_h φ_h γ^h w_hj`
+/// and `Σ_h φ_h φ_hᵀ`; the others are left empty.
+fn summarize(
+    record: &Record,
+    sums: Sums,
+    (n, m, horizon, summaries): (usize, usize, usize, Summaries),
+    out: &mut TrajectorySummary,
+) {
     let steps = sums.steps;
-    for j in 0..m {
-        let w = row(&record.weights, j, horizon, steps);
-        let dw = row(&record.discounted_weights, j, horizon, steps);
-        for i in 0..n {
-            let f = row(&record.features, i, horizon, steps);
-            out.score_sum[j * n + i] = dot(f, w);
-            out.discounted_score_sum[j * n + i] = dot(f, dw);
+    if summaries == Summaries::Rewards {
+        out.score_sum.clear();
+        out.discounted_score_sum.clear();
+    } else {
+        out.score_sum.resize(m * n, 0.0);
+        out.discounted_score_sum.resize(m * n, 0.0);
+        for j in 0..m {
+            let w = row(&record.weights, j, horizon, steps);
+            let dw = row(&record.discounted_weights, j, horizon, steps);
+            for i in 0..n {
+                let f = row(&record.features, i, horizon, steps);
+                out.score_sum[j * n + i] = dot(f, w);
+                out.discounted_score_sum[j * n + i] = dot(f, dw);
+            }
         }
     }
-    for c in 0..n {
-        for r in 0..=c {
-            let v = dot(row(&record.features, r, horizon, steps), row(&record.features, c, horizon, steps));
-            out.feature_outer[r + c * n] = v;
-            out.feature_outer[c + r * n] = v;
+    if summaries == Summaries::Full {
+        out.feature_outer.resize(n * n, 0.0);
+        for c in 0..n {
+            for r in 0..=c {
+                let v =
+                    dot(row(&record.features, r, horizon, steps), row(&record.features, c, horizon, steps));
+                out.feature_outer[r + c * n] = v;
+                out.feature_outer[c + r * n] = v;
+            }
         }
+    } else {
+        out.feature_outer.clear();
     }
     out.discounted_return = sums.discounted_return;
     out.average_reward = sums.total / horizon as f64;

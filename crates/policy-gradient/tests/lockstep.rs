@@ -189,3 +189,44 @@ fn recorded_trajectories_rebuild_the_batch_and_the_estimate() {
     let err = Batch::from_trajectories(&policy, task.goal(), &[short], HORIZON, 0.99, -1.0).unwrap_err();
     assert!(err.to_string().contains("states"), "{err}");
 }
+
+/// A batch that leaves `Σφφᵀ` out (or the scores too) holds the rest with the same bits as a
+/// full one, and leaves what it skips empty, also when its buffers held a full batch before:
+/// an estimator or the Hessian then reports a dimension error, never stale numbers.
+#[test]
+fn partial_summaries_keep_the_bits_of_what_they_hold() {
+    use policy_gradient::{Enac, Estimator, HessianForm, Summaries, hessian};
+    let task = Domain::CartPole.sample(3);
+    let p = task.state_dim();
+    let mut policy = LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, p, vec![1.0]).unwrap();
+    policy.theta.iter_mut().enumerate().for_each(|(i, t)| *t = 0.1 * i as f64);
+    let stream = Stream { seed: 9, task: 1, iteration: 2 };
+    let full = run(&task, &policy, 13, true, 1);
+    for summaries in [Summaries::Scores, Summaries::Rewards] {
+        for lockstep in [true, false] {
+            let mut batch = full.clone();
+            batch.summaries = summaries;
+            batch.lockstep = lockstep;
+            rollout(&task, &policy, stream, 13, &mut batch).unwrap();
+            let mut want = Batch { summaries: Summaries::Full, lockstep, ..full.clone() };
+            rollout(&task, &policy, stream, 13, &mut want).unwrap();
+            for (t, w) in batch.trajectories.iter().zip(&want.trajectories) {
+                assert!(t.feature_outer.is_empty());
+                assert_eq!(t.score_sum.is_empty(), summaries == Summaries::Rewards);
+                let mut w = w.clone();
+                w.feature_outer.clear();
+                if summaries == Summaries::Rewards {
+                    w.score_sum.clear();
+                    w.discounted_score_sum.clear();
+                }
+                assert_eq!(bits(t), bits(&w));
+            }
+            assert!(matches!(
+                hessian(&batch, &policy, HessianForm::Fisher, 0.0),
+                Err(policy_gradient::Error::Dimension { .. })
+            ));
+            let estimate = Enac { ridge: 1e-6 }.estimate(&batch, &policy);
+            assert_eq!(estimate.is_err(), summaries == Summaries::Rewards, "{summaries:?}");
+        }
+    }
+}
