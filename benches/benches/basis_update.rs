@@ -79,7 +79,7 @@ fn bench_revisit(c: &mut Criterion) {
 }
 
 /// The two exact paths of one block side by side, without the cost model choosing: where
-/// they cross is what `linalg_kron::UPDATE_TO_FACTOR_COST` encodes.
+/// they cross is what the solver's internal cost constant `UPDATE_TO_FACTOR_COST` encodes.
 fn bench_crossover(c: &mut Criterion) {
     for (name, strategy) in
         [("update", UpdateStrategy::AlwaysUpdate), ("refactor", UpdateStrategy::AlwaysRefactor)]

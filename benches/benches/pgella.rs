@@ -24,7 +24,7 @@ fn bench_session(c: &mut Criterion) {
     let mut group = c.benchmark_group("pgella/session");
     for tasks in [10usize, 100, 1000, 10_000] {
         let mut r = rng(tasks as u64);
-        let config = Config { k, mu: 1e-3, lambda: 1e-3, ..Config::default() }.check().unwrap();
+        let config = Config::new(k, 1e-3, 1e-3).check().unwrap();
         let mut learner = Learner::new(config, d).unwrap();
         for t in 0..tasks {
             let alpha: Vec<f64> = (0..d).map(|_| r.random_range(-1.0..1.0)).collect();
@@ -70,7 +70,7 @@ fn bench_domain_sessions(c: &mut Criterion) {
             horizon: 150,
             gamma: 0.99,
         };
-        let config = Config { k, mu: 1e-3, lambda: 1e-5, ..Config::default() }.check().unwrap();
+        let config = Config::new(k, 1e-3, 1e-5).check().unwrap();
         let mut learner = Learner::new(config, template.dim()).unwrap();
         for (t, task) in tasks.iter().enumerate() {
             learner.session(&format!("t{t}"), task, &base, &template, None).unwrap();

@@ -6,13 +6,13 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use dynamics::Domain;
-use pgella::{Config, FirstVisit, Learner};
+use pgella::{FirstVisit, Learner};
 use policy_gradient::{
     Enac, Features, LinearGaussianPolicy, PolicyGradient, StepRule, Stream, evaluate, line_search,
 };
 use rayon::prelude::*;
 
-use crate::reproduce::{Experiment, experiment_path, mix};
+use crate::reproduce::{Experiment, experiment_path, learner_config, mix};
 
 /// Arguments of `tune`.
 #[derive(Debug, clap::Args)]
@@ -94,17 +94,7 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
         let folds: anyhow::Result<Vec<f64>> = (0..5usize)
             .into_par_iter()
             .map(|fold| -> anyhow::Result<f64> {
-                let config = Config {
-                    k,
-                    mu: experiment.learning.mu,
-                    lambda: experiment.learning.lambda,
-                    hessian: experiment.hessian_form(),
-                    hessian_ridge: experiment.learning.hessian_ridge,
-                    inner_steps: experiment.learning.inner_steps,
-                    first_visit: FirstVisit::Initial,
-                    reinit_tolerance: 1e-12,
-                    seed: mix(seed, 3, fold as u64),
-                };
+                let config = learner_config(&experiment, k, FirstVisit::Initial, mix(seed, 3, fold as u64));
                 let mut learner = Learner::new(config.check()?, template.dim())?;
                 let held = [2 * fold, 2 * fold + 1];
                 for round in 0..3 {

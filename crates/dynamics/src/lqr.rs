@@ -7,6 +7,7 @@ use crate::system::System;
 
 /// What can go wrong computing an LQR gain.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum LqrError {
     /// The Riccati iteration did not settle (the pair `(A, B)` may not be stabilizable).
     #[error(

@@ -2,6 +2,7 @@
 
 /// What can be wrong with a Lasso problem, or with its solution.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
     /// An input has a NaN or infinite entry.
     #[error("{what} has a non-finite entry at index {index}: {value}")]

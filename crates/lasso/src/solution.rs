@@ -4,6 +4,7 @@ use crate::error::{Error, Result};
 
 /// Options shared by both forms.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
 pub struct Options {
     /// Stop when the duality gap is at most `tolerance · ‖y‖²` (the objective's value at
     /// zero), as scikit-learn does. The Gram form adds the bound on the gap's own rounding
@@ -16,8 +17,16 @@ pub struct Options {
 }
 
 impl Default for Options {
+    /// A relative gap of `1e-12` within 10 000 sweeps.
     fn default() -> Self {
         Self { tolerance: 1e-12, max_iterations: 10_000 }
+    }
+}
+
+impl Options {
+    /// Options with the given tolerance and sweep limit (checked when a solver uses them).
+    pub fn new(tolerance: f64, max_iterations: usize) -> Self {
+        Self { tolerance, max_iterations }
     }
 }
 

@@ -7,7 +7,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 fn tight() -> Options {
-    Options { tolerance: 1e-13, max_iterations: 100_000 }
+    Options::new(1e-13, 100_000)
 }
 
 /// A random problem with `n` samples and `p` features (some correlated).
@@ -296,7 +296,7 @@ fn the_iteration_limit_is_reported_not_hidden() {
     }
     let y: Vec<f64> = (0..n).map(|i| x[i] + rng.random_range(-0.1..0.1)).collect();
     let design = ElasticNet::lasso(&x, n, p, &y, 1e-4).unwrap();
-    let options = Options { tolerance: 1e-15, max_iterations: 2 };
+    let options = Options::new(1e-15, 2);
     let solution = design.solve(&options).unwrap();
     assert_eq!(solution.status, Status::MaxIterations);
     assert!(!solution.converged());
@@ -379,7 +379,7 @@ fn nearly_collinear_columns_converge_by_active_set_steps() {
     let y: Vec<f64> = (0..n).map(|i| x[i] + 0.5 * x[2 * n + i] + 0.1 * rng.random_range(-1.0..1.0)).collect();
     let (q, c, y_sq) = gram_of(&x, &y, n, p);
     let problem = GramLasso::new(&q, &c, y_sq, 1e-3).unwrap();
-    let solution = problem.solve(&Options { tolerance: 1e-12, max_iterations: 1000 }).unwrap();
+    let solution = problem.solve(&Options::new(1e-12, 1000)).unwrap();
     assert!(solution.converged(), "{solution:?}");
     assert!(kkt_violation(&q, &c, 1e-3, &solution.coefficients) <= 1e-6);
 }
@@ -406,7 +406,7 @@ fn a_nearly_singular_gram_converges_to_the_enumerated_optimum() {
     let c = [0.1780258905475675, -0.29073090757590864, 0.3289764377283732];
     let (y_sq, mu) = (2.843789052302437, 1e-3);
     let warm = [364.5840189080716, 218.64197504076273, 2.1296067859795937];
-    let options = Options { tolerance: 1e-10, max_iterations: 100_000 };
+    let options = Options::new(1e-10, 100_000);
     let problem = GramLasso::new(&q, &c, y_sq, mu).unwrap();
     for start in [&warm[..], &[0.0; 3][..]] {
         let solution = problem.solve_warm(start, &options).unwrap();

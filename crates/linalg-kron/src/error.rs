@@ -5,6 +5,7 @@
 /// Every variant is returned before the system is modified, except
 /// [`Error::NotPositiveDefinite`], which `solve` reports about a system that is already built.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
     /// The ridge `λ` must be finite and strictly positive.
     #[error("regularization λ must be finite and > 0, got {0}")]

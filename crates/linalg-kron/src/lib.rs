@@ -9,7 +9,7 @@ pub mod update;
 pub use contribution::{Contribution, PSD_TOL, SYMMETRY_TOL};
 pub use error::{Error, Result};
 pub use kron::{kron, kron_apply, kron_apply_into, kron_into, kron_matvec, unvec, unvec_into, vec, vec_into};
-pub use system::{
-    BasisSystem, MAX_DEFERRED, MAX_MAGNITUDE, MAX_SHIFT_RATIO, PCG_ITERATION_COST, SOLVE_TOL, Snapshot,
-    SolveStats, Structure, UPDATE_TO_FACTOR_COST, UpdateStrategy,
-};
+pub use system::{BasisSystem, MAX_MAGNITUDE, SOLVE_TOL, Snapshot, SolveStats, Structure, UpdateStrategy};
+
+/// The faer version whose matrix types appear in this crate's API.
+pub use faer;

@@ -60,7 +60,7 @@ use crate::update;
 /// is 8–13% slower, at `k = 32` 8–22% faster), so `6·c_u ≈ 21`. The rank update alone
 /// ([`crate::update::rank_update`], benchmark `basis_update/rank_update`) measures
 /// `c_u ≈ 2.7` at `N = 1024`; the rest is the revisit's extra solve pass.
-pub const UPDATE_TO_FACTOR_COST: f64 = 3.5;
+pub(crate) const UPDATE_TO_FACTOR_COST: f64 = 3.5;
 
 /// Cost of one PCG iteration (two passes over `N²` entries: the product with `A` and the two
 /// triangular solves) in the same units as [`UPDATE_TO_FACTOR_COST`]: about 14 at `N = 512`,
@@ -68,7 +68,7 @@ pub const UPDATE_TO_FACTOR_COST: f64 = 3.5;
 /// (benchmark `basis_update/new_task_*` against `basis_update/dense_refactor_*`). A
 /// refactorization runs at matrix-multiply speed, so at the sizes of the paper's experiments
 /// the cost model prefers a refactor to a long PCG solve after a new task.
-pub const PCG_ITERATION_COST: f64 = 40.0;
+pub(crate) const PCG_ITERATION_COST: f64 = 40.0;
 
 /// PCG iterations to reach [`SOLVE_TOL`] on a system of condition number `κ`, from the
 /// classical bound `2((√κ − 1)/(√κ + 1))^i`; one when `κ = 1` (the confirming residual).
@@ -82,7 +82,7 @@ fn expected_pcg_iterations(kappa: f64) -> f64 {
 
 /// The factor is refactored when the shift has moved by more than this ratio since it was
 /// built: PCG's condition number is bounded by the ratio.
-pub const MAX_SHIFT_RATIO: f64 = 2.0;
+pub(crate) const MAX_SHIFT_RATIO: f64 = 2.0;
 
 /// Backward-error tolerance of the solve: it stops when
 /// `‖b − (A + λT·I)x‖ ≤ SOLVE_TOL · (‖A + λT·I‖_F ‖x‖ + ‖b‖)`.
@@ -93,7 +93,7 @@ const MAX_PCG_ITERATIONS: usize = 60;
 /// Terms of `A` a block holds back before adding them into its stored matrix (eight revisits).
 /// Until then the solve applies them through their Kronecker structure, so a revisit's pass
 /// over the stored matrix only reads it; the pass that adds them writes it, once for all.
-pub const MAX_DEFERRED: usize = 16;
+pub(crate) const MAX_DEFERRED: usize = 16;
 
 /// How the system exploits the block structure of `Γ`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]

@@ -22,6 +22,7 @@ pub enum FirstVisit {
 /// PG-ELLA's options (paper Algorithm 1 and Sec. 7; SPEC.md §3).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[non_exhaustive]
 pub struct Config {
     /// `k`, the number of latent policy components (columns of `L`).
     pub k: usize,
@@ -56,6 +57,52 @@ impl Default for Config {
             reinit_tolerance: 1e-12,
             seed: 0,
         }
+    }
+}
+
+impl Config {
+    /// The paper's three hyperparameters `k`, `μ` and `λ`, with the other options at their
+    /// defaults (the [`Default`] values: the Fisher Hessian with ridge `1e-6`, one inner step,
+    /// a random first visit of scale 0.1, seed 0); the `with_*` methods change one each.
+    /// Checked by [`Config::check`], not here.
+    pub fn new(k: usize, mu: f64, lambda: f64) -> Self {
+        Self { k, mu, lambda, ..Self::default() }
+    }
+
+    /// With Hessian estimate `hessian`.
+    #[must_use]
+    pub fn with_hessian(self, hessian: HessianForm) -> Self {
+        Self { hessian, ..self }
+    }
+
+    /// With ridge `hessian_ridge` on `Γ(t)`.
+    #[must_use]
+    pub fn with_hessian_ridge(self, hessian_ridge: f64) -> Self {
+        Self { hessian_ridge, ..self }
+    }
+
+    /// With `inner_steps` base-learner steps per session.
+    #[must_use]
+    pub fn with_inner_steps(self, inner_steps: usize) -> Self {
+        Self { inner_steps, ..self }
+    }
+
+    /// With first visits sampled as `first_visit` says.
+    #[must_use]
+    pub fn with_first_visit(self, first_visit: FirstVisit) -> Self {
+        Self { first_visit, ..self }
+    }
+
+    /// With columns of `L` below squared norm `reinit_tolerance` reinitialized.
+    #[must_use]
+    pub fn with_reinit_tolerance(self, reinit_tolerance: f64) -> Self {
+        Self { reinit_tolerance, ..self }
+    }
+
+    /// With seed `seed` for the learner's random choices.
+    #[must_use]
+    pub fn with_seed(self, seed: u64) -> Self {
+        Self { seed, ..self }
     }
 }
 

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 /// What can go wrong in a PG-ELLA session, its configuration, or a checkpoint.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
     /// A configuration field is out of range.
     #[error("invalid configuration: field `{field}` = {value}: {reason}")]

@@ -95,7 +95,7 @@ pub fn fit_coefficients(
     let q_flat: Vec<f64> = (0..k * k).map(|i| q[(i % k, i / k)]).collect();
     let c_flat: Vec<f64> = (0..k).map(|i| cvec[(i, 0)]).collect();
     let problem = GramLasso::new(&q_flat, &c_flat, y_sq.max(0.0), mu)?;
-    let options = Options { tolerance: LASSO_TOLERANCE, max_iterations: LASSO_MAX_ITERATIONS };
+    let options = Options::new(LASSO_TOLERANCE, LASSO_MAX_ITERATIONS);
     let zeros = vec![0.0; k];
     Ok(problem
         .solve_warm(warm.unwrap_or(&zeros), &options)

@@ -8,6 +8,8 @@ mod learner;
 pub use checkpoint::{FORMAT_VERSION, write_atomic, write_atomic_with};
 pub use config::{Config, FirstVisit, ValidConfig};
 pub use error::{Error, Result};
+/// The faer version whose matrix types appear in this crate's API.
+pub use faer;
 pub use learner::{Learner, SessionReport, TaskState, fit_coefficients};
 
 pub(crate) use policy_gradient::derive_seed as mix;

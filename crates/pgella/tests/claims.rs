@@ -19,7 +19,7 @@ fn random_gamma(rng: &mut ChaCha8Rng, d: usize) -> Mat<f64> {
 }
 
 fn learner(d: usize, k: usize, mu: f64, lambda: f64) -> Learner {
-    let config = Config { k, mu, lambda, seed: 3, ..Config::default() };
+    let config = Config::new(k, mu, lambda).with_seed(3);
     Learner::new(config.check().unwrap(), d).unwrap()
 }
 
@@ -282,19 +282,19 @@ fn a_failed_session_leaves_the_learner_exactly_as_it_was() {
 #[test]
 fn configuration_errors_name_the_field() {
     let err = |c: Config| c.check().unwrap_err().to_string();
-    assert!(err(Config { k: 0, ..Config::default() }).contains("`k`"));
-    assert!(err(Config { mu: -1.0, ..Config::default() }).contains("`mu` = -1"));
-    assert!(err(Config { lambda: 0.0, ..Config::default() }).contains("`lambda`"));
-    assert!(err(Config { inner_steps: 0, ..Config::default() }).contains("`inner_steps`"));
+    assert!(err(Config::new(0, 1e-3, 1e-5)).contains("`k`"));
+    assert!(err(Config::new(2, -1.0, 1e-5)).contains("`mu` = -1"));
+    assert!(err(Config::new(2, 1e-3, 0.0)).contains("`lambda`"));
+    assert!(err(Config::default().with_inner_steps(0)).contains("`inner_steps`"));
     assert!(
-        err(Config { first_visit: FirstVisit::Random { scale: f64::NAN }, ..Config::default() })
+        err(Config::default().with_first_visit(FirstVisit::Random { scale: f64::NAN }))
             .contains("first_visit.scale")
     );
-    assert!(err(Config { hessian_ridge: -1e-3, ..Config::default() }).contains("hessian_ridge"));
+    assert!(err(Config::default().with_hessian_ridge(-1e-3)).contains("hessian_ridge"));
     // A scale whose draws overflow the basis system is refused as the cause.
-    let huge = err(Config { first_visit: FirstVisit::Random { scale: 1e300 }, ..Config::default() });
+    let huge = err(Config::default().with_first_visit(FirstVisit::Random { scale: 1e300 }));
     assert!(huge.contains("first_visit.scale") && huge.contains("at most 1e100"), "{huge}");
-    assert!(Config { first_visit: FirstVisit::Random { scale: 1e100 }, ..Config::default() }.check().is_ok());
+    assert!(Config::default().with_first_visit(FirstVisit::Random { scale: 1e100 }).check().is_ok());
 }
 
 #[test]
@@ -344,8 +344,7 @@ fn a_resumed_run_on_real_tasks_continues_bit_identically() {
         horizon: 50,
         gamma: 0.99,
     };
-    let config =
-        Config { k: 2, mu: 1e-3, lambda: 1e-4, hessian: HessianForm::Fisher, seed: 5, ..Config::default() };
+    let config = Config::new(2, 1e-3, 1e-4).with_hessian(HessianForm::Fisher).with_seed(5);
     let order: Vec<usize> = (0..24).map(|i| (i * 7 + i / 3) % 4).collect();
     let run = |learner: &mut Learner, sessions: &[usize]| {
         for &t in sessions {

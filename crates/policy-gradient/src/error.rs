@@ -2,6 +2,7 @@
 
 /// What can be wrong with a batch or a request to an estimator.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum Error {
     /// A trajectory summary holds a NaN or an infinity.
     #[error("trajectory {trajectory} of the batch has a non-finite {what}")]

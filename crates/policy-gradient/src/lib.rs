@@ -9,6 +9,8 @@ mod step;
 
 pub use error::{Error, Result};
 pub use estimator::{Enac, Estimate, Estimator, HessianForm, Reinforce, hessian};
+/// The faer version whose matrix types appear in this crate's API.
+pub use faer;
 pub use learner::{
     CoefficientBatch, Evaluation, Iteration, LineSearch, PolicyGradient, evaluate, evaluate_detailed,
     line_search,

@@ -18,7 +18,7 @@ pub use config::StepKind;
 pub use config::{Experiment, Ranges};
 pub use outputs::{CurveSummary, Summary, decimals, reading_text};
 pub use protocol::Timing;
-pub use protocol::{Start, evaluate_tasks, experiment_path, initial_policy, mix, seed_tasks};
+pub use protocol::{Start, evaluate_tasks, experiment_path, initial_policy, learner_config, mix, seed_tasks};
 
 /// Which experiment to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

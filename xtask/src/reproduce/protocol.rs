@@ -572,18 +572,23 @@ fn pgella_config(experiment: &Experiment, seed: u64) -> anyhow::Result<pgella::V
             FirstVisit::Random { scale: learning.first_visit_scale }
         }
     };
-    Ok(Config {
-        k: learning.k,
-        mu: learning.mu,
-        lambda: learning.lambda,
-        hessian: experiment.hessian_form(),
-        hessian_ridge: learning.hessian_ridge,
-        inner_steps: learning.inner_steps,
-        first_visit,
-        reinit_tolerance: 1e-12,
-        seed: mix(seed, LEARNING, 0),
-    }
-    .check()?)
+    Ok(learner_config(experiment, learning.k, first_visit, mix(seed, LEARNING, 0)).check()?)
+}
+
+/// PG-ELLA's options from the experiment's learning section, with `k`, the first visit and
+/// the learner's seed given (`tune` varies them); the rest keep the library's defaults.
+pub fn learner_config(experiment: &Experiment, k: usize, first_visit: FirstVisit, seed: u64) -> Config {
+    let learning = &experiment.learning;
+    let mut config = Config::default();
+    config.k = k;
+    config.mu = learning.mu;
+    config.lambda = learning.lambda;
+    config.hessian = experiment.hessian_form();
+    config.hessian_ridge = learning.hessian_ridge;
+    config.inner_steps = learning.inner_steps;
+    config.first_visit = first_visit;
+    config.seed = seed;
+    config
 }
 
 /// The basis, and every task's coefficients, as the learner holds them now.
