@@ -135,6 +135,7 @@ impl CartPoleRanges {
             initial_mean: vec![x0, 0.0, th0, 0.0],
             initial_std: vec![0.05, 0.05, 0.02, 0.02],
             bounds: vec![5.0, 20.0, std::f64::consts::FRAC_PI_2, 20.0],
+            reward: crate::task::NegativeDistance,
         })
     }
 

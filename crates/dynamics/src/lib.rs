@@ -22,7 +22,9 @@ pub use faer;
 pub use lanes::{F64x4, LANES, Real};
 pub use linalg::{discretize, expm};
 pub use system::{Rk4, System};
-pub use task::{Environment, StepOutcome, Task, TaskScratch, Termination};
+pub use task::{
+    Environment, NegativeDistance, NegativeQuadratic, Reward, StepOutcome, Task, TaskScratch, Termination,
+};
 
 /// Standard gravity, m/s² (SPEC.md §4).
 pub const GRAVITY: f64 = 9.81;

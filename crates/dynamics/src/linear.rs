@@ -55,6 +55,7 @@ impl LinearSystem {
             initial_mean: vec![1.0, 0.0],
             initial_std: vec![0.1, 0.1],
             bounds: vec![100.0, 100.0],
+            reward: crate::task::NegativeDistance,
         }
     }
 }

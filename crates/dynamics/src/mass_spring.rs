@@ -98,6 +98,7 @@ impl MassSpringRanges {
             initial_mean: vec![p0, 0.0],
             initial_std: vec![0.1, 0.1],
             bounds: vec![20.0, 50.0],
+            reward: crate::task::NegativeDistance,
         })
     }
 

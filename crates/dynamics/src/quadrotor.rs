@@ -183,6 +183,7 @@ impl QuadrotorRanges {
             initial_mean: vec![angles[0], angles[1], angles[2], 0.0, 0.0, 0.0],
             initial_std: vec![0.02; 6],
             bounds: vec![half, half, std::f64::consts::PI, 20.0, 20.0, 20.0],
+            reward: crate::task::NegativeDistance,
         })
     }
 

@@ -105,12 +105,87 @@ impl TaskScratch {
     }
 }
 
-/// One task: a system with its goal, initial-state distribution `N(μ_0, diag(σ_0²))`, time
-/// step and bounds. The reward is `R(x, a) = −‖x − g‖`; once a trajectory has left the bounds,
-/// each remaining step earns [`Task::worst_reward`], `−‖bounds‖`, the reward of the farthest
-/// corner of the box the bounds allow.
+/// A task's reward `R(x)` of the state a step is taken in, written once for one state and for
+/// [`LANES`] in lockstep (generically over [`Real`]), with the lowest value it takes inside the
+/// bounds: that value is what every step after leaving the domain earns, so leaving is never
+/// better than staying (SPEC.md §4). [`NegativeDistance`], the paper's, is the default.
+pub trait Reward: Send + Sync {
+    /// `R(x)` for goal `g`; lane `l` must be the one-state value of lane `l`, bit for bit
+    /// (write it with the operations of [`Real`] and it is).
+    fn reward<T: Real>(&self, x: &[T], goal: &[f64]) -> T
+    where
+        Self: Sized;
+    /// The lowest reward of any state with `|x_i − g_i| ≤ bounds[i]`; must be finite for finite
+    /// bounds.
+    fn worst(&self, goal: &[f64], bounds: &[f64]) -> f64;
+    /// Checks that the reward fits states of dimension `state_dim` ([`Task::with_reward`] calls
+    /// it); nothing to check unless overridden.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`](crate::Error) naming what does not fit.
+    fn check(&self, state_dim: usize) -> crate::Result<()> {
+        let _ = state_dim;
+        Ok(())
+    }
+}
+
+/// `R(x) = −‖x − g‖`, the paper's reward (Sec. 7), summed in index order from `−0.0`. Its
+/// worst inside the bounds is `−‖bounds‖`, at the box's corner.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct NegativeDistance;
+
+impl Reward for NegativeDistance {
+    #[inline]
+    fn reward<T: Real>(&self, x: &[T], goal: &[f64]) -> T {
+        let squares = x.iter().zip(goal).fold(T::splat(-0.0), |acc, (xi, gi)| {
+            let e = *xi - T::splat(*gi);
+            acc + e * e
+        });
+        -squares.sqrt()
+    }
+
+    fn worst(&self, _goal: &[f64], bounds: &[f64]) -> f64 {
+        -bounds.iter().map(|b| b * b).sum::<f64>().sqrt()
+    }
+}
+
+/// `R(x) = −Σ_i w_i (x_i − g_i)²`, a quadratic state cost with nonnegative weights `w` (one
+/// per state component); its worst inside the bounds is `−Σ_i w_i b_i²`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Task<S> {
+pub struct NegativeQuadratic {
+    /// The weights `w_i ≥ 0`.
+    pub weights: Vec<f64>,
+}
+
+impl Reward for NegativeQuadratic {
+    #[inline]
+    fn reward<T: Real>(&self, x: &[T], goal: &[f64]) -> T {
+        let cost = x.iter().zip(goal).zip(&self.weights).fold(T::splat(-0.0), |acc, ((xi, gi), w)| {
+            let e = *xi - T::splat(*gi);
+            acc + T::splat(*w) * (e * e)
+        });
+        -cost
+    }
+
+    fn worst(&self, _goal: &[f64], bounds: &[f64]) -> f64 {
+        -bounds.iter().zip(&self.weights).map(|(b, w)| w * b * b).sum::<f64>()
+    }
+
+    fn check(&self, state_dim: usize) -> crate::Result<()> {
+        lengths("reward weights", self.weights.len(), state_dim)?;
+        finite_entries("reward weights", &self.weights, true)
+    }
+}
+
+/// One task: a system with its goal, initial-state distribution `N(μ_0, diag(σ_0²))`, time
+/// step, bounds and reward (by default the paper's `R(x) = −‖x − g‖`). Once a trajectory has
+/// left the bounds, each remaining step earns [`Task::worst_reward`], the lowest reward inside
+/// them (for the default, `−‖bounds‖`, the box's farthest corner).
+///
+/// [`Task::new`] builds one with documented defaults; the fields stay public for the task
+/// samplers of this crate and for reading.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Task<S, R = NegativeDistance> {
     /// The system and its parameters.
     pub system: S,
     /// Time step of the zero-order hold (the control period), seconds.
@@ -124,33 +199,140 @@ pub struct Task<S> {
     pub initial_mean: Vec<f64>,
     /// Standard deviations of the initial state (diagonal of `S_0^{1/2}`).
     pub initial_std: Vec<f64>,
-    /// The episode ends when `|x_i − g_i| > bounds[i]` (infinite: no bound).
+    /// The episode ends when `|x_i − g_i| > bounds[i]`.
     pub bounds: Vec<f64>,
+    /// The reward of a state.
+    pub reward: R,
 }
 
 impl<S: System> Task<S> {
-    /// The reward `R(x, a) = −‖x − g‖`.
+    /// A task of `system` with control period `dt` and bounds `bounds` (one per state
+    /// component, finite and positive: leaving must earn a finite worst reward). Defaults: one
+    /// RK4 step per period, the goal at the origin, every episode starting at the origin
+    /// (`μ_0 = 0`, `σ_0 = 0`), the paper's reward `−‖x − g‖`; change them with the `with_*`
+    /// methods.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`](crate::Error) for a `dt` that is not finite and positive, a
+    /// bound that is not, or bounds of the wrong length.
+    pub fn new(system: S, dt: f64, bounds: Vec<f64>) -> crate::Result<Self> {
+        let p = system.state_dim();
+        crate::error::parameter("dt", dt, crate::error::Sign::Positive)?;
+        lengths("bounds", bounds.len(), p)?;
+        for (i, b) in bounds.iter().enumerate() {
+            crate::error::parameter(&format!("bounds[{i}]"), *b, crate::error::Sign::Positive)?;
+        }
+        Ok(Self {
+            system,
+            dt,
+            substeps: 1,
+            goal: vec![0.0; p],
+            initial_mean: vec![0.0; p],
+            initial_std: vec![0.0; p],
+            bounds,
+            reward: NegativeDistance,
+        })
+    }
+}
+
+/// An error unless `got == expected`.
+fn lengths(key: &str, got: usize, expected: usize) -> crate::Result<()> {
+    if got == expected {
+        Ok(())
+    } else {
+        Err(crate::Error::InvalidParameter {
+            key: key.into(),
+            value: got as f64,
+            why: "its length must be the state dimension",
+        })
+    }
+}
+
+/// Whether every entry is finite (`Sign::Any`) or finite and nonnegative.
+fn finite_entries(key: &str, values: &[f64], nonnegative: bool) -> crate::Result<()> {
+    for (i, v) in values.iter().enumerate() {
+        if !v.is_finite() || (nonnegative && *v < 0.0) {
+            return Err(crate::Error::InvalidParameter {
+                key: format!("{key}[{i}]"),
+                value: *v,
+                why: if nonnegative { "must be finite and nonnegative" } else { "must be finite" },
+            });
+        }
+    }
+    Ok(())
+}
+
+impl<S: System, R: Reward> Task<S, R> {
+    /// With goal `goal` (one finite entry per state component).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`](crate::Error) for the wrong length or a non-finite entry.
+    pub fn with_goal(self, goal: Vec<f64>) -> crate::Result<Self> {
+        lengths("goal", goal.len(), self.system.state_dim())?;
+        finite_entries("goal", &goal, false)?;
+        Ok(Self { goal, ..self })
+    }
+
+    /// With initial states drawn from `N(mean, diag(std²))`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`](crate::Error) for the wrong lengths, a non-finite entry or
+    /// a negative standard deviation.
+    pub fn with_initial(self, mean: Vec<f64>, std: Vec<f64>) -> crate::Result<Self> {
+        let p = self.system.state_dim();
+        lengths("initial_mean", mean.len(), p)?;
+        lengths("initial_std", std.len(), p)?;
+        finite_entries("initial_mean", &mean, false)?;
+        finite_entries("initial_std", &std, true)?;
+        Ok(Self { initial_mean: mean, initial_std: std, ..self })
+    }
+
+    /// With `substeps` RK4 steps per control period (for a stiff system).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`](crate::Error) for zero substeps.
+    pub fn with_substeps(self, substeps: usize) -> crate::Result<Self> {
+        if substeps == 0 {
+            return Err(crate::Error::InvalidParameter {
+                key: "substeps".into(),
+                value: 0.0,
+                why: "must be at least 1",
+            });
+        }
+        Ok(Self { substeps, ..self })
+    }
+
+    /// With reward `reward` (its worst inside the bounds must be finite).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`](crate::Error) if the reward does not fit the state
+    /// ([`Reward::check`]) or its worst inside the bounds is not finite.
+    pub fn with_reward<R2: Reward>(self, reward: R2) -> crate::Result<Task<S, R2>> {
+        reward.check(self.system.state_dim())?;
+        let worst = reward.worst(&self.goal, &self.bounds);
+        if !worst.is_finite() {
+            return Err(crate::Error::InvalidParameter {
+                key: "reward".into(),
+                value: worst,
+                why: "its worst value inside the bounds must be finite",
+            });
+        }
+        let Self { system, dt, substeps, goal, initial_mean, initial_std, bounds, .. } = self;
+        Ok(Task { system, dt, substeps, goal, initial_mean, initial_std, bounds, reward })
+    }
+
+    /// The reward `R(x)` of the state a step is taken in (by default `−‖x − g‖`).
     #[inline]
     pub fn reward(&self, x: &[f64]) -> f64 {
-        self.reward_of(x)
+        self.reward.reward(x, &self.goal)
     }
 
-    /// The reward of one state or of one per lane, summed in index order from `−0.0`.
-    #[inline]
-    fn reward_of<T: Real>(&self, x: &[T]) -> T {
-        let squares = x.iter().zip(&self.goal).fold(T::splat(-0.0), |acc, (xi, gi)| {
-            let e = *xi - T::splat(*gi);
-            acc + e * e
-        });
-        -squares.sqrt()
-    }
-
-    /// `−‖bounds‖`: the lowest reward a state inside the bounds can earn (the box's corner is
-    /// its farthest point from the goal), earned by every step after leaving. Infinite if a
-    /// bound is infinite; every system of this crate has finite bounds.
+    /// The lowest reward a state inside the bounds can earn, earned by every step after
+    /// leaving (for the default reward `−‖bounds‖`, the box's farthest corner from the goal).
+    /// Infinite if a bound is infinite; every system of this crate has finite bounds.
     #[inline]
     pub fn worst_reward(&self) -> f64 {
-        -self.bounds.iter().map(|b| b * b).sum::<f64>().sqrt()
+        self.reward.worst(&self.goal, &self.bounds)
     }
 
     #[inline]
@@ -170,7 +352,7 @@ impl<S: System> Task<S> {
     }
 }
 
-impl<S: System> Environment for Task<S> {
+impl<S: System, R: Reward> Environment for Task<S, R> {
     type Scratch = TaskScratch;
 
     fn scratch(&self) -> TaskScratch {
@@ -239,7 +421,7 @@ impl<S: System> Environment for Task<S> {
         active: [bool; LANES],
         scratch: &mut TaskScratch,
     ) -> [StepOutcome; LANES] {
-        let reward = self.reward_of(x);
+        let reward = self.reward.reward(x, &self.goal);
         scratch.saved_lanes.copy_from_slice(x);
         let h = self.dt / self.substeps as f64;
         for _ in 0..self.substeps {

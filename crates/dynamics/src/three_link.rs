@@ -277,6 +277,7 @@ impl ThreeLinkRanges {
             initial_mean: vec![x0, phi0[0], phi0[1], phi0[2], 0.0, 0.0, 0.0, 0.0],
             initial_std: vec![0.01; 8],
             bounds: vec![5.0, half, half, half, 30.0, 30.0, 30.0, 30.0],
+            reward: crate::task::NegativeDistance,
         })
     }
 

@@ -4,7 +4,7 @@
 use dynamics::Environment;
 
 use crate::error::Result;
-use crate::estimator::Estimator;
+use crate::estimator::{Enac, Estimator};
 use crate::policy::LinearGaussianPolicy;
 use crate::rollout::{Batch, Stream, Summaries, rollout};
 use crate::step::StepRule;
@@ -34,7 +34,60 @@ pub struct Iteration {
     pub step_norm: f64,
 }
 
+impl PolicyGradient<Enac> {
+    /// eNAC with `trajectories` rollouts of `horizon` steps per iteration and the defaults of
+    /// [`PolicyGradient::new`].
+    pub fn enac(trajectories: usize, horizon: usize) -> Self {
+        Self::new(Enac { ridge: Self::DEFAULT_RIDGE }, trajectories, horizon)
+    }
+
+    /// eNAC's default regression ridge (this workspace's experiments use it on every domain).
+    pub const DEFAULT_RIDGE: f64 = 1e-6;
+}
+
 impl<E: Estimator> PolicyGradient<E> {
+    /// The estimator's learner with `trajectories` rollouts of `horizon` steps per iteration.
+    /// Defaults: the KL-bounded step with `ε = 0.01`
+    /// ([`StepRule::KlBounded`]) and discount `γ = 0.99` (the paper's experiments); change
+    /// them with [`PolicyGradient::with_step`] and [`PolicyGradient::with_gamma`]. Checked
+    /// when it iterates, not here.
+    pub fn new(estimator: E, trajectories: usize, horizon: usize) -> Self {
+        Self { estimator, step: StepRule::KlBounded { epsilon: 0.01 }, trajectories, horizon, gamma: 0.99 }
+    }
+
+    /// With step rule `step`.
+    #[must_use]
+    pub fn with_step(self, step: StepRule) -> Self {
+        Self { step, ..self }
+    }
+
+    /// With discount `gamma` of the returns the estimator sees.
+    #[must_use]
+    pub fn with_gamma(self, gamma: f64) -> Self {
+        Self { gamma, ..self }
+    }
+
+    /// `iterations` iterations of `policy` on `env`, iteration `i` drawing from
+    /// `Stream { seed, task: 0, iteration: i }` (so the same seed gives the same run), with one
+    /// batch buffer for all: what [`PolicyGradient::iterate`] does, without keeping the
+    /// streams by hand. Returns what each iteration did.
+    ///
+    /// # Errors
+    /// As [`PolicyGradient::iterate`], at the first iteration that fails; `policy` is then as
+    /// the iterations before left it.
+    pub fn train<Env: Environment + ?Sized>(
+        &self,
+        env: &Env,
+        policy: &mut LinearGaussianPolicy,
+        seed: u64,
+        iterations: usize,
+    ) -> Result<Vec<Iteration>> {
+        let mut batch = self.batch();
+        (0..iterations)
+            .map(|i| self.iterate(env, policy, Stream { seed, task: 0, iteration: i as u64 }, &mut batch))
+            .collect()
+    }
+
     /// A batch buffer sized for this learner, holding what its estimator reads
     /// ([`Summaries::Scores`]: the score sums, not `Σφφᵀ`; set [`Batch::summaries`] to
     /// [`Summaries::Full`] to take PG-ELLA's [`hessian`](crate::hessian) from it too).

@@ -230,3 +230,44 @@ fn partial_summaries_keep_the_bits_of_what_they_hold() {
         }
     }
 }
+
+/// A task built with `Task::new` and a custom reward rolls out in lockstep with the same bits
+/// as one trajectory at a time, and `PolicyGradient::enac(…).train` is the loop of `iterate`
+/// over the streams it documents.
+#[test]
+fn a_custom_task_and_reward_train_with_the_builders() {
+    use dynamics::{NegativeQuadratic, Task};
+    use policy_gradient::{Enac, PolicyGradient, StepRule};
+    let system = dynamics::cart_pole::CartPoleRanges::default().sample(2).unwrap().system;
+    let task = Task::new(system, 0.02, vec![5.0, 20.0, 1.0, 20.0])
+        .unwrap()
+        .with_initial(vec![0.0, 0.0, 0.1, 0.0], vec![0.05; 4])
+        .unwrap()
+        .with_reward(NegativeQuadratic { weights: vec![1.0, 0.1, 10.0, 0.1] })
+        .unwrap();
+    let mut policy = LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, 4, vec![1.0]).unwrap();
+    policy.theta.copy_from_slice(&[0.5, 0.2, 3.0, 0.3, 0.0]);
+    let stream = Stream { seed: 1, task: 0, iteration: 0 };
+    let (mut a, mut b) = (Batch::new(11, 100, 0.99), Batch::new(11, 100, 0.99));
+    b.lockstep = false;
+    rollout(&task, &policy, stream, 11, &mut a).unwrap();
+    rollout(&task, &policy, stream, 11, &mut b).unwrap();
+    assert_eq!(
+        a.trajectories.iter().map(bits).collect::<Vec<_>>(),
+        b.trajectories.iter().map(bits).collect::<Vec<_>>()
+    );
+    assert!(a.trajectories.iter().any(|t| t.terminated), "some trajectories leave");
+
+    let pg = PolicyGradient::enac(20, 100).with_step(StepRule::KlBounded { epsilon: 0.05 });
+    assert_eq!((pg.estimator, pg.gamma), (Enac { ridge: 1e-6 }, 0.99));
+    let mut trained = policy.clone();
+    let iterations = pg.train(&task, &mut trained, 7, 5).unwrap();
+    let mut by_hand = policy.clone();
+    let mut batch = pg.batch();
+    for (i, it) in iterations.iter().enumerate() {
+        let stream = Stream { seed: 7, task: 0, iteration: i as u64 };
+        assert_eq!(pg.iterate(&task, &mut by_hand, stream, &mut batch).unwrap(), *it);
+    }
+    assert_eq!(trained, by_hand);
+    assert_ne!(trained, policy);
+}
