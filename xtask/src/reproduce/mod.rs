@@ -155,7 +155,7 @@ pub fn configure_threads(threads: Option<usize>) -> anyhow::Result<()> {
 }
 
 /// Runs one validated experiment into `out` (resumable) and writes its `curves.csv`,
-/// `summary.json`, `figure.svg` and `report.md`.
+/// `curves_by_task.csv`, `learned.json`, `summary.json`, `figure.svg` and `report.md`.
 pub fn run_experiment(
     experiment: &Experiment,
     ranges: &Ranges,
@@ -166,7 +166,7 @@ pub fn run_experiment(
     progress: &progress::Progress,
 ) -> anyhow::Result<Option<(Summary, Timing)>> {
     let _lock = lock(out, shard.is_some())?;
-    let Some(protocol::Outcome { curves, timing, learning }) =
+    let Some(protocol::Outcome { curves, timing, learning, learned }) =
         protocol::run_shard(experiment, ranges, out, resume, shard, progress)?
     else {
         progress.finish();
@@ -175,6 +175,8 @@ pub fn run_experiment(
     progress.finish();
     let summary = outputs::summarize(experiment, &curves, &learning);
     outputs::write_curves(out, &curves)?;
+    outputs::write_curves_by_task(out, &curves)?;
+    outputs::write_learned(out, experiment, &learned)?;
     outputs::write_summary(out, experiment, &summary, &timing, quick)?;
     outputs::write_figure(out, experiment, &curves)?;
     outputs::write_report(out, experiment, &summary, &timing, quick)?;

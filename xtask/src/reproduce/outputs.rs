@@ -8,7 +8,9 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use super::config::{AlphaKind, Experiment, SpaceKind, fraction_names};
-use super::protocol::{Curve, LearningSummary, OWN_ALPHA, RANDOM_BASIS_CURVE, Timing, curve_names};
+use super::protocol::{
+    BasisSnapshot, Curve, Learned, LearningSummary, OWN_ALPHA, RANDOM_BASIS_CURVE, Timing, curve_names,
+};
 use super::stats::Interval;
 use crate::io::write_atomic;
 
@@ -156,6 +158,75 @@ pub fn write_curves(dir: &Path, curves: &[Curve]) -> anyhow::Result<()> {
         }
     }
     write_atomic(&dir.join("curves.csv"), csv.as_bytes())
+}
+
+/// Writes `curves_by_task.csv` (`curve,seed,task,iteration,avg_reward,in_bounds`): each task's
+/// values behind `curves.csv`. A curve computed before per-task values were kept has no rows.
+pub fn write_curves_by_task(dir: &Path, curves: &[Curve]) -> anyhow::Result<()> {
+    let mut csv = String::from("curve,seed,task,iteration,avg_reward,in_bounds\n");
+    for c in curves {
+        for (t, (values, in_bounds)) in c.by_task.iter().zip(&c.by_task_in_bounds).enumerate() {
+            for (((it, _), v), b) in c.points.iter().zip(values).zip(in_bounds) {
+                writeln!(csv, "{},{},{t},{it},{v},{b}", c.name, c.seed).unwrap();
+            }
+        }
+    }
+    write_atomic(&dir.join("curves_by_task.csv"), csv.as_bytes())
+}
+
+/// `L` (`d × k`, column-major) as `d` rows of `k`.
+fn rows(basis: &[f64], d: usize) -> Vec<Vec<f64>> {
+    let k = basis.len().checked_div(d).unwrap_or(0);
+    (0..d).map(|i| (0..k).map(|j| basis[i + j * d]).collect()).collect()
+}
+
+/// One snapshot's basis and, per task, `s(t)` (null if not observed) and the `θ(t)` eNAC
+/// starts from.
+fn snapshot_json(snapshot: &BasisSnapshot, initial: &[Vec<f64>]) -> serde_json::Value {
+    let d = initial.first().map_or(0, Vec::len);
+    let tasks: Vec<serde_json::Value> = snapshot
+        .coefficients
+        .iter()
+        .zip(initial)
+        .enumerate()
+        .map(|(t, (s, init))| {
+            let theta = s.as_ref().map_or_else(
+                || init.clone(),
+                |s| (0..d).map(|i| (0..s.len()).map(|j| snapshot.basis[i + j * d] * s[j]).sum()).collect(),
+            );
+            serde_json::json!({ "task": t, "observed": s.is_some(), "s": s, "theta": theta })
+        })
+        .collect();
+    serde_json::json!({ "fraction": snapshot.fraction, "basis": rows(&snapshot.basis, d), "tasks": tasks })
+}
+
+/// Writes `learned.json`: per seed, the basis `L` and every task's `s(t)` and `θ(t) = L s(t)`
+/// at each fraction, each task's `α(t)` as the final learner holds it, and the random basis of
+/// the control with its fitted coefficients.
+pub fn write_learned(dir: &Path, experiment: &Experiment, learned: &[Learned]) -> anyhow::Result<()> {
+    let seeds: Vec<serde_json::Value> = learned
+        .iter()
+        .enumerate()
+        .map(|(index, l)| {
+            serde_json::json!({
+                "seed_index": index,
+                "seed": l.seed,
+                "fractions": l.snapshots.bases.iter().map(|b| snapshot_json(b, &l.initial)).collect::<Vec<_>>(),
+                "own_alpha": l.snapshots.own_alpha,
+                "random_basis": snapshot_json(&l.snapshots.random, &l.initial),
+                "initial_theta": l.initial,
+            })
+        })
+        .collect();
+    let json = serde_json::json!({
+        "format": "pg-ella-rs learned.json 1",
+        "domain": experiment.domain.name(),
+        "d": experiment.dim(),
+        "k": experiment.learning.k,
+        "layout": "θ = vec(Θ) of d = n·m entries, column-major: action j's n feature weights are θ[j·n .. (j+1)·n], features [x − g, 1]; basis: d rows of k columns (L[i][j]); s: k coefficients, null for a task not observed at that fraction; theta: the policy eNAC starts from on that task, L s(t), or initial_theta for a task not observed; own_alpha: α(t) per task as the final learner holds it; random_basis: the control's random L with s fitted by the same lasso",
+        "seeds": seeds,
+    });
+    write_atomic(&dir.join("learned.json"), serde_json::to_string_pretty(&json)?.as_bytes())
 }
 
 /// Writes `summary.json`.
@@ -585,7 +656,14 @@ mod tests {
     use dynamics::Domain;
 
     fn curve(name: &str, seed: usize, start: f64, end: f64) -> Curve {
-        Curve { name: name.to_string(), seed, points: vec![(0, start), (10, end)], in_bounds: vec![1.0, 1.0] }
+        Curve {
+            name: name.to_string(),
+            seed,
+            points: vec![(0, start), (10, end)],
+            in_bounds: vec![1.0, 1.0],
+            by_task: vec![vec![start, end]],
+            by_task_in_bounds: vec![vec![1.0, 1.0]],
+        }
     }
 
     #[test]

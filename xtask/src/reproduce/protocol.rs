@@ -53,6 +53,12 @@ pub struct Curve {
     /// At each point, the mean over tasks of the fraction of evaluation episodes that reached
     /// the horizon in bounds.
     pub in_bounds: Vec<f64>,
+    /// Per task, its average reward at each point (empty in state saved before it was kept).
+    #[serde(default)]
+    pub by_task: Vec<Vec<f64>>,
+    /// Per task, its fraction of evaluation episodes in bounds at each point (likewise).
+    #[serde(default)]
+    pub by_task_in_bounds: Vec<Vec<f64>>,
 }
 
 /// The curve names, in order: standard eNAC, PG-ELLA per fraction, then the controls.
@@ -225,6 +231,20 @@ pub struct Outcome {
     pub timing: Timing,
     /// Each seed's learning phase.
     pub learning: Vec<LearningSummary>,
+    /// What each seed learned: its run seed, every task's initial policy, and the snapshots.
+    pub learned: Vec<Learned>,
+}
+
+/// What one seed's learning phase left: the bases and coefficients per fraction, each task's
+/// `α(t)`, the random basis of the control, and the tasks' initial policies (the start of a
+/// task not observed).
+#[derive(Debug, Clone)]
+pub struct Learned {
+    /// The seed the seed's tasks and streams derive from.
+    pub seed: u64,
+    /// `θ` of the default initial policy, per task.
+    pub initial: Vec<Vec<f64>>,
+    pub snapshots: Snapshots,
 }
 
 /// What one seed's learning phase did.
@@ -368,10 +388,17 @@ pub fn run_shard(
                     experiment.tasks as u64,
                 );
                 let clock = Instant::now();
-                let (points, in_bounds) =
+                let CurvePoints { points, in_bounds, by_task, by_task_in_bounds } =
                     evaluate_curve(experiment, &run.tasks, &starts, run.seed, progress)?;
                 let saved = SavedCurve {
-                    curve: Curve { name: name.clone(), seed: seed_index, points, in_bounds },
+                    curve: Curve {
+                        name: name.clone(),
+                        seed: seed_index,
+                        points,
+                        in_bounds,
+                        by_task,
+                        by_task_in_bounds,
+                    },
                     time: Some(unit_time(clock.elapsed().as_secs_f64())),
                 };
                 save(&path, fingerprint, &saved)?;
@@ -428,8 +455,14 @@ pub fn run_shard(
     let mut curves = Vec::new();
     let mut timing = Timing::default();
     let mut learning = Vec::new();
+    let mut learned = Vec::new();
     for (seed_index, run) in seeds.iter().enumerate() {
         let run = run.as_ref().expect("a run without shards prepares every seed");
+        learned.push(Learned {
+            seed: run.seed,
+            initial: run.initial.clone(),
+            snapshots: run.snapshots.clone(),
+        });
         timing.add(seed_index, run.snapshots.time);
         learning.push(LearningSummary {
             sessions: run.snapshots.sessions,
@@ -441,7 +474,7 @@ pub fn run_shard(
             curves.push(saved.curve.clone());
         }
     }
-    Ok(Some(Outcome { curves, timing, learning }))
+    Ok(Some(Outcome { curves, timing, learning, learned }))
 }
 
 fn fingerprint(experiment: &Experiment) -> u64 {
@@ -758,8 +791,14 @@ pub fn seed_tasks(
     Ok((seed, tasks, initial))
 }
 
-/// A curve's `(iteration, performance)` points and the share of episodes in bounds at each.
-type CurvePoints = (Vec<(usize, f64)>, Vec<f64>);
+/// A curve's `(iteration, performance)` points and the share of episodes in bounds at each,
+/// as means over tasks and per task.
+struct CurvePoints {
+    points: Vec<(usize, f64)>,
+    in_bounds: Vec<f64>,
+    by_task: Vec<Vec<f64>>,
+    by_task_in_bounds: Vec<Vec<f64>>,
+}
 
 /// eNAC on every task from `starts`, measuring the mean over tasks of the average reward and
 /// of the fraction of episodes in bounds every `every` iterations. All curves of a seed share
@@ -778,7 +817,9 @@ fn evaluate_curve(
     let points =
         checkpoints.iter().enumerate().map(|(i, &it)| (it, mean(&|e| e.average_reward, i))).collect();
     let in_bounds = (0..checkpoints.len()).map(|i| mean(&|e| e.in_bounds, i)).collect();
-    Ok((points, in_bounds))
+    let by_task = per_task.iter().map(|v| v.iter().map(|e| e.average_reward).collect()).collect();
+    let by_task_in_bounds = per_task.iter().map(|v| v.iter().map(|e| e.in_bounds).collect()).collect();
+    Ok(CurvePoints { points, in_bounds, by_task, by_task_in_bounds })
 }
 
 /// The per-task values behind [`evaluate_curve`]: the checkpoint iterations and, for each
@@ -865,6 +906,48 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("pgella-protocol-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         dir
+    }
+
+    /// `learned.json` holds the policies the curves started from, and `curves_by_task.csv`
+    /// the per-task values whose means are `curves.csv`: evaluating the file's `θ(t)` of the
+    /// 100% basis on the evaluation stream of iteration 0 gives the `pgella_100` value of that
+    /// task at iteration 0, bit for bit, and each curve point is the mean of its tasks'.
+    #[test]
+    fn learned_json_holds_the_starting_policies_and_by_task_values_average_to_the_curves() {
+        let (experiment, ranges) = quick_sm();
+        let dir = scratch("learned");
+        let outcome = run(&experiment, &ranges, &dir, false, &Progress::new()).unwrap();
+        super::super::outputs::write_learned(&dir, &experiment, &outcome.learned).unwrap();
+        super::super::outputs::write_curves_by_task(&dir, &outcome.curves).unwrap();
+        let json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.join("learned.json")).unwrap()).unwrap();
+        let (seed, tasks, _) = seed_tasks(&experiment, &ranges, 0).unwrap();
+        assert_eq!(json["seeds"][0]["seed"].as_u64(), Some(seed));
+        let full = json["seeds"][0]["fractions"].as_array().unwrap().last().unwrap().clone();
+        assert_eq!(full["fraction"].as_f64(), Some(1.0));
+        let curve = outcome.curves.iter().find(|c| c.name == "pgella_100" && c.seed == 0).unwrap();
+        for (t, task) in tasks.iter().enumerate() {
+            let entry = &full["tasks"][t];
+            assert_eq!(entry["observed"].as_bool(), Some(true));
+            let theta: Vec<f64> = serde_json::from_value(entry["theta"].clone()).unwrap();
+            let mut policy = template(&experiment, task).unwrap();
+            policy.theta = theta;
+            let stream = Stream { seed: mix(seed, EVALUATION, 0), task: t as u64, iteration: 0 };
+            let ev = &experiment.evaluation;
+            let value = evaluate_detailed(task, &policy, stream, ev.episodes, ev.horizon).unwrap();
+            assert_eq!(value.average_reward.to_bits(), curve.by_task[t][0].to_bits(), "task {t}");
+        }
+        for c in &outcome.curves {
+            assert_eq!(c.by_task.len(), experiment.tasks);
+            for (i, (_, v)) in c.points.iter().enumerate() {
+                let mean = c.by_task.iter().map(|v| v[i]).sum::<f64>() / experiment.tasks as f64;
+                assert_eq!(mean.to_bits(), v.to_bits(), "{} point {i}", c.name);
+            }
+        }
+        let csv = std::fs::read_to_string(dir.join("curves_by_task.csv")).unwrap();
+        let points: usize = outcome.curves.iter().map(|c| c.points.len()).sum();
+        assert_eq!(csv.lines().count(), 1 + points * experiment.tasks);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// The recorded seconds of the units in `dir/state` whose file names start with `prefix`.
