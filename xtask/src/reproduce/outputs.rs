@@ -215,6 +215,12 @@ pub fn write_learned(dir: &Path, experiment: &Experiment, learned: &[Learned]) -
                 "own_alpha": l.snapshots.own_alpha,
                 "random_basis": snapshot_json(&l.snapshots.random, &l.initial),
                 "initial_theta": l.initial,
+                "tasks": l.tasks.iter().enumerate().map(|(t, task)| serde_json::json!({
+                    "task": t,
+                    "task_seed": super::protocol::task_seed(l.seed, t),
+                    "params": crate::simulate::params(task).unwrap_or(serde_json::Value::Null),
+                    "goal": dynamics::Environment::goal(task),
+                })).collect::<Vec<_>>(),
             })
         })
         .collect();
@@ -223,7 +229,7 @@ pub fn write_learned(dir: &Path, experiment: &Experiment, learned: &[Learned]) -
         "domain": experiment.domain.name(),
         "d": experiment.dim(),
         "k": experiment.learning.k,
-        "layout": "θ = vec(Θ) of d = n·m entries, column-major: action j's n feature weights are θ[j·n .. (j+1)·n], features [x − g, 1]; basis: d rows of k columns (L[i][j]); s: k coefficients, null for a task not observed at that fraction; theta: the policy eNAC starts from on that task, L s(t), or initial_theta for a task not observed; own_alpha: α(t) per task as the final learner holds it; random_basis: the control's random L with s fitted by the same lasso",
+        "layout": "θ = vec(Θ) of d = n·m entries, column-major: action j's n feature weights are θ[j·n .. (j+1)·n], features [x − g, 1]; basis: d rows of k columns (L[i][j]); s: k coefficients, null for a task not observed at that fraction; theta: the policy eNAC starts from on that task, L s(t), or initial_theta for a task not observed; own_alpha: α(t) per task as the final learner holds it; random_basis: the control's random L with s fitted by the same lasso; tasks: each task's seed for the config's ranges (cargo xtask simulate <domain> --policy learned.json --task T rebuilds it and runs θ(t)), its system parameters and goal",
         "seeds": seeds,
     });
     write_atomic(&dir.join("learned.json"), serde_json::to_string_pretty(&json)?.as_bytes())

@@ -244,6 +244,8 @@ pub struct Learned {
     pub seed: u64,
     /// `θ` of the default initial policy, per task.
     pub initial: Vec<Vec<f64>>,
+    /// The tasks.
+    pub tasks: Vec<AnyTask>,
     pub snapshots: Snapshots,
 }
 
@@ -461,6 +463,7 @@ pub fn run_shard(
         learned.push(Learned {
             seed: run.seed,
             initial: run.initial.clone(),
+            tasks: run.tasks.clone(),
             snapshots: run.snapshots.clone(),
         });
         timing.add(seed_index, run.snapshots.time);
@@ -778,15 +781,19 @@ fn with_suffix(prefix: &Path, suffix: &str) -> PathBuf {
 }
 
 /// The tasks of seed `seed_index` and their default initial policies, as `run` draws them.
+/// The seed task `index` of a seed with run seed `seed` is drawn with (from the ranges).
+pub fn task_seed(seed: u64, index: usize) -> u64 {
+    mix(seed, TASK_DRAWS, index as u64)
+}
+
 pub fn seed_tasks(
     experiment: &Experiment,
     ranges: &Ranges,
     seed_index: usize,
 ) -> anyhow::Result<(u64, Vec<AnyTask>, Vec<Vec<f64>>)> {
     let seed = mix(experiment.seed, 0, seed_index as u64);
-    let tasks: Vec<AnyTask> = (0..experiment.tasks)
-        .map(|i| ranges.sample(mix(seed, TASK_DRAWS, i as u64)))
-        .collect::<Result<_, _>>()?;
+    let tasks: Vec<AnyTask> =
+        (0..experiment.tasks).map(|i| ranges.sample(task_seed(seed, i))).collect::<Result<_, _>>()?;
     let initial = tasks.iter().map(|t| initial_policy(experiment, t)).collect::<anyhow::Result<_>>()?;
     Ok((seed, tasks, initial))
 }
