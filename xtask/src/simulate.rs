@@ -350,7 +350,8 @@ mod tests {
         let (experiment, ranges) = Experiment::load(&experiment_path(Domain::MassSpring)).unwrap();
         let experiment = experiment.quick();
         let progress = crate::reproduce::progress::Progress::new();
-        crate::reproduce::run_experiment(&experiment, &ranges, &dir, false, None, true, &progress).unwrap();
+        crate::reproduce::run_experiment(&experiment, &ranges, &dir, ("test", true), false, None, &progress)
+            .unwrap();
         let learned = dir.join("learned.json");
         let out = dir.join("trajectory.csv");
         let args = |task: usize, task_seed: Option<u64>, fraction: Option<f64>| SimulateArgs {

@@ -117,7 +117,19 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             experiment.seeds,
             out.display()
         ));
-        match run_experiment(&experiment, &ranges, &out, args.resume, args.shard, args.quick, &progress)? {
+        let name = args.config.as_deref().and_then(|c| c.file_stem()).map_or_else(
+            || "the paper's protocol".to_string(),
+            |s| format!("config {}", s.to_string_lossy()),
+        );
+        match run_experiment(
+            &experiment,
+            &ranges,
+            &out,
+            (&name, args.quick),
+            args.resume,
+            args.shard,
+            &progress,
+        )? {
             Some((summary, timing)) => {
                 println!("{}", outputs::report(&experiment, &summary, &timing, args.quick));
                 eprintln!("wrote {}/{{curves.csv, summary.json, figure.svg, report.md}}", out.display());
@@ -155,14 +167,15 @@ pub fn configure_threads(threads: Option<usize>) -> anyhow::Result<()> {
 }
 
 /// Runs one validated experiment into `out` (resumable) and writes its `curves.csv`,
-/// `curves_by_task.csv`, `learned.json`, `summary.json`, `figure.svg` and `report.md`.
+/// `curves_by_task.csv`, `learned.json`, `summary.json`, `figure.svg` and `report.md`; `name`
+/// titles the figure (the paper's protocol, a config, a study's variant).
 pub fn run_experiment(
     experiment: &Experiment,
     ranges: &Ranges,
     out: &Path,
+    (name, quick): (&str, bool),
     resume: bool,
     shard: Option<Shard>,
-    quick: bool,
     progress: &progress::Progress,
 ) -> anyhow::Result<Option<(Summary, Timing)>> {
     let _lock = lock(out, shard.is_some())?;
@@ -178,7 +191,7 @@ pub fn run_experiment(
     outputs::write_curves_by_task(out, &curves)?;
     outputs::write_learned(out, experiment, &learned)?;
     outputs::write_summary(out, experiment, &summary, &timing, quick)?;
-    outputs::write_figure(out, experiment, &curves)?;
+    outputs::write_figure(out, experiment, &curves, name, quick)?;
     outputs::write_report(out, experiment, &summary, &timing, quick)?;
     Ok(Some((summary, timing)))
 }

@@ -340,13 +340,14 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
             variant.experiment.seeds,
             dir.display()
         ));
+        let name = format!("study {}, variant {}", study.name, variant.name);
         if let Some((summary, timing)) = run_experiment(
             &variant.experiment,
             &variant.ranges,
             &dir,
+            (&name, args.quick),
             args.resume,
             args.shard,
-            args.quick,
             &progress,
         )? {
             rows.push(outputs::Row::new(variant, &summary, &timing));
