@@ -454,8 +454,8 @@ pub fn write_figure(
             (x_max, y_range(&paired, Some(0.0))),
             false,
         )?;
-        for (i, line) in caption.iter().enumerate() {
-            foot.draw(&Text::new(line.clone(), (15, 8 + 18 * i as i32), ("sans-serif", 12).into_font()))?;
+        for (line, y) in caption.iter().zip((8..).step_by(18)) {
+            foot.draw(&Text::new(line.clone(), (15, y), ("sans-serif", 12).into_font()))?;
         }
         root.present()?;
     }
