@@ -1,9 +1,17 @@
 //! Checkpoint and resume: the learner's whole state in a versioned file with an integrity
 //! check, written atomically.
 //!
-//! Format: one header line `pgella-checkpoint v<version> fnv1a64=<16 hex digits> bytes=<n>`,
-//! then `n` bytes of JSON. The hash covers the JSON; floats are written so that they read back
-//! bit for bit, so a resumed run continues exactly as one that never stopped.
+//! Format (version 2): one JSON object,
+//! `{"crc32": "<8 hex digits>", "format": "pgella-checkpoint", "payload": "<JSON text>", "version": 2}`.
+//! `payload` is the state as JSON text inside a string, and `crc32` is the CRC-32 (IEEE, as
+//! zlib's `crc32`) of that text's UTF-8 bytes, so any language verifies it with a JSON parser
+//! and a CRC-32, and then parses the payload: `config` (the options), `d`, `basis` (`L`,
+//! `d × k`, column-major), `tasks` (by key: `alpha`, `hessian` (`Γ`, `d × d` column-major),
+//! `coefficients` (`s`), `sessions`), `system` (the incremental solver's state) and
+//! `sessions`. Floats are written so that they read back bit for bit, so a resumed run
+//! continues exactly as one that never stopped. Version 1 files (a header line
+//! `pgella-checkpoint v1 fnv1a64=<16 hex digits> bytes=<n>` and `n` bytes of the same payload)
+//! are still read.
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -19,7 +27,7 @@ use crate::learner::{Learner, TaskState};
 
 const MAGIC: &str = "pgella-checkpoint";
 /// The checkpoint format version this build writes and the newest it reads.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 
 #[derive(Serialize, Deserialize)]
 struct Payload {
@@ -31,12 +39,13 @@ struct Payload {
     sessions: u64,
 }
 
+/// FNV-1a, the checksum of version 1 files (read, no longer written).
 fn fnv1a(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
 }
 
 impl Learner {
-    /// The checkpoint file's bytes.
+    /// The checkpoint file's bytes (format version 2, see the module documentation).
     pub fn to_checkpoint_bytes(&mut self) -> Vec<u8> {
         let k = self.basis.ncols();
         let payload = Payload {
@@ -47,11 +56,15 @@ impl Learner {
             system: self.system.snapshot(),
             sessions: self.sessions,
         };
-        let json = serde_json::to_vec(&payload).expect("the learner's state serializes");
-        let mut out =
-            format!("{MAGIC} v{FORMAT_VERSION} fnv1a64={:016x} bytes={}\n", fnv1a(&json), json.len())
-                .into_bytes();
-        out.extend_from_slice(&json);
+        let json = serde_json::to_string(&payload).expect("the learner's state serializes");
+        let document = serde_json::json!({
+            "format": MAGIC,
+            "version": FORMAT_VERSION,
+            "crc32": format!("{:08x}", crc32fast::hash(json.as_bytes())),
+            "payload": json,
+        });
+        let mut out = serde_json::to_vec_pretty(&document).expect("a JSON document serializes");
+        out.push(b'\n');
         out
     }
 
@@ -77,44 +90,47 @@ impl Learner {
             .map_err(|reason| Error::Checkpoint { path: path.to_path_buf(), reason })
     }
 
-    /// Parses checkpoint bytes; the error says what is wrong.
+    /// Parses checkpoint bytes (format version 2, or 1); the error says what is wrong.
     ///
     /// # Errors
     /// A description of the problem.
     pub fn from_checkpoint_bytes(bytes: &[u8]) -> Result<Self, String> {
-        let newline = bytes.iter().position(|&b| b == b'\n').ok_or("truncated: no header line")?;
-        let header =
-            std::str::from_utf8(&bytes[..newline]).map_err(|_| "not a PG-ELLA checkpoint (binary header)")?;
-        let body = &bytes[newline + 1..];
-        let fields: Vec<&str> = header.split(' ').collect();
-        if fields.first() != Some(&MAGIC) || fields.len() != 4 {
-            return Err(format!("not a PG-ELLA checkpoint (header `{header}`)"));
+        if bytes.starts_with(MAGIC.as_bytes()) {
+            return Self::from_payload(version_one(bytes)?);
         }
-        let version: u32 = fields[1]
-            .strip_prefix('v')
-            .and_then(|v| v.parse().ok())
-            .ok_or(format!("bad version field `{}`", fields[1]))?;
-        if version > FORMAT_VERSION {
+        let document: serde_json::Value = serde_json::from_slice(bytes).map_err(|e| {
+            if e.is_eof() {
+                format!("truncated: {e}")
+            } else if bytes.first().is_some_and(|b| *b == b'{') {
+                format!("corrupted: {e}")
+            } else {
+                "not a PG-ELLA checkpoint (neither JSON nor a version 1 header)".to_string()
+            }
+        })?;
+        if document.get("format").and_then(|f| f.as_str()) != Some(MAGIC) {
+            return Err("not a PG-ELLA checkpoint (no \"format\": \"pgella-checkpoint\")".into());
+        }
+        let version =
+            document.get("version").and_then(serde_json::Value::as_u64).ok_or("bad version field")?;
+        if version > u64::from(FORMAT_VERSION) {
             return Err(format!(
                 "written by a newer version (format v{version}); this build reads up to v{FORMAT_VERSION}"
             ));
         }
-        let hash = fields[2]
-            .strip_prefix("fnv1a64=")
-            .and_then(|h| u64::from_str_radix(h, 16).ok())
-            .ok_or("bad checksum field")?;
-        let len: usize =
-            fields[3].strip_prefix("bytes=").and_then(|n| n.parse().ok()).ok_or("bad length field")?;
-        if body.len() < len {
-            return Err(format!("truncated: {} of {len} bytes", body.len()));
-        }
-        if body.len() > len {
-            return Err(format!("corrupted: {} bytes where the header says {len}", body.len()));
-        }
-        if fnv1a(body) != hash {
+        let crc = document
+            .get("crc32")
+            .and_then(|c| c.as_str())
+            .and_then(|c| u32::from_str_radix(c, 16).ok())
+            .ok_or("bad crc32 field")?;
+        let payload = document.get("payload").and_then(|p| p.as_str()).ok_or("corrupted: no payload text")?;
+        if crc32fast::hash(payload.as_bytes()) != crc {
             return Err("corrupted: the checksum does not match".into());
         }
-        let payload: Payload = serde_json::from_slice(body).map_err(|e| format!("corrupted: {e}"))?;
+        Self::from_payload(serde_json::from_str(payload).map_err(|e| format!("corrupted: {e}"))?)
+    }
+
+    /// The learner a checksummed payload describes, after checking that it is consistent.
+    fn from_payload(payload: Payload) -> Result<Self, String> {
         let k = payload.config.get().k;
         if payload.basis.len() != payload.d * k || payload.basis.iter().any(|v| !v.is_finite()) {
             return Err("inconsistent: the basis does not have d × k finite entries".into());
@@ -150,6 +166,43 @@ impl Learner {
             sessions: payload.sessions,
         })
     }
+}
+
+/// The payload of a version 1 file: a header line
+/// `pgella-checkpoint v1 fnv1a64=<16 hex digits> bytes=<n>`, then `n` bytes of JSON whose
+/// FNV-1a hash the header gives.
+fn version_one(bytes: &[u8]) -> Result<Payload, String> {
+    let newline = bytes.iter().position(|&b| b == b'\n').ok_or("truncated: no header line")?;
+    let header =
+        std::str::from_utf8(&bytes[..newline]).map_err(|_| "not a PG-ELLA checkpoint (binary header)")?;
+    let body = &bytes[newline + 1..];
+    let fields: Vec<&str> = header.split(' ').collect();
+    if fields.first() != Some(&MAGIC) || fields.len() != 4 {
+        return Err(format!("not a PG-ELLA checkpoint (header `{header}`)"));
+    }
+    let version: u32 = fields[1]
+        .strip_prefix('v')
+        .and_then(|v| v.parse().ok())
+        .ok_or(format!("bad version field `{}`", fields[1]))?;
+    if version != 1 {
+        return Err(format!("a header line of format v{version}; only v1 files have one"));
+    }
+    let hash = fields[2]
+        .strip_prefix("fnv1a64=")
+        .and_then(|h| u64::from_str_radix(h, 16).ok())
+        .ok_or("bad checksum field")?;
+    let len: usize =
+        fields[3].strip_prefix("bytes=").and_then(|n| n.parse().ok()).ok_or("bad length field")?;
+    if body.len() < len {
+        return Err(format!("truncated: {} of {len} bytes", body.len()));
+    }
+    if body.len() > len {
+        return Err(format!("corrupted: {} bytes where the header says {len}", body.len()));
+    }
+    if fnv1a(body) != hash {
+        return Err("corrupted: the checksum does not match".into());
+    }
+    serde_json::from_slice(body).map_err(|e| format!("corrupted: {e}"))
 }
 
 /// Writes `bytes` to `path` atomically: a uniquely named temporary file beside it, flushed to

@@ -316,8 +316,20 @@ fn checkpoints_detect_truncation_corruption_and_newer_versions() {
     corrupted[at] = if corrupted[at] == b'1' { b'2' } else { b'1' };
     assert!(Learner::from_checkpoint_bytes(&corrupted).unwrap_err().contains("corrupted"));
     let text = String::from_utf8(bytes.clone()).unwrap();
-    let newer = text.replacen(" v1 ", " v2 ", 1);
+    assert!(text.contains("\"version\": 2"), "{}", &text[..100]);
+    let newer = text.replacen("\"version\": 2", "\"version\": 3", 1);
     assert!(Learner::from_checkpoint_bytes(newer.as_bytes()).unwrap_err().contains("newer version"));
+    // Any JSON parser and CRC-32 check it: the payload is JSON text, its CRC-32 in the file.
+    let document: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    let payload = document["payload"].as_str().unwrap();
+    assert_eq!(document["crc32"].as_str().unwrap(), format!("{:08x}", crc32fast::hash(payload.as_bytes())));
+    let state: serde_json::Value = serde_json::from_str(payload).unwrap();
+    assert_eq!(state["basis"].as_array().unwrap().len(), d * k);
+    // A file of the first format (a header line, then the payload) still restores.
+    assert_eq!(
+        Learner::from_checkpoint_bytes(&version_one(payload.as_bytes())).unwrap().to_checkpoint_bytes(),
+        bytes
+    );
     assert!(
         Learner::from_checkpoint_bytes(b"hello\nworld").unwrap_err().contains("not a PG-ELLA checkpoint")
     );
@@ -370,19 +382,25 @@ fn a_resumed_run_on_real_tasks_continues_bit_identically() {
     }
 }
 
-/// A checkpoint whose body was edited and whose header was then recomputed: it passes the
-/// checksum, so only validation of the content can refuse it.
-fn resealed(bytes: &[u8], edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
-    let text = std::str::from_utf8(bytes).unwrap();
-    let (_, body) = text.split_once('\n').unwrap();
-    let mut value: serde_json::Value = serde_json::from_str(body).unwrap();
-    edit(&mut value);
-    let json = serde_json::to_vec(&value).unwrap();
+/// A version 1 checkpoint file of `json`: a header line with its FNV-1a hash and length.
+fn version_one(json: &[u8]) -> Vec<u8> {
     let hash =
         json.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3));
     let mut out = format!("pgella-checkpoint v1 fnv1a64={hash:016x} bytes={}\n", json.len()).into_bytes();
-    out.extend_from_slice(&json);
+    out.extend_from_slice(json);
     out
+}
+
+/// A checkpoint whose payload was edited and whose checksum was then recomputed: it passes the
+/// checksum, so only validation of the content can refuse it.
+fn resealed(bytes: &[u8], edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
+    let mut document: serde_json::Value = serde_json::from_slice(bytes).unwrap();
+    let mut value: serde_json::Value = serde_json::from_str(document["payload"].as_str().unwrap()).unwrap();
+    edit(&mut value);
+    let json = serde_json::to_string(&value).unwrap();
+    document["crc32"] = format!("{:08x}", crc32fast::hash(json.as_bytes())).into();
+    document["payload"] = json.into();
+    serde_json::to_vec(&document).unwrap()
 }
 
 #[test]
