@@ -347,6 +347,17 @@ fn draw_panel<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
+    // Tick labels with the decimals a tenth of the range needs, and never "-0".
+    let decimals =
+        usize::try_from((-((y.end - y.start) / 10.0).log10().floor()).max(0.0) as i64).unwrap_or(0);
+    let y_label = move |v: &f64| {
+        let text = format!("{v:.decimals$}");
+        if text.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
+            text.trim_start_matches('-').to_string()
+        } else {
+            text
+        }
+    };
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 17))
         .margin(12)
@@ -358,6 +369,7 @@ where
         .x_desc("Iterations")
         .y_desc(y_desc)
         .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_label_formatter(&y_label)
         .draw()?;
     if !legend {
         chart.draw_series(DashedLineSeries::new([(0.0, 0.0), (x_max, 0.0)], 6, 4, BLACK.stroke_width(1)))?;
