@@ -248,7 +248,7 @@ fn lengths(key: &str, got: usize, expected: usize) -> crate::Result<()> {
     }
 }
 
-/// Whether every entry is finite (`Sign::Any`) or finite and nonnegative.
+/// An error naming the first entry that is not finite (or, with `nonnegative`, is negative).
 fn finite_entries(key: &str, values: &[f64], nonnegative: bool) -> crate::Result<()> {
     for (i, v) in values.iter().enumerate() {
         if !v.is_finite() || (nonnegative && *v < 0.0) {
