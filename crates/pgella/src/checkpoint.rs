@@ -39,8 +39,10 @@ struct Payload {
     sessions: u64,
 }
 
-/// FNV-1a, the checksum of version 1 files (read, no longer written).
-fn fnv1a(bytes: &[u8]) -> u64 {
+/// 64-bit FNV-1a of `bytes`: the workspace's one copy. It keys each task's random streams by
+/// its name, fingerprints a reproduction's configuration, and was the checksum of version 1
+/// checkpoint files (read, no longer written). Not a cryptographic hash.
+pub fn fnv1a(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
 }
 
@@ -242,4 +244,15 @@ pub fn write_atomic_with(
         let _ = d.sync_all();
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn fnv1a_matches_the_published_test_vectors() {
+        // Fowler–Noll–Vo reference values for FNV-1a, 64 bits.
+        assert_eq!(super::fnv1a(b""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(super::fnv1a(b"a"), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(super::fnv1a(b"foobar"), 0x8594_4171_f739_67e8);
+    }
 }

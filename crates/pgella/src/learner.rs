@@ -63,7 +63,7 @@ pub struct Learner {
 
 /// FNV-1a of a task key: the task's index in every random stream.
 pub(crate) fn task_hash(key: &str) -> u64 {
-    key.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+    crate::checkpoint::fnv1a(key.as_bytes())
 }
 
 /// The lasso tolerance of the coefficient step: the duality gap is certified to this fraction of

@@ -5,7 +5,7 @@ mod config;
 mod error;
 mod learner;
 
-pub use checkpoint::{FORMAT_VERSION, write_atomic, write_atomic_with};
+pub use checkpoint::{FORMAT_VERSION, fnv1a, write_atomic, write_atomic_with};
 pub use config::{Config, FirstVisit, ValidConfig};
 pub use error::{Error, Result};
 /// The faer version whose matrix types appear in this crate's API.

@@ -482,7 +482,7 @@ pub fn run_shard(
 
 fn fingerprint(experiment: &Experiment) -> u64 {
     let text = serde_json::to_string(experiment).expect("the experiment serializes");
-    text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
+    pgella::fnv1a(text.as_bytes())
 }
 
 /// The session order: `passes` rounds, each drawing tasks uniformly with repetition until every
