@@ -11,7 +11,7 @@ const STEPS: u64 = 1000;
 fn bench_steps(c: &mut Criterion) {
     let mut group = c.benchmark_group("dynamics/step");
     group.throughput(Throughput::Elements(STEPS));
-    for domain in [Domain::MassSpring, Domain::CartPole, Domain::ThreeLink, Domain::Quadrotor] {
+    for domain in Domain::ALL {
         let task = domain.sample(1);
         let (p, m) = (task.state_dim(), task.action_dim());
         let mut scratch = task.scratch();

@@ -9,7 +9,7 @@
 //!   `pgella/domain_update/<system>` the same session's `Learner::update` alone, from the
 //!   session's `(α, Γ)`. Their difference is the simulation and estimation share.
 
-use benches::{block_hessian, criterion_config, rng};
+use benches::{Settings, block_hessian, criterion_config, experiment_settings, rng};
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use dynamics::{AnyTask, Domain, Environment};
 use pgella::{Config, Learner};
@@ -46,26 +46,17 @@ fn bench_session(c: &mut Criterion) {
     group.finish();
 }
 
-/// The learning-phase settings of `experiments/<system>.toml`: trajectories per session and `k`.
-fn settings(domain: Domain) -> (usize, usize) {
-    match domain {
-        Domain::ThreeLink => (20, 1),
-        _ => (50, 3),
-    }
-}
-
 fn bench_domain_sessions(c: &mut Criterion) {
     let mut sessions = c.benchmark_group("pgella/domain_session");
     let mut updates = Vec::new();
-    for domain in [Domain::MassSpring, Domain::CartPole, Domain::ThreeLink, Domain::Quadrotor] {
-        let (trajectories, k) = settings(domain);
+    for domain in Domain::ALL {
+        let Settings { trajectories, k, sigma, epsilon } = experiment_settings(domain);
         let tasks: Vec<AnyTask> = (0..30).map(|i| domain.sample(i)).collect();
-        let sigma = vec![if domain == Domain::Quadrotor { 2.0 } else { 1.0 }; tasks[0].action_dim()];
         let template =
             LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, tasks[0].state_dim(), sigma).unwrap();
         let base = PolicyGradient {
             estimator: Enac { ridge: 1e-6 },
-            step: StepRule::KlBounded { epsilon: 0.03 },
+            step: StepRule::KlBounded { epsilon },
             trajectories,
             horizon: 150,
             gamma: 0.99,

@@ -25,13 +25,7 @@ const HORIZON: usize = 150;
 /// trajectory that leaves the domain would stop simulating and inflate the step count).
 fn setup(domain: Domain) -> (dynamics::AnyTask, LinearGaussianPolicy) {
     let mut task = domain.sample(1);
-    match &mut task {
-        dynamics::AnyTask::MassSpring(t) => t.bounds.fill(f64::INFINITY),
-        dynamics::AnyTask::CartPole(t) => t.bounds.fill(f64::INFINITY),
-        dynamics::AnyTask::ThreeLink(t) => t.bounds.fill(f64::INFINITY),
-        dynamics::AnyTask::Quadrotor(t) => t.bounds.fill(f64::INFINITY),
-        dynamics::AnyTask::Linear(t) => t.bounds.fill(f64::INFINITY),
-    }
+    task.bounds_mut().fill(f64::INFINITY);
     let policy = LinearGaussianPolicy::zeros(
         Features::GoalRelativeWithBias,
         task.state_dim(),
@@ -41,8 +35,6 @@ fn setup(domain: Domain) -> (dynamics::AnyTask, LinearGaussianPolicy) {
     (task, policy)
 }
 
-const DOMAINS: [Domain; 4] = [Domain::MassSpring, Domain::CartPole, Domain::ThreeLink, Domain::Quadrotor];
-
 fn bench_rollouts(c: &mut Criterion) {
     let single = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     for (name, pool, lockstep) in
@@ -50,7 +42,7 @@ fn bench_rollouts(c: &mut Criterion) {
     {
         let mut group = c.benchmark_group(format!("rollouts/{name}"));
         group.throughput(Throughput::Elements((TRAJECTORIES * HORIZON) as u64));
-        for domain in DOMAINS {
+        for domain in Domain::ALL {
             let (task, policy) = setup(domain);
             let mut batch = Batch::new(TRAJECTORIES, HORIZON, 0.99);
             batch.lockstep = lockstep;
@@ -116,7 +108,7 @@ fn bench_reference(c: &mut Criterion) {
 
 fn bench_estimators(c: &mut Criterion) {
     let mut group = c.benchmark_group("estimator");
-    for domain in DOMAINS {
+    for domain in Domain::ALL {
         let (task, policy) = setup(domain);
         let mut batch = Batch::new(TRAJECTORIES, HORIZON, 0.99);
         rollout(&task, &policy, Stream { seed: 1, task: 0, iteration: 0 }, TRAJECTORIES, &mut batch).unwrap();

@@ -9,6 +9,48 @@ use linalg_kron::Contribution;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+/// The settings of `experiments/<domain>.toml` that a benchmark of one learning session uses.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Settings {
+    /// `learning.trajectories`.
+    pub trajectories: usize,
+    /// `learning.k`.
+    pub k: usize,
+    /// `policy.sigma`.
+    pub sigma: Vec<f64>,
+    /// `base.step_size`, the KL bound `ε` (the file's `base.step` must be `kl`).
+    pub epsilon: f64,
+}
+
+/// Reads [`Settings`] from the domain's experiment file, so that the benchmarks follow the
+/// protocol instead of restating it.
+///
+/// # Panics
+/// When the file is missing or lacks a key (a benchmark setup error).
+pub fn experiment_settings(domain: dynamics::Domain) -> Settings {
+    let path = format!("{}/../experiments/{}.toml", env!("CARGO_MANIFEST_DIR"), domain.name());
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("reading {path}: {e}"));
+    let table: toml::Table = text.parse().unwrap_or_else(|e| panic!("{path}: {e}"));
+    let key = |section: &str, key: &str| -> &toml::Value {
+        table
+            .get(section)
+            .and_then(|s| s.get(key))
+            .unwrap_or_else(|| panic!("{path}: no key `{section}.{key}`"))
+    };
+    let int = |section: &str, name: &str| {
+        usize::try_from(key(section, name).as_integer().expect("an integer")).expect("non-negative")
+    };
+    let float =
+        |v: &toml::Value| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)).expect("a number");
+    assert_eq!(key("base", "step").as_str(), Some("kl"), "{path}: the session benchmark takes KL steps");
+    Settings {
+        trajectories: int("learning", "trajectories"),
+        k: int("learning", "k"),
+        sigma: key("policy", "sigma").as_array().expect("an array").iter().map(float).collect(),
+        epsilon: float(key("base", "step_size")),
+    }
+}
+
 /// A seeded generator for benchmark inputs.
 pub fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)

@@ -15,8 +15,8 @@ use crate::reproduce::{Experiment, Start, StepKind, evaluate_tasks, experiment_p
 /// Arguments of `baseline`.
 #[derive(Debug, clap::Args)]
 pub struct BaselineArgs {
-    /// The domain: sm, cp, 3cp or quad.
-    #[arg(value_parser = crate::tune::parse_domain)]
+    /// The domain.
+    #[arg(value_parser = crate::cli::domain())]
     domain: Domain,
     /// Number of seeds (default: the experiment file's).
     #[arg(long)]

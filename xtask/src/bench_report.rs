@@ -158,7 +158,7 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         (serde_json::Map::new(), serde_json::Map::new(), serde_json::Map::new(), serde_json::Map::new());
     let (mut portable, mut lockstep_gain, mut utilization) =
         (serde_json::Map::new(), serde_json::Map::new(), serde_json::Map::new());
-    for system in ["sm", "cp", "3cp", "quad"] {
+    for system in dynamics::Domain::ALL.map(dynamics::Domain::name) {
         let single = get(&format!("rollouts/single/{system}"));
         let par = get(&format!("rollouts/parallel/{system}"));
         let one_at_a_time = get(&format!("rollouts/portable/{system}"));
@@ -187,7 +187,7 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
     }
     // One learning session of `reproduce` per system, and its basis/coefficient update alone.
     let mut sessions = serde_json::Map::new();
-    for system in ["sm", "cp", "3cp", "quad"] {
+    for system in dynamics::Domain::ALL.map(dynamics::Domain::name) {
         if let (Some(all), Some(update)) =
             (get(&format!("pgella/domain_session/{system}")), get(&format!("pgella/domain_update/{system}")))
         {
@@ -275,7 +275,7 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         .unwrap();
     }
     writeln!(md, "\n| system | rollout steps/s, 1 thread | all cores | parallel speedup | one trajectory at a time | lockstep speedup | lane utilization | bare environment steps/s |\n| --- | --- | --- | --- | --- | --- | --- | --- |").unwrap();
-    for system in ["sm", "cp", "3cp", "quad"] {
+    for system in dynamics::Domain::ALL.map(dynamics::Domain::name) {
         let f = |m: &serde_json::Map<String, serde_json::Value>| {
             m.get(system).and_then(serde_json::Value::as_f64)
         };

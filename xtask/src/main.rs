@@ -2,6 +2,7 @@
 
 mod baseline;
 mod bench_report;
+mod cli;
 mod io;
 mod reproduce;
 mod simulate;
@@ -24,7 +25,7 @@ enum Command {
     Baseline(baseline::BaselineArgs),
     /// Run the criterion benchmarks and condense them into target/bench-report.json.
     BenchReport(bench_report::BenchReportArgs),
-    /// Run a paper experiment (sm, cp, 3cp, quad or all) and write curves, a figure and a report.
+    /// Run an experiment (a domain, or all) and write curves, a figure and a report.
     Reproduce(reproduce::ReproduceArgs),
     /// Choose the step size (line search) and k (cross-validation) for a domain.
     Tune(tune::TuneArgs),

@@ -25,8 +25,8 @@ pub enum Actions {
 /// Arguments of `simulate`.
 #[derive(Debug, clap::Args)]
 pub struct SimulateArgs {
-    /// The system: sm, cp, 3cp, quad or linear.
-    #[arg(value_parser = parse_domain)]
+    /// The system.
+    #[arg(value_parser = crate::cli::domain())]
     system: Domain,
     /// Seed of the task draw (parameters, goal, initial distribution) and of the initial state
     /// and random actions (default 0; with a `learned.json` policy the file gives it).
@@ -162,20 +162,6 @@ fn chosen_policy(args: &SimulateArgs, path: &Path) -> anyhow::Result<Chosen> {
     Ok(Chosen { policy, task, task_seed, source })
 }
 
-fn parse_domain(name: &str) -> Result<Domain, String> {
-    Domain::from_name(name)
-        .ok_or_else(|| format!("unknown system '{name}': expected sm, cp, 3cp, quad or linear"))
-}
-
-/// Standard deviation of random actions per domain (in the action's units).
-fn action_scale(domain: Domain) -> f64 {
-    match domain {
-        Domain::MassSpring | Domain::CartPole => 2.0,
-        Domain::ThreeLink | Domain::Linear => 1.0,
-        Domain::Quadrotor => 5.0,
-    }
-}
-
 /// The JSON description's path: the CSV's with the extension `json`. Refused when the two
 /// would coincide (an `--out` that already ends in `.json`).
 fn json_path(out: &std::path::Path) -> anyhow::Result<PathBuf> {
@@ -221,7 +207,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         writeln!(csv, ",reward")?;
         let mut scratch = task.scratch();
         let mut a = vec![0.0; m];
-        let scale = action_scale(args.system);
+        let scale = args.system.random_action_scale();
         let mut phi = vec![0.0; chosen.as_ref().map_or(0, |c| c.policy.n)];
         for h in 0..args.steps {
             if let Some(c) = &chosen {
@@ -276,14 +262,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
 }
 
 pub(crate) fn params(task: &AnyTask) -> anyhow::Result<serde_json::Value> {
-    let value = match task {
-        AnyTask::MassSpring(t) => serde_json::to_value(t.system),
-        AnyTask::CartPole(t) => serde_json::to_value(t.system),
-        AnyTask::ThreeLink(t) => serde_json::to_value(t.system),
-        AnyTask::Quadrotor(t) => serde_json::to_value(t.system),
-        AnyTask::Linear(t) => serde_json::to_value(&t.system),
-    };
-    value.context("serializing the system's parameters")
+    serde_json::to_value(task.parameters()).context("serializing the system's parameters")
 }
 
 #[cfg(test)]

@@ -17,8 +17,8 @@ use crate::reproduce::{Experiment, experiment_path, learner_config, mix};
 /// Arguments of `tune`.
 #[derive(Debug, clap::Args)]
 pub struct TuneArgs {
-    /// The domain: sm, cp, 3cp or quad.
-    #[arg(value_parser = parse_domain)]
+    /// The domain.
+    #[arg(value_parser = crate::cli::domain())]
     domain: Domain,
     /// eNAC iterations per step-size candidate (at least 1).
     #[arg(long, default_value_t = 100, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
@@ -26,12 +26,6 @@ pub struct TuneArgs {
     /// Read the experiment from this file instead of `experiments/<domain>.toml`.
     #[arg(long)]
     config: Option<PathBuf>,
-}
-
-pub fn parse_domain(name: &str) -> Result<Domain, String> {
-    Domain::from_name(name)
-        .filter(|d| *d != Domain::Linear)
-        .ok_or_else(|| format!("unknown domain '{name}': expected sm, cp, 3cp or quad"))
 }
 
 pub fn run(args: &TuneArgs) -> anyhow::Result<()> {

@@ -1,10 +1,11 @@
 //! The paper's domains by name, and a task of any of them.
 
+use faer::Mat;
 use serde::Serialize;
 
 use crate::cart_pole::{CartPole, CartPoleRanges};
 use crate::lanes::{F64x4, LANES};
-use crate::linear::LinearSystem;
+use crate::linear::{LinearSystem, OscillatorRanges};
 use crate::mass_spring::{MassSpringDamper, MassSpringRanges};
 use crate::quadrotor::{Quadrotor, QuadrotorRanges};
 use crate::system::System;
@@ -32,11 +33,11 @@ pub enum Domain {
 }
 
 impl Domain {
-    /// All domains.
+    /// All domains, in the order reports and `all` run them.
     pub const ALL: [Domain; 5] =
         [Self::MassSpring, Self::CartPole, Self::ThreeLink, Self::Quadrotor, Self::Linear];
 
-    /// The short name (`sm`, `cp`, `3cp`, `quad`, `linear`).
+    /// The short name (`sm`, `cp`, `3cp`, `quad`, `linear`), as in `experiments/<name>.toml`.
     pub fn name(self) -> &'static str {
         match self {
             Self::MassSpring => "sm",
@@ -47,29 +48,77 @@ impl Domain {
         }
     }
 
+    /// What the domain is, in a few words.
+    pub fn description(self) -> &'static str {
+        match self {
+            Self::MassSpring => "mass-spring-damper",
+            Self::CartPole => "cart-pole",
+            Self::ThreeLink => "three-link inverted pendulum on a cart",
+            Self::Quadrotor => "quadrotor",
+            Self::Linear => "linear damped oscillator",
+        }
+    }
+
     /// The domain with short name `name`.
     pub fn from_name(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|d| d.name() == name)
     }
 
-    /// A task drawn from the paper's ranges with the default choices, from `seed`. (The default
-    /// ranges always pass their check; a test holds them to it.)
-    pub fn sample(self, seed: u64) -> AnyTask {
+    /// Whether the domain is one of the paper's four (Sec. 7.1).
+    pub fn in_paper(self) -> bool {
+        self != Self::Linear
+    }
+
+    /// The state dimension `p` of every task of the domain.
+    pub fn state_dim(self) -> usize {
         match self {
-            Self::MassSpring => {
-                AnyTask::MassSpring(MassSpringRanges::default().sample(seed).expect(DEFAULTS_ARE_VALID))
-            }
-            Self::CartPole => {
-                AnyTask::CartPole(CartPoleRanges::default().sample(seed).expect(DEFAULTS_ARE_VALID))
-            }
-            Self::ThreeLink => {
-                AnyTask::ThreeLink(ThreeLinkRanges::default().sample(seed).expect(DEFAULTS_ARE_VALID))
-            }
-            Self::Quadrotor => {
-                AnyTask::Quadrotor(QuadrotorRanges::default().sample(seed).expect(DEFAULTS_ARE_VALID))
-            }
-            Self::Linear => AnyTask::Linear(LinearSystem::sample_oscillator(seed)),
+            Self::MassSpring | Self::Linear => 2,
+            Self::CartPole => 4,
+            Self::ThreeLink => 8,
+            Self::Quadrotor => 6,
         }
+    }
+
+    /// The action dimension `m` of every task of the domain.
+    pub fn action_dim(self) -> usize {
+        match self {
+            Self::Quadrotor => 4,
+            _ => 1,
+        }
+    }
+
+    /// Whether the domain's tasks have a linearization about their goal
+    /// ([`AnyTask::linearization`]), from which an LQR initial policy can be computed.
+    pub fn has_linearization(self) -> bool {
+        matches!(self, Self::Quadrotor | Self::Linear)
+    }
+
+    /// A scale for random exploratory actions, in the action's units: the standard deviation
+    /// of `cargo xtask simulate --actions random`, large enough to move the system visibly and
+    /// small enough to keep it in bounds for a while.
+    pub fn random_action_scale(self) -> f64 {
+        match self {
+            Self::MassSpring | Self::CartPole => 2.0,
+            Self::ThreeLink | Self::Linear => 1.0,
+            Self::Quadrotor => 5.0,
+        }
+    }
+
+    /// The domain's default ranges: the paper's Table 1 with this crate's documented choices.
+    pub fn default_ranges(self) -> AnyRanges {
+        match self {
+            Self::MassSpring => AnyRanges::MassSpring(MassSpringRanges::default()),
+            Self::CartPole => AnyRanges::CartPole(CartPoleRanges::default()),
+            Self::ThreeLink => AnyRanges::ThreeLink(ThreeLinkRanges::default()),
+            Self::Quadrotor => AnyRanges::Quadrotor(QuadrotorRanges::default()),
+            Self::Linear => AnyRanges::Linear(OscillatorRanges::default()),
+        }
+    }
+
+    /// A task drawn from the default ranges, from `seed`. (The default ranges always pass their
+    /// check; a test holds them to it.)
+    pub fn sample(self, seed: u64) -> AnyTask {
+        self.default_ranges().sample(seed).expect("the default ranges are valid")
     }
 }
 
@@ -79,8 +128,87 @@ impl std::fmt::Display for Domain {
     }
 }
 
-/// The default ranges pass their checks (`the_default_ranges_are_valid`).
-const DEFAULTS_ARE_VALID: &str = "the default ranges are valid";
+/// A name that is not a domain's.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown domain `{0}`: expected {list}", list = domain_list())]
+pub struct UnknownDomain(pub String);
+
+/// `sm, cp, 3cp, quad or linear`.
+fn domain_list() -> String {
+    let names: Vec<&str> = Domain::ALL.iter().map(|d| d.name()).collect();
+    let (last, rest) = names.split_last().expect("there are domains");
+    format!("{} or {last}", rest.join(", "))
+}
+
+impl std::str::FromStr for Domain {
+    type Err = UnknownDomain;
+
+    fn from_str(name: &str) -> Result<Self, UnknownDomain> {
+        Self::from_name(name).ok_or_else(|| UnknownDomain(name.to_string()))
+    }
+}
+
+/// The parameter ranges of any domain: what its tasks are drawn from.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum AnyRanges {
+    /// SM.
+    MassSpring(MassSpringRanges),
+    /// CP.
+    CartPole(CartPoleRanges),
+    /// 3CP.
+    ThreeLink(ThreeLinkRanges),
+    /// Quadrotor.
+    Quadrotor(QuadrotorRanges),
+    /// Linear oscillators.
+    Linear(OscillatorRanges),
+}
+
+impl AnyRanges {
+    /// Reads the ranges of `domain` (e.g. an experiment file's `[ranges]` table): the fields of
+    /// that domain's ranges type, every one required, no others.
+    ///
+    /// # Errors
+    /// The deserializer's, naming the missing, unknown or mistyped field.
+    pub fn deserialize_for<'de, D: serde::Deserializer<'de>>(
+        domain: Domain,
+        deserializer: D,
+    ) -> Result<Self, D::Error> {
+        use serde::Deserialize;
+        Ok(match domain {
+            Domain::MassSpring => Self::MassSpring(MassSpringRanges::deserialize(deserializer)?),
+            Domain::CartPole => Self::CartPole(CartPoleRanges::deserialize(deserializer)?),
+            Domain::ThreeLink => Self::ThreeLink(ThreeLinkRanges::deserialize(deserializer)?),
+            Domain::Quadrotor => Self::Quadrotor(QuadrotorRanges::deserialize(deserializer)?),
+            Domain::Linear => Self::Linear(OscillatorRanges::deserialize(deserializer)?),
+        })
+    }
+
+    /// The domain these ranges belong to.
+    pub fn domain(&self) -> Domain {
+        match self {
+            Self::MassSpring(_) => Domain::MassSpring,
+            Self::CartPole(_) => Domain::CartPole,
+            Self::ThreeLink(_) => Domain::ThreeLink,
+            Self::Quadrotor(_) => Domain::Quadrotor,
+            Self::Linear(_) => Domain::Linear,
+        }
+    }
+
+    /// A task drawn from the ranges, deterministically from `seed`.
+    ///
+    /// # Errors
+    /// When the ranges fail their check (the error names the field and its value).
+    pub fn sample(&self, seed: u64) -> crate::Result<AnyTask> {
+        Ok(match self {
+            Self::MassSpring(r) => AnyTask::MassSpring(r.sample(seed)?),
+            Self::CartPole(r) => AnyTask::CartPole(r.sample(seed)?),
+            Self::ThreeLink(r) => AnyTask::ThreeLink(r.sample(seed)?),
+            Self::Quadrotor(r) => AnyTask::Quadrotor(r.sample(seed)?),
+            Self::Linear(r) => AnyTask::Linear(r.sample(seed)?),
+        })
+    }
+}
 
 /// A task of any domain.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -134,6 +262,47 @@ impl AnyTask {
     /// The initial-state mean.
     pub fn initial_mean(&self) -> &[f64] {
         dispatch!(self, t => &t.initial_mean)
+    }
+    /// The per-component bounds `|x_i − g_i|` of the domain, to change them (e.g. to
+    /// `f64::INFINITY` for trajectories that never leave).
+    pub fn bounds_mut(&mut self) -> &mut [f64] {
+        dispatch!(self, t => &mut t.bounds)
+    }
+    /// The task's domain.
+    pub fn domain(&self) -> Domain {
+        match self {
+            Self::MassSpring(_) => Domain::MassSpring,
+            Self::CartPole(_) => Domain::CartPole,
+            Self::ThreeLink(_) => Domain::ThreeLink,
+            Self::Quadrotor(_) => Domain::Quadrotor,
+            Self::Linear(_) => Domain::Linear,
+        }
+    }
+    /// The continuous-time linearization `(A, B)` of `ẋ = f(x, u)` about the goal with zero
+    /// action, for the domains where the goal is such an equilibrium
+    /// ([`Domain::has_linearization`]): the quadrotor's hover, and a linear system's own
+    /// matrices. `None` for the others.
+    pub fn linearization(&self) -> Option<(Mat<f64>, Mat<f64>)> {
+        match self {
+            Self::Quadrotor(t) => Some(t.system.hover_linearization()),
+            Self::Linear(t) => Some((t.system.a_matrix(), t.system.b_matrix())),
+            _ => None,
+        }
+    }
+    /// The system's parameters, serialized as the system's own fields (`k`, `d`, `m`, … for
+    /// SM; `a`, `b` for a linear system).
+    pub fn parameters(&self) -> Parameters<'_> {
+        Parameters(self)
+    }
+}
+
+/// A task's system parameters, for serialization ([`AnyTask::parameters`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Parameters<'a>(&'a AnyTask);
+
+impl Serialize for Parameters<'_> {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        dispatch!(self.0, t => t.system.serialize(serializer))
     }
 }
 

@@ -14,7 +14,7 @@ mod system;
 mod task;
 pub mod three_link;
 
-pub use domain::{AnyTask, Domain};
+pub use domain::{AnyRanges, AnyTask, Domain, Parameters, UnknownDomain};
 pub use episode::{Episode, Transition};
 pub use error::{Error, MAX_DT, Result};
 /// The faer version whose matrix types appear in this crate's API.

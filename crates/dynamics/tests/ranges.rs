@@ -2,10 +2,11 @@
 //! naming the field and its value, instead of panicking or sampling nonsense.
 
 use dynamics::cart_pole::CartPoleRanges;
+use dynamics::linear::OscillatorRanges;
 use dynamics::mass_spring::MassSpringRanges;
 use dynamics::quadrotor::QuadrotorRanges;
 use dynamics::three_link::ThreeLinkRanges;
-use dynamics::{Domain, Error};
+use dynamics::{AnyRanges, Domain, Environment, Error};
 
 fn message<T: std::fmt::Debug>(r: Result<T, Error>) -> String {
     r.unwrap_err().to_string()
@@ -17,9 +18,75 @@ fn the_default_ranges_are_valid() {
     CartPoleRanges::default().check().unwrap();
     ThreeLinkRanges::default().check().unwrap();
     QuadrotorRanges::default().check().unwrap();
+    OscillatorRanges::default().check().unwrap();
     for domain in Domain::ALL {
         let _ = domain.sample(0);
     }
+}
+
+/// Each domain's registry entry agrees with the tasks it draws: dimensions, domain, the
+/// linearization it promises, and a name that parses back.
+#[test]
+fn the_domain_registry_agrees_with_its_tasks() {
+    for domain in Domain::ALL {
+        let ranges = domain.default_ranges();
+        assert_eq!(ranges.domain(), domain);
+        for seed in 0..5 {
+            let task = ranges.sample(seed).unwrap();
+            assert_eq!(task, domain.sample(seed), "{domain}");
+            assert_eq!(task.domain(), domain);
+            assert_eq!(task.state_dim(), domain.state_dim(), "{domain}");
+            assert_eq!(task.action_dim(), domain.action_dim(), "{domain}");
+            let linearization = task.linearization();
+            assert_eq!(linearization.is_some(), domain.has_linearization(), "{domain}");
+            if let Some((a, b)) = linearization {
+                assert_eq!((a.nrows(), a.ncols()), (domain.state_dim(), domain.state_dim()));
+                assert_eq!((b.nrows(), b.ncols()), (domain.state_dim(), domain.action_dim()));
+                // The goal is an equilibrium with zero action: f(g, 0) = 0 to rounding.
+                let mut dx = vec![0.0; domain.state_dim()];
+                derivative_at_goal(&task, &mut dx);
+                assert!(dx.iter().all(|v| v.abs() < 1e-9), "{domain}: f(g, 0) = {dx:?}");
+            }
+        }
+        assert_eq!(domain.name().parse::<Domain>(), Ok(domain));
+        assert!(domain.random_action_scale() > 0.0);
+    }
+    let message = "cartpole".parse::<Domain>().unwrap_err().to_string();
+    assert_eq!(message, "unknown domain `cartpole`: expected sm, cp, 3cp, quad or linear");
+}
+
+fn derivative_at_goal(task: &dynamics::AnyTask, dx: &mut [f64]) {
+    use dynamics::{AnyTask, System};
+    let u = vec![0.0; task.action_dim()];
+    match task {
+        AnyTask::Quadrotor(t) => t.system.derivative(&t.goal, &u, dx),
+        AnyTask::Linear(t) => t.system.derivative(&t.goal, &u, dx),
+        _ => unreachable!("only these have a linearization"),
+    }
+}
+
+/// The ranges of a domain read from a table (as an experiment file's `[ranges]`) are that
+/// domain's type, and an unknown or missing field is an error naming it.
+#[test]
+fn ranges_deserialize_for_their_domain_and_name_bad_fields() {
+    let json = serde_json::json!({ "omega": [0.5, 2.0], "zeta": [0.05, 0.5], "dt": 0.05 });
+    let ranges = AnyRanges::deserialize_for(Domain::Linear, json).unwrap();
+    assert_eq!(ranges, Domain::Linear.default_ranges());
+    let json = serde_json::json!({ "omega": [0.5, 2.0], "zeta": [0.05, 0.5], "dt": 0.05, "k": 1 });
+    let message = AnyRanges::deserialize_for(Domain::Linear, json).unwrap_err().to_string();
+    assert!(message.contains("unknown field `k`"), "{message}");
+    let json = serde_json::json!({ "omega": [0.5, 2.0], "dt": 0.05 });
+    let message = AnyRanges::deserialize_for(Domain::Linear, json).unwrap_err().to_string();
+    assert!(message.contains("missing field `zeta`"), "{message}");
+    let bad = OscillatorRanges { omega: [0.0, 1.0], ..OscillatorRanges::default() };
+    assert_eq!(
+        message_of(AnyRanges::Linear(bad).sample(0)),
+        "range `omega` = [0, 1]: must be finite and > 0"
+    );
+}
+
+fn message_of<T: std::fmt::Debug>(r: Result<T, Error>) -> String {
+    r.unwrap_err().to_string()
 }
 
 #[test]

@@ -3,11 +3,7 @@
 use std::path::Path;
 
 use anyhow::{Context, bail};
-use dynamics::cart_pole::CartPoleRanges;
-use dynamics::mass_spring::MassSpringRanges;
-use dynamics::quadrotor::QuadrotorRanges;
-use dynamics::three_link::ThreeLinkRanges;
-use dynamics::{AnyTask, Domain};
+use dynamics::{AnyRanges, Domain};
 use policy_gradient::{HessianForm, StepRule};
 use serde::{Deserialize, Serialize};
 
@@ -16,7 +12,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Experiment {
-    /// `sm`, `cp`, `3cp` or `quad`.
+    /// A domain of `dynamics::Domain`: `sm`, `cp`, `3cp`, `quad` or `linear`.
     pub domain: Domain,
     /// Tasks drawn per seed (paper: 30, 15 for the quadrotor).
     pub tasks: usize,
@@ -42,7 +38,8 @@ pub struct Experiment {
 pub struct PolicySection {
     /// Exploration standard deviation `σ`, one per action dimension.
     pub sigma: Vec<f64>,
-    /// The default initial policy: `zero`, or `lqr` (the quadrotor's hover LQR).
+    /// The default initial policy: `zero`, or `lqr` (the discrete LQR about the goal, for the
+    /// domains with a linearization there: the quadrotor and `linear`).
     pub initial: InitialPolicy,
     /// LQR state weights (diagonal of `Q`), when `initial = "lqr"`.
     pub lqr_q: Vec<f64>,
@@ -56,7 +53,7 @@ pub struct PolicySection {
 pub enum InitialPolicy {
     /// `θ = 0`.
     Zero,
-    /// The discrete LQR on the hover linearization (quadrotor).
+    /// The discrete LQR on the linearization about the goal (quadrotor: hover; `linear`).
     Lqr,
 }
 
@@ -235,49 +232,21 @@ pub fn fraction_names(fractions: &[f64]) -> Vec<String> {
         .collect()
 }
 
-/// A domain's ranges, typed.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Ranges {
-    /// SM.
-    MassSpring(MassSpringRanges),
-    /// CP.
-    CartPole(CartPoleRanges),
-    /// 3CP.
-    ThreeLink(ThreeLinkRanges),
-    /// Quadrotor.
-    Quadrotor(QuadrotorRanges),
-}
-
-impl Ranges {
-    /// A task drawn from the ranges with `seed`.
-    ///
-    /// # Errors
-    /// When the ranges fail their check (the error names the key and its value).
-    pub fn sample(&self, seed: u64) -> Result<AnyTask, dynamics::Error> {
-        Ok(match self {
-            Self::MassSpring(r) => AnyTask::MassSpring(r.sample(seed)?),
-            Self::CartPole(r) => AnyTask::CartPole(r.sample(seed)?),
-            Self::ThreeLink(r) => AnyTask::ThreeLink(r.sample(seed)?),
-            Self::Quadrotor(r) => AnyTask::Quadrotor(r.sample(seed)?),
-        })
-    }
-}
-
 impl Experiment {
     /// Reads and validates `path`; errors name the file, the key and the value.
-    pub fn load(path: &Path) -> anyhow::Result<(Self, Ranges)> {
+    pub fn load(path: &Path) -> anyhow::Result<(Self, AnyRanges)> {
         let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         Self::parse(&text).with_context(|| format!("in {}", path.display()))
     }
 
     /// Parses and validates a TOML text.
-    pub fn parse(text: &str) -> anyhow::Result<(Self, Ranges)> {
+    pub fn parse(text: &str) -> anyhow::Result<(Self, AnyRanges)> {
         let experiment: Self = toml::from_str(text)?;
         let ranges = experiment.check()?;
         Ok((experiment, ranges))
     }
 
-    fn check(&self) -> anyhow::Result<Ranges> {
+    fn check(&self) -> anyhow::Result<AnyRanges> {
         let positive = |key: &str, v: f64| -> anyhow::Result<()> {
             if v.is_finite() && v > 0.0 { Ok(()) } else { bail!("key `{key}` = {v}: must be finite and > 0") }
         };
@@ -429,44 +398,41 @@ impl Experiment {
             );
         }
         let table = toml::Value::Table(self.ranges.clone());
-        let ranges = match self.domain {
-            Domain::MassSpring => Ranges::MassSpring(table.try_into().context("in table `ranges`")?),
-            Domain::CartPole => Ranges::CartPole(table.try_into().context("in table `ranges`")?),
-            Domain::ThreeLink => Ranges::ThreeLink(table.try_into().context("in table `ranges`")?),
-            Domain::Quadrotor => Ranges::Quadrotor(table.try_into().context("in table `ranges`")?),
-            Domain::Linear => bail!("key `domain` = \"linear\": the experiments are sm, cp, 3cp and quad"),
-        };
-        let sample = ranges.sample(0).map_err(|e| anyhow::anyhow!("in table `ranges`: {e}"))?;
-        if self.policy.sigma.len() != dynamics::Environment::action_dim(&sample) {
+        let ranges = AnyRanges::deserialize_for(self.domain, table).context("in table `ranges`")?;
+        ranges.sample(0).map_err(|e| anyhow::anyhow!("in table `ranges`: {e}"))?;
+        if self.policy.sigma.len() != self.domain.action_dim() {
             bail!(
                 "key `policy.sigma` has {} entries: the domain has {} action dimensions",
                 self.policy.sigma.len(),
-                dynamics::Environment::action_dim(&sample)
+                self.domain.action_dim()
             );
         }
         if self.policy.initial == InitialPolicy::Lqr {
-            if self.domain != Domain::Quadrotor {
-                bail!("key `policy.initial` = \"lqr\": only the quadrotor has an LQR initial policy");
-            }
-            if self.policy.lqr_q.len() != 6 {
+            if !self.domain.has_linearization() {
+                let have: Vec<&str> =
+                    Domain::ALL.iter().filter(|d| d.has_linearization()).map(|d| d.name()).collect();
                 bail!(
-                    "key `policy.lqr_q` has {} entries: the quadrotor has 6 states",
-                    self.policy.lqr_q.len()
+                    "key `policy.initial` = \"lqr\": `{}` has no linearization about its goal (only {} do)",
+                    self.domain,
+                    have.join(" and ")
+                );
+            }
+            if self.policy.lqr_q.len() != self.domain.state_dim() {
+                bail!(
+                    "key `policy.lqr_q` has {} entries: `{}` has {} states",
+                    self.policy.lqr_q.len(),
+                    self.domain,
+                    self.domain.state_dim()
                 );
             }
         }
         Ok(ranges)
     }
 
-    /// `d = n·m` of the domain's policy.
+    /// `d = n·m` of the domain's policy (features `[x − g, 1]`).
     pub fn dim(&self) -> usize {
-        let (p, m) = match self.domain {
-            Domain::MassSpring | Domain::Linear => (2, 1),
-            Domain::CartPole => (4, 1),
-            Domain::ThreeLink => (8, 1),
-            Domain::Quadrotor => (6, 4),
-        };
-        (p + 1) * m
+        policy_gradient::Features::GoalRelativeWithBias.dim(self.domain.state_dim())
+            * self.domain.action_dim()
     }
 
     /// The step rule.
@@ -502,8 +468,9 @@ impl Experiment {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use dynamics::AnyTask;
 
-    fn sm_with(from: &str, to: &str) -> anyhow::Result<(Experiment, Ranges)> {
+    fn sm_with(from: &str, to: &str) -> anyhow::Result<(Experiment, AnyRanges)> {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments/sm.toml");
         let text = std::fs::read_to_string(path).unwrap();
         assert!(text.contains(from), "{from}");
@@ -580,5 +547,49 @@ mod tests {
         let message = format!("{:#}", sm_with(from, "fractions = [1.0, 1.0]").unwrap_err());
         assert!(message.contains("entries 0 and 1 (1 and 1) both name the curve `pgella_100`"), "{message}");
         sm_with(from, "fractions = [0.5, 0.504]").unwrap();
+    }
+
+    /// Every domain of the registry has an experiment file that validates, for its own domain,
+    /// with the dimensions the registry gives.
+    #[test]
+    fn every_domain_has_a_valid_experiment_file() {
+        for domain in Domain::ALL {
+            let (experiment, ranges) = Experiment::load(&super::super::experiment_path(domain)).unwrap();
+            assert_eq!((experiment.domain, ranges.domain()), (domain, domain));
+            assert_eq!(experiment.policy.sigma.len(), domain.action_dim(), "{domain}");
+            assert_eq!(experiment.dim(), (domain.state_dim() + 1) * domain.action_dim(), "{domain}");
+        }
+    }
+
+    /// The LQR initial policy is offered where the registry has a linearization, with `Q` of the
+    /// domain's size, and refused elsewhere by name.
+    #[test]
+    fn the_lqr_initial_policy_follows_the_registry() {
+        let error = |from: &str, to: &str| format!("{:#}", sm_with(from, to).unwrap_err());
+        let message = error("initial = \"zero\"", "initial = \"lqr\"");
+        assert!(
+            message.contains("`sm` has no linearization about its goal (only quad and linear do)"),
+            "{message}"
+        );
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments/linear.toml");
+        let text =
+            std::fs::read_to_string(path).unwrap().replacen("initial = \"zero\"", "initial = \"lqr\"", 1);
+        let (experiment, ranges) = Experiment::parse(&text).unwrap();
+        let message = format!(
+            "{:#}",
+            Experiment::parse(&text.replacen("lqr_q = [1.0, 1.0]", "lqr_q = [1.0]", 1)).unwrap_err()
+        );
+        assert!(message.contains("key `policy.lqr_q` has 1 entries: `linear` has 2 states"), "{message}");
+        // On an oscillator the LQR gain stabilizes: the closed loop's trajectories shrink.
+        let task = ranges.sample(3).unwrap();
+        let theta = crate::reproduce::initial_policy(&experiment, &task).unwrap();
+        assert!(theta[..2].iter().all(|v| *v < 0.0) && theta[2] == 0.0, "{theta:?}");
+        let AnyTask::Linear(t) = &task else { unreachable!() };
+        let (mut x, mut scratch) = (vec![1.0, 0.0], dynamics::Environment::scratch(&task));
+        for _ in 0..150 {
+            let u = [theta[0] * x[0] + theta[1] * x[1]];
+            dynamics::Environment::step(t, &mut x, &u, &mut scratch);
+        }
+        assert!(x[0].abs() < 1e-3 && x[1].abs() < 1e-3, "{x:?}");
     }
 }

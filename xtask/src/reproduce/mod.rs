@@ -11,36 +11,22 @@ pub mod stats;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use dynamics::Domain;
+use dynamics::{AnyRanges, Domain};
+
+use crate::cli::Target;
 
 pub use claim::Shard;
+pub use config::Experiment;
 pub use config::StepKind;
-pub use config::{Experiment, Ranges};
 pub use outputs::{CurveSummary, Summary, decimals, reading_text};
 pub use protocol::Timing;
 pub use protocol::{Start, evaluate_tasks, experiment_path, initial_policy, learner_config, mix, seed_tasks};
-
-/// Which experiment to run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Target {
-    /// Mass-spring-damper.
-    Sm,
-    /// Cart-pole.
-    Cp,
-    /// Three-link inverted pendulum on a cart.
-    #[value(name = "3cp")]
-    ThreeCp,
-    /// Quadrotor.
-    Quad,
-    /// All four.
-    All,
-}
 
 /// Arguments of `reproduce`.
 #[derive(Debug, clap::Args)]
 pub struct ReproduceArgs {
     /// The domain, or `all`.
-    #[arg(value_enum)]
+    #[arg(value_parser = crate::cli::target())]
     target: Target,
     /// A scaled-down protocol that finishes in under a minute per domain (a smoke test).
     #[arg(long)]
@@ -74,13 +60,7 @@ pub struct ReproduceArgs {
 
 pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
     configure_threads(args.threads)?;
-    let domains: Vec<Domain> = match args.target {
-        Target::Sm => vec![Domain::MassSpring],
-        Target::Cp => vec![Domain::CartPole],
-        Target::ThreeCp => vec![Domain::ThreeLink],
-        Target::Quad => vec![Domain::Quadrotor],
-        Target::All => vec![Domain::MassSpring, Domain::CartPole, Domain::ThreeLink, Domain::Quadrotor],
-    };
+    let domains = args.target.domains();
     if args.config.is_some() && domains.len() > 1 {
         anyhow::bail!("--config needs a single domain");
     }
@@ -171,7 +151,7 @@ pub fn configure_threads(threads: Option<usize>) -> anyhow::Result<()> {
 /// titles the figure (the paper's protocol, a config, a study's variant).
 pub fn run_experiment(
     experiment: &Experiment,
-    ranges: &Ranges,
+    ranges: &AnyRanges,
     out: &Path,
     (name, quick): (&str, bool),
     resume: bool,

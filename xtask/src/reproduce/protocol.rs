@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use dynamics::lqr::dlqr;
-use dynamics::{AnyTask, Domain, Environment, discretize};
+use dynamics::{AnyRanges, AnyTask, Domain, Environment, discretize};
 use faer::Mat;
 use pgella::{Config, FirstVisit, Learner, fit_coefficients};
 use policy_gradient::{
@@ -20,9 +20,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::claim::{self, Shard};
-use super::config::{
-    AlphaKind, Experiment, FirstVisitKind, InitialPolicy, Ranges, SpaceKind, fraction_names,
-};
+use super::config::{AlphaKind, Experiment, FirstVisitKind, InitialPolicy, SpaceKind, fraction_names};
 use super::progress::Progress;
 use super::state::{self, load, save};
 
@@ -81,24 +79,25 @@ fn template(experiment: &Experiment, task: &AnyTask) -> anyhow::Result<LinearGau
     )?)
 }
 
-/// The default initial policy of a task: zero, or the hover LQR `a = −K(x − g)` for the
-/// quadrotor, on the exact zero-order-hold discretization of its analytic linearization.
+/// The default initial policy of a task: zero, or the LQR `a = −K(x − g)` on the exact
+/// zero-order-hold discretization of the task's linearization about its goal (the quadrotor's
+/// hover; a linear system's own matrices).
 pub fn initial_policy(experiment: &Experiment, task: &AnyTask) -> anyhow::Result<Vec<f64>> {
-    let n = task.state_dim() + 1;
-    let m = task.action_dim();
+    let (p, m) = (task.state_dim(), task.action_dim());
+    let n = p + 1;
     let mut theta = vec![0.0; n * m];
     if experiment.policy.initial == InitialPolicy::Lqr {
-        let AnyTask::Quadrotor(quad) = task else {
-            bail!("the LQR initial policy exists only for the quadrotor")
-        };
-        let (a, b) = quad.system.hover_linearization();
-        let (ad, bd) =
-            discretize(&a, &b, quad.dt).context("discretizing the quadrotor's hover linearization")?;
-        let q = Mat::from_fn(6, 6, |i, j| if i == j { experiment.policy.lqr_q[i] } else { 0.0 });
-        let r = Mat::from_fn(4, 4, |i, j| if i == j { experiment.policy.lqr_r } else { 0.0 });
-        let lqr = dlqr(&ad, &bd, &q, &r).context("computing the quadrotor's LQR")?;
+        let domain = task.domain();
+        let (a, b) = task
+            .linearization()
+            .with_context(|| format!("`{domain}` has no linearization for an LQR initial policy"))?;
+        let (ad, bd) = discretize(&a, &b, task.dt())
+            .with_context(|| format!("discretizing `{domain}`'s linearization"))?;
+        let q = Mat::from_fn(p, p, |i, j| if i == j { experiment.policy.lqr_q[i] } else { 0.0 });
+        let r = Mat::from_fn(m, m, |i, j| if i == j { experiment.policy.lqr_r } else { 0.0 });
+        let lqr = dlqr(&ad, &bd, &q, &r).with_context(|| format!("computing `{domain}`'s LQR"))?;
         for j in 0..m {
-            for i in 0..n - 1 {
+            for i in 0..p {
                 theta[j * n + i] = -lqr.gain[(j, i)];
             }
         }
@@ -312,7 +311,7 @@ fn unit_time(seconds: f64) -> UnitTime {
 #[cfg(test)]
 pub fn run(
     experiment: &Experiment,
-    ranges: &Ranges,
+    ranges: &AnyRanges,
     out: &Path,
     resume: bool,
     progress: &Progress,
@@ -338,7 +337,7 @@ struct SeedRun {
 /// curve is returned.
 pub fn run_shard(
     experiment: &Experiment,
-    ranges: &Ranges,
+    ranges: &AnyRanges,
     out: &Path,
     resume: bool,
     shard: Option<Shard>,
@@ -788,7 +787,7 @@ pub fn task_seed(seed: u64, index: usize) -> u64 {
 
 pub fn seed_tasks(
     experiment: &Experiment,
-    ranges: &Ranges,
+    ranges: &AnyRanges,
     seed_index: usize,
 ) -> anyhow::Result<(u64, Vec<AnyTask>, Vec<Vec<f64>>)> {
     let seed = mix(experiment.seed, 0, seed_index as u64);
@@ -903,7 +902,7 @@ pub fn experiment_path(domain: Domain) -> PathBuf {
 mod tests {
     use super::*;
 
-    fn quick_sm() -> (Experiment, Ranges) {
+    fn quick_sm() -> (Experiment, AnyRanges) {
         let (experiment, ranges) =
             Experiment::load(&experiment_path(Domain::MassSpring)).expect("sm.toml loads");
         (experiment.quick(), ranges)

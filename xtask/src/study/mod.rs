@@ -40,7 +40,9 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 
 use crate::reproduce::progress::Progress;
-use crate::reproduce::{Experiment, Ranges, configure_threads, run_experiment};
+use dynamics::AnyRanges;
+
+use crate::reproduce::{Experiment, configure_threads, run_experiment};
 
 /// Arguments of `study`.
 #[derive(Debug, clap::Args)]
@@ -99,7 +101,7 @@ pub struct Variant {
     /// The validated experiment.
     pub experiment: Experiment,
     /// Its task ranges.
-    pub ranges: Ranges,
+    pub ranges: AnyRanges,
 }
 
 /// Keys of the study that every variant shares.
@@ -282,8 +284,8 @@ fn validate(
     table: &toml::Table,
     overrides: &[(String, toml::Value)],
     base: &toml::Table,
-) -> anyhow::Result<(Experiment, Ranges)> {
-    let parse = |t: &toml::Table| -> anyhow::Result<(Experiment, Ranges)> {
+) -> anyhow::Result<(Experiment, AnyRanges)> {
+    let parse = |t: &toml::Table| -> anyhow::Result<(Experiment, AnyRanges)> {
         Experiment::parse(&toml::to_string(t).context("writing the overridden experiment")?)
     };
     match parse(table) {
