@@ -7,7 +7,7 @@ use faer::{Mat, MatRef};
 use lasso::{GramLasso, Options};
 use linalg_kron::{BasisSystem, Contribution};
 use policy_gradient::{
-    Batch, Estimator, LinearGaussianPolicy, PolicyGradient, Stream, Summaries, hessian, rollout,
+    Batch, Estimator, FeatureMap, LinearGaussianPolicy, PolicyGradient, Stream, Summaries, hessian,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -302,12 +302,12 @@ impl Learner {
     ///
     /// # Errors
     /// As [`Learner::update`], and [`Error::BaseLearner`]; the learner is then unchanged.
-    pub fn session<E: Estimator, Env: Environment + ?Sized>(
+    pub fn session<E: Estimator, Env: Environment + ?Sized, F: FeatureMap>(
         &mut self,
         key: &str,
         env: &Env,
         base: &PolicyGradient<E>,
-        template: &LinearGaussianPolicy,
+        template: &LinearGaussianPolicy<F>,
         initial: Option<&[f64]>,
     ) -> Result<SessionReport> {
         if template.dim() != self.d {
@@ -350,11 +350,11 @@ impl Learner {
     ///
     /// # Errors
     /// As [`Learner::session`].
-    pub fn session_from_batch<E: Estimator>(
+    pub fn session_from_batch<E: Estimator, F: FeatureMap>(
         &mut self,
         key: &str,
         batch: &policy_gradient::Batch,
-        sampling: &LinearGaussianPolicy,
+        sampling: &LinearGaussianPolicy<F>,
         base: &PolicyGradient<E>,
     ) -> Result<SessionReport> {
         let c = *self.config.get();
@@ -366,24 +366,5 @@ impl Learner {
         let mut report = self.update(key, &alpha, gamma.as_ref())?;
         report.sampled_reward = Some(batch.mean_average_reward());
         Ok(report)
-    }
-
-    /// A batch of trajectories of `env` with the policy `θ(t) = L s(t)` (for evaluation).
-    ///
-    /// # Errors
-    /// [`Error::BaseLearner`] if the template does not fit the environment.
-    pub fn rollout_policy<Env: Environment + ?Sized>(
-        &self,
-        key: &str,
-        env: &Env,
-        template: &LinearGaussianPolicy,
-        stream: Stream,
-        batch: &mut policy_gradient::Batch,
-        count: usize,
-    ) -> Result<()> {
-        let mut policy = template.clone();
-        policy.theta = self.policy_or_zero(key);
-        rollout(env, &policy, stream, count, batch)
-            .map_err(|source| Error::BaseLearner { task: key.into(), source })
     }
 }

@@ -5,7 +5,7 @@ use faer::linalg::solvers::SolveLstsq;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::policy::LinearGaussianPolicy;
+use crate::policy::{FeatureMap, LinearGaussianPolicy};
 use crate::rollout::Batch;
 
 /// What an estimator makes of a batch.
@@ -28,10 +28,10 @@ pub trait Estimator: Send + Sync {
     ///
     /// # Errors
     /// [`Error`] for an empty batch, non-finite summaries, or too few trajectories.
-    fn estimate(&self, batch: &Batch, policy: &LinearGaussianPolicy) -> Result<Estimate>;
+    fn estimate<F: FeatureMap>(&self, batch: &Batch, policy: &LinearGaussianPolicy<F>) -> Result<Estimate>;
 }
 
-fn check_batch(batch: &Batch, policy: &LinearGaussianPolicy) -> Result<()> {
+fn check_batch<F: FeatureMap>(batch: &Batch, policy: &LinearGaussianPolicy<F>) -> Result<()> {
     if batch.is_empty() {
         return Err(Error::EmptyBatch);
     }
@@ -95,7 +95,7 @@ fn fisher_of(scores: &[&[f64]], d: usize) -> Mat<f64> {
 pub struct Reinforce;
 
 impl Estimator for Reinforce {
-    fn estimate(&self, batch: &Batch, policy: &LinearGaussianPolicy) -> Result<Estimate> {
+    fn estimate<F: FeatureMap>(&self, batch: &Batch, policy: &LinearGaussianPolicy<F>) -> Result<Estimate> {
         check_batch(batch, policy)?;
         let d = policy.dim();
         let count = batch.len() as f64;
@@ -136,7 +136,7 @@ pub struct Enac {
 }
 
 impl Estimator for Enac {
-    fn estimate(&self, batch: &Batch, policy: &LinearGaussianPolicy) -> Result<Estimate> {
+    fn estimate<F: FeatureMap>(&self, batch: &Batch, policy: &LinearGaussianPolicy<F>) -> Result<Estimate> {
         check_batch(batch, policy)?;
         let d = policy.dim();
         let count = batch.len();
@@ -206,9 +206,9 @@ pub enum HessianForm {
 /// # Errors
 /// [`Error::EmptyBatch`], [`Error::NonFinite`], or [`Error::PositiveReturn`] for the
 /// return-weighted form with a positive `R(τ_i)`.
-pub fn hessian(
+pub fn hessian<F: FeatureMap>(
     batch: &Batch,
-    policy: &LinearGaussianPolicy,
+    policy: &LinearGaussianPolicy<F>,
     form: HessianForm,
     ridge: f64,
 ) -> Result<Mat<f64>> {

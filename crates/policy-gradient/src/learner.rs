@@ -5,7 +5,7 @@ use dynamics::Environment;
 
 use crate::error::Result;
 use crate::estimator::{Enac, Estimator};
-use crate::policy::LinearGaussianPolicy;
+use crate::policy::{FeatureMap, LinearGaussianPolicy};
 use crate::rollout::{Batch, Stream, Summaries, rollout};
 use crate::step::StepRule;
 
@@ -75,10 +75,10 @@ impl<E: Estimator> PolicyGradient<E> {
     /// # Errors
     /// As [`PolicyGradient::iterate`], at the first iteration that fails; `policy` is then as
     /// the iterations before left it.
-    pub fn train<Env: Environment + ?Sized>(
+    pub fn train<Env: Environment + ?Sized, F: FeatureMap>(
         &self,
         env: &Env,
-        policy: &mut LinearGaussianPolicy,
+        policy: &mut LinearGaussianPolicy<F>,
         seed: u64,
         iterations: usize,
     ) -> Result<Vec<Iteration>> {
@@ -99,10 +99,10 @@ impl<E: Estimator> PolicyGradient<E> {
     ///
     /// # Errors
     /// The estimator's or step rule's [`crate::Error`]; the policy is unchanged then.
-    pub fn iterate<Env: Environment + ?Sized>(
+    pub fn iterate<Env: Environment + ?Sized, F: FeatureMap>(
         &self,
         env: &Env,
-        policy: &mut LinearGaussianPolicy,
+        policy: &mut LinearGaussianPolicy<F>,
         stream: Stream,
         batch: &mut Batch,
     ) -> Result<Iteration> {
@@ -143,10 +143,10 @@ impl<E: Estimator> PolicyGradient<E> {
     /// # Errors
     /// [`crate::Error::InvalidPolicy`] if the sizes do not fit, and the estimator's or step
     /// rule's errors; `coefficients` are unchanged then, and `policy.theta` is their `L s`.
-    pub fn iterate_coefficients<Env: Environment + ?Sized>(
+    pub fn iterate_coefficients<Env: Environment + ?Sized, F: FeatureMap>(
         &self,
         env: &Env,
-        policy: &mut LinearGaussianPolicy,
+        policy: &mut LinearGaussianPolicy<F>,
         basis: &[f64],
         coefficients: &mut [f64],
         stream: Stream,
@@ -184,7 +184,7 @@ impl<E: Estimator> PolicyGradient<E> {
         // The estimators read only the parameter count of the sampling policy; in coefficient
         // space that is k.
         let proxy = LinearGaussianPolicy {
-            features: policy.features,
+            features: policy.features.clone(),
             n: k,
             m: 1,
             theta: coefficients.to_vec(),
@@ -208,9 +208,9 @@ impl<E: Estimator> PolicyGradient<E> {
 ///
 /// # Errors
 /// [`Error::Dimension`](crate::Error) if the policy does not fit the environment.
-pub fn evaluate<Env: Environment + ?Sized>(
+pub fn evaluate<Env: Environment + ?Sized, F: FeatureMap>(
     env: &Env,
-    policy: &LinearGaussianPolicy,
+    policy: &LinearGaussianPolicy<F>,
     stream: Stream,
     episodes: usize,
     horizon: usize,
@@ -233,9 +233,9 @@ pub struct Evaluation {
 ///
 /// # Errors
 /// As [`evaluate`].
-pub fn evaluate_detailed<Env: Environment + ?Sized>(
+pub fn evaluate_detailed<Env: Environment + ?Sized, F: FeatureMap>(
     env: &Env,
-    policy: &LinearGaussianPolicy,
+    policy: &LinearGaussianPolicy<F>,
     stream: Stream,
     episodes: usize,
     horizon: usize,
@@ -259,10 +259,10 @@ pub struct LineSearch {
 /// iterations of `learner` (which the paper ran with 10 trajectories of 150 steps) from
 /// `initial` and score the final policy by [`evaluate`] over `episodes` episodes; return the
 /// best. Every candidate sees the same random streams.
-pub fn line_search<E: Estimator + Clone, Env: Environment + ?Sized>(
+pub fn line_search<E: Estimator + Clone, Env: Environment + ?Sized, F: FeatureMap>(
     learner: &PolicyGradient<E>,
     env: &Env,
-    initial: &LinearGaussianPolicy,
+    initial: &LinearGaussianPolicy<F>,
     candidates: &[StepRule],
     iterations: usize,
     episodes: usize,

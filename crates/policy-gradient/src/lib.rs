@@ -15,7 +15,7 @@ pub use learner::{
     CoefficientBatch, Evaluation, Iteration, LineSearch, PolicyGradient, evaluate, evaluate_detailed,
     line_search,
 };
-pub use policy::{Features, LinearGaussianPolicy, MIN_SIGMA};
+pub use policy::{FeatureMap, Features, LinearGaussianPolicy, MIN_SIGMA};
 pub use rollout::{
     Batch, Stream, Summaries, Trajectory, TrajectorySummary, derive_seed, rollout, rollout_recorded,
 };

@@ -1,10 +1,54 @@
 //! The linear-Gaussian policy `a = Θᵀφ(x) + ε`, `ε ~ N(0, diag(σ²))` (SPEC.md §1).
 
+use dynamics::Real;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
-/// The policy features `φ(x)`.
+/// A feature map `φ(x)` of the state `x` and the goal `g`: what a linear-Gaussian policy is
+/// linear in. Written once over [`Real`], so that the lockstep rollouts compute it on four
+/// states at once with the same bits as on one (each lane must be the one-state value of that
+/// lane; write it with the operations of [`Real`] and it is).
+///
+/// [`Features`] is the provided one (the paper's `[x − g, 1]` and `x − g`). Your own is a
+/// small type:
+///
+/// ```
+/// use dynamics::Real;
+/// use policy_gradient::FeatureMap;
+///
+/// /// `[x − g, (x − g)², 1]`.
+/// #[derive(Debug, Clone, Copy)]
+/// struct Quadratic;
+///
+/// impl FeatureMap for Quadratic {
+///     fn dim(&self, p: usize) -> usize {
+///         2 * p + 1
+///     }
+///     fn write<T: Real>(&self, x: &[T], goal: &[f64], out: &mut [T]) {
+///         let p = x.len();
+///         for i in 0..p {
+///             let e = x[i] - T::splat(goal[i]);
+///             out[i] = e;
+///             out[p + i] = e * e;
+///         }
+///         out[2 * p] = T::splat(1.0);
+///     }
+/// }
+/// let mut phi = [0.0; 5];
+/// Quadratic.write(&[1.0, 3.0], &[0.0, 1.0], &mut phi);
+/// assert_eq!(phi, [1.0, 2.0, 1.0, 4.0, 1.0]);
+/// ```
+pub trait FeatureMap: Clone + Send + Sync {
+    /// `n`, the number of features for a state of dimension `p`.
+    fn dim(&self, p: usize) -> usize;
+
+    /// Writes `φ(x)` into `out` (length [`FeatureMap::dim`] of `x.len()`); `goal` has the
+    /// state's length.
+    fn write<T: Real>(&self, x: &[T], goal: &[f64], out: &mut [T]);
+}
+
+/// The policy features `φ(x)` of the paper and of this crate's defaults.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Features {
     /// `φ(x) = [x − g, 1]`: goal-relative state plus a bias (the default; without the bias a
@@ -17,31 +61,43 @@ pub enum Features {
 impl Features {
     /// `n`, the number of features for a state of dimension `p`.
     pub fn dim(self, p: usize) -> usize {
+        FeatureMap::dim(&self, p)
+    }
+
+    /// Writes `φ(x)` into `out`.
+    #[inline]
+    pub fn write(self, x: &[f64], goal: &[f64], out: &mut [f64]) {
+        FeatureMap::write(&self, x, goal, out);
+    }
+}
+
+impl FeatureMap for Features {
+    fn dim(&self, p: usize) -> usize {
         match self {
             Self::GoalRelativeWithBias => p + 1,
             Self::GoalRelative => p,
         }
     }
 
-    /// Writes `φ(x)` into `out`.
     #[inline]
-    pub fn write(self, x: &[f64], goal: &[f64], out: &mut [f64]) {
+    fn write<T: Real>(&self, x: &[T], goal: &[f64], out: &mut [T]) {
         for ((o, xi), gi) in out.iter_mut().zip(x).zip(goal) {
-            *o = xi - gi;
+            *o = *xi - T::splat(*gi);
         }
-        if self == Self::GoalRelativeWithBias {
-            out[x.len()] = 1.0;
+        if *self == Self::GoalRelativeWithBias {
+            out[x.len()] = T::splat(1.0);
         }
     }
 }
 
 /// A linear-Gaussian policy over `n` features and `m` action dimensions with parameters
 /// `θ = vec(Θ) ∈ R^{n·m}`, column-major: column `j` of `Θ` (the weights of action `j`) is
-/// `θ[j·n .. (j+1)·n]`.
+/// `θ[j·n .. (j+1)·n]`. The features are any [`FeatureMap`]; by default the paper's
+/// [`Features`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct LinearGaussianPolicy {
+pub struct LinearGaussianPolicy<F = Features> {
     /// The features.
-    pub features: Features,
+    pub features: F,
     /// `n`.
     pub n: usize,
     /// `m`.
@@ -56,13 +112,13 @@ pub struct LinearGaussianPolicy {
 /// carries `1/σ²`, which overflows below about 1e-154.
 pub const MIN_SIGMA: f64 = 1e-150;
 
-impl LinearGaussianPolicy {
+impl<F: FeatureMap> LinearGaussianPolicy<F> {
     /// The zero policy for states of dimension `p` and `m` actions, with standard deviations
     /// `sigma`.
     ///
     /// # Errors
     /// [`Error::InvalidPolicy`] if a standard deviation is not finite and positive.
-    pub fn zeros(features: Features, p: usize, sigma: Vec<f64>) -> Result<Self> {
+    pub fn zeros(features: F, p: usize, sigma: Vec<f64>) -> Result<Self> {
         let n = features.dim(p);
         let m = sigma.len();
         let policy = Self { features, n, m, theta: vec![0.0; n * m], sigma };

@@ -22,7 +22,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 
-use crate::policy::LinearGaussianPolicy;
+use crate::policy::{FeatureMap, LinearGaussianPolicy};
 
 /// Where a batch's randomness comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -206,8 +206,8 @@ impl Batch {
     /// [`Error::Dimension`](crate::Error) if a trajectory's rows do not fit the policy and the
     /// goal, is longer than `horizon` or has no step; [`Error::InvalidPolicy`](crate::Error) if
     /// a value is not finite.
-    pub fn from_trajectories(
-        policy: &LinearGaussianPolicy,
+    pub fn from_trajectories<F: FeatureMap>(
+        policy: &LinearGaussianPolicy<F>,
         goal: &[f64],
         trajectories: &[Trajectory],
         horizon: usize,
@@ -362,9 +362,9 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// # Errors
 /// [`Error::Dimension`](crate::Error) if the policy's features or actions do not fit the
 /// environment; the batch is then unchanged.
-pub fn rollout<E: Environment + ?Sized>(
+pub fn rollout<E: Environment + ?Sized, F: FeatureMap>(
     env: &E,
-    policy: &LinearGaussianPolicy,
+    policy: &LinearGaussianPolicy<F>,
     stream: Stream,
     count: usize,
     batch: &mut Batch,
@@ -394,9 +394,9 @@ pub fn rollout<E: Environment + ?Sized>(
 ///
 /// # Errors
 /// As [`rollout`].
-pub fn rollout_recorded<E: Environment + ?Sized>(
+pub fn rollout_recorded<E: Environment + ?Sized, F: FeatureMap>(
     env: &E,
-    policy: &LinearGaussianPolicy,
+    policy: &LinearGaussianPolicy<F>,
     stream: Stream,
     count: usize,
     batch: &mut Batch,
@@ -418,7 +418,10 @@ pub fn rollout_recorded<E: Environment + ?Sized>(
 }
 
 /// Whether the policy's features and actions fit the environment.
-fn check_fit<E: Environment + ?Sized>(env: &E, policy: &LinearGaussianPolicy) -> crate::Result<()> {
+fn check_fit<E: Environment + ?Sized, F: FeatureMap>(
+    env: &E,
+    policy: &LinearGaussianPolicy<F>,
+) -> crate::Result<()> {
     let (p, m, n) = (env.state_dim(), env.action_dim(), policy.n);
     if policy.features.dim(p) != n {
         return Err(crate::Error::Dimension {
@@ -490,9 +493,9 @@ impl Sums {
 
 /// Trajectories `first …` (one per entry of `out`, at most [`LANES`]) in lockstep.
 #[allow(clippy::too_many_arguments)]
-fn run_lanes<E: Environment + ?Sized>(
+fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
     env: &E,
-    policy: &LinearGaussianPolicy,
+    policy: &LinearGaussianPolicy<F>,
     stream: Stream,
     first: usize,
     (horizon, gamma, summaries): (usize, f64, Summaries),
@@ -523,12 +526,7 @@ fn run_lanes<E: Environment + ?Sized>(
         if !active.contains(&true) {
             break;
         }
-        for i in 0..p {
-            s.lphi[i] = s.lx[i] - F64x4::splat(goal[i]);
-        }
-        if n > p {
-            s.lphi[p] = F64x4::splat(1.0);
-        }
+        policy.features.write(&s.lx, goal, &mut s.lphi);
         // Every lane is recorded (a lane that has left is never read past its last step).
         for (i, f) in s.lphi.iter().enumerate() {
             for (l, record) in s.records.iter_mut().enumerate() {
@@ -566,9 +564,9 @@ fn run_lanes<E: Environment + ?Sized>(
 }
 
 #[allow(clippy::too_many_arguments)]
-fn run_trajectory<E: Environment + ?Sized>(
+fn run_trajectory<E: Environment + ?Sized, F: FeatureMap>(
     env: &E,
-    policy: &LinearGaussianPolicy,
+    policy: &LinearGaussianPolicy<F>,
     rng: &mut ChaCha8Rng,
     (horizon, gamma, summaries): (usize, f64, Summaries),
     s: &mut Scratch<E::Scratch>,

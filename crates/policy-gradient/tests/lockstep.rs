@@ -1,8 +1,11 @@
 //! Lockstep rollouts (four trajectories per vector of lanes) are bit-identical to the portable
 //! path that simulates one trajectory at a time, on every system, on one thread or many.
 
+use dynamics::Real;
 use dynamics::{Domain, Environment};
-use policy_gradient::{Batch, Features, LinearGaussianPolicy, Stream, TrajectorySummary, rollout};
+use policy_gradient::{
+    Batch, FeatureMap, Features, LinearGaussianPolicy, Stream, TrajectorySummary, rollout,
+};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -21,9 +24,9 @@ fn bits(t: &TrajectorySummary) -> Vec<u64> {
     v
 }
 
-fn run(
+fn run<F: FeatureMap>(
     task: &dynamics::AnyTask,
-    policy: &LinearGaussianPolicy,
+    policy: &LinearGaussianPolicy<F>,
     count: usize,
     lockstep: bool,
     threads: usize,
@@ -270,4 +273,65 @@ fn a_custom_task_and_reward_train_with_the_builders() {
     }
     assert_eq!(trained, by_hand);
     assert_ne!(trained, policy);
+}
+
+/// A feature map of the user's: `[x − g, sin(x − g), 1]`, written once over `Real`.
+#[derive(Debug, Clone, Copy)]
+struct WithSines;
+
+impl FeatureMap for WithSines {
+    fn dim(&self, p: usize) -> usize {
+        2 * p + 1
+    }
+    fn write<T: Real>(&self, x: &[T], goal: &[f64], out: &mut [T]) {
+        let p = x.len();
+        for i in 0..p {
+            let e = x[i] - T::splat(goal[i]);
+            out[i] = e;
+            out[p + i] = e.sincos().0;
+        }
+        out[2 * p] = T::splat(1.0);
+    }
+}
+
+/// A custom feature map runs in lockstep with the bits of the portable path on every system,
+/// the rollout's features are the map's, and a batch rebuilt from recorded trajectories gives
+/// the direct rollout's estimate.
+#[test]
+fn a_custom_feature_map_is_bit_identical_in_lockstep_and_rebuilds_from_logs() {
+    use policy_gradient::{Enac, Estimator, rollout_recorded};
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    for domain in Domain::ALL {
+        let task = domain.sample(6);
+        let p = task.state_dim();
+        let mut policy = LinearGaussianPolicy::zeros(WithSines, p, vec![0.8; task.action_dim()]).unwrap();
+        assert_eq!(policy.n, 2 * p + 1);
+        for t in &mut policy.theta {
+            *t = 0.5 * rng.random_range(-1.0..=1.0);
+        }
+        let count = 2 * policy.dim() + 3;
+        let reference = run(&task, &policy, count, false, 1);
+        let lanes = run(&task, &policy, count, true, 2);
+        for (i, (a, b)) in lanes.trajectories.iter().zip(&reference.trajectories).enumerate() {
+            assert_eq!(bits(a), bits(b), "{domain}, trajectory {i}");
+        }
+        // Σφφᵀ's bias-by-bias entry counts the steps, and its sine block is not the state's.
+        let first = &reference.trajectories[0];
+        let n = policy.n;
+        assert_eq!(first.feature_outer[n * n - 1], first.steps as f64, "{domain}");
+        let stream = Stream { seed: 42, task: 3, iteration: 7 };
+        let mut again = Batch::new(count, HORIZON, 0.99);
+        let recorded = rollout_recorded(&task, &policy, stream, count, &mut again).unwrap();
+        let rebuilt =
+            Batch::from_trajectories(&policy, task.goal(), &recorded, HORIZON, 0.99, task.worst_reward())
+                .unwrap();
+        let (a, b) = (
+            Enac { ridge: 1e-6 }.estimate(&reference, &policy).unwrap(),
+            Enac { ridge: 1e-6 }.estimate(&rebuilt, &policy).unwrap(),
+        );
+        let scale = a.direction.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        for (x, y) in a.direction.iter().zip(&b.direction) {
+            assert!((x - y).abs() <= 1e-9 * scale, "{domain}: {x} against {y}");
+        }
+    }
 }
