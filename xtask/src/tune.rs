@@ -8,7 +8,8 @@ use anyhow::Context;
 use dynamics::Domain;
 use pgella::{FirstVisit, Learner};
 use policy_gradient::{
-    Enac, Features, LinearGaussianPolicy, PolicyGradient, StepRule, Stream, evaluate, line_search,
+    AnyEstimator, Enac, Features, LinearGaussianPolicy, PolicyGradient, StepRule, Stream, evaluate,
+    line_search,
 };
 use rayon::prelude::*;
 
@@ -44,13 +45,12 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     // Step size: the paper's line search on 10 trajectories of 150 steps, on three tasks.
     let candidates: Vec<StepRule> =
         [0.01, 0.03, 0.1, 0.3, 1.0, 3.0].iter().map(|&epsilon| StepRule::KlBounded { epsilon }).collect();
-    let learner = PolicyGradient {
-        estimator: Enac { ridge: experiment.base.ridge.max(1e-6) },
-        step: candidates[0],
-        trajectories: 10,
-        horizon: 150,
-        gamma: experiment.base.gamma,
+    // With at least eNAC's default ridge: 10 trajectories may not determine d + 1 unknowns.
+    let estimator = match experiment.estimator() {
+        AnyEstimator::Enac(Enac { ridge }) => AnyEstimator::Enac(Enac { ridge: ridge.max(1e-6) }),
+        reinforce @ AnyEstimator::Reinforce(_) => reinforce,
     };
+    let learner = PolicyGradient { estimator, step: candidates[0], ..experiment.base_learner(10, 150) };
     let searches: Vec<_> = (0..3)
         .into_par_iter()
         .map(|t| {
@@ -76,11 +76,8 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     // k: 5-fold cross-validation over the 10 tasks. Learn a basis on 8 tasks (three sessions
     // each), give each held-out task one session, and score its θ = L s.
     let base = PolicyGradient {
-        estimator: Enac { ridge: experiment.base.ridge },
         step: StepRule::KlBounded { epsilon: best.1 },
-        trajectories: experiment.learning.trajectories,
-        horizon: experiment.learning.horizon,
-        gamma: experiment.base.gamma,
+        ..experiment.base_learner(experiment.learning.trajectories, experiment.learning.horizon)
     };
     println!("k, mean held-out performance of θ = L s over 5 folds:");
     let mut best_k = (f64::NEG_INFINITY, 1);

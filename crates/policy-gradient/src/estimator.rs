@@ -121,6 +121,26 @@ impl Estimator for Reinforce {
     }
 }
 
+/// Either of this crate's estimators, chosen at run time (an experiment file's
+/// `base.estimator`): each call is the chosen one's, with its bits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AnyEstimator {
+    /// eNAC.
+    Enac(Enac),
+    /// REINFORCE with the optimal baseline.
+    Reinforce(Reinforce),
+}
+
+impl Estimator for AnyEstimator {
+    fn estimate<F: FeatureMap>(&self, batch: &Batch, policy: &LinearGaussianPolicy<F>) -> Result<Estimate> {
+        match self {
+            Self::Enac(e) => e.estimate(batch, policy),
+            Self::Reinforce(r) => r.estimate(batch, policy),
+        }
+    }
+}
+
 /// Episodic Natural Actor-Critic (Peters and Schaal 2008): regress the returns on
 /// `[Σ_h γ^h ψ_h ; 1]` by least squares over the `N` episodes; the first `d` coefficients are
 /// the natural gradient `w`, the last the baseline. Solved by a column-scaled QR

@@ -8,7 +8,7 @@ mod rollout;
 mod step;
 
 pub use error::{Error, Result};
-pub use estimator::{Enac, Estimate, Estimator, HessianForm, Reinforce, hessian};
+pub use estimator::{AnyEstimator, Enac, Estimate, Estimator, HessianForm, Reinforce, hessian};
 /// The faer version whose matrix types appear in this crate's API.
 pub use faer;
 pub use learner::{

@@ -4,7 +4,7 @@ use std::path::Path;
 
 use anyhow::{Context, bail};
 use dynamics::{AnyRanges, Domain};
-use policy_gradient::{HessianForm, StepRule};
+use policy_gradient::{AnyEstimator, Enac, HessianForm, PolicyGradient, Reinforce, StepRule};
 use serde::{Deserialize, Serialize};
 
 /// The whole protocol of one domain (SPEC.md §5). Every key is required; unknown keys are
@@ -61,14 +61,46 @@ pub enum InitialPolicy {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BaseSection {
+    /// The estimator: `enac` (the paper's) or `reinforce` (with the optimal baseline). The one
+    /// key with a default (`enac`): an `enac` run serializes without it, so its fingerprint is
+    /// that of the file before the key existed and its saved state stays valid.
+    #[serde(default, skip_serializing_if = "EstimatorKind::is_enac")]
+    pub estimator: EstimatorKind,
     /// Discount `γ` of the returns.
     pub gamma: f64,
-    /// Ridge of the eNAC regression.
+    /// Ridge of the eNAC regression (unused by REINFORCE).
     pub ridge: f64,
     /// `kl` (KL-bounded natural step) or `fixed`.
     pub step: StepKind,
     /// The trust region `ε` (`kl`) or step size `α` (`fixed`).
     pub step_size: f64,
+}
+
+/// The base learner's estimator.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EstimatorKind {
+    /// Episodic natural actor-critic (the paper's base learner).
+    #[default]
+    Enac,
+    /// Episodic REINFORCE with the optimal per-component baseline.
+    Reinforce,
+}
+
+impl EstimatorKind {
+    // serde's `skip_serializing_if` passes a reference.
+    #[allow(clippy::trivially_copy_pass_by_ref)]
+    fn is_enac(&self) -> bool {
+        *self == Self::Enac
+    }
+
+    /// The name reports give it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Enac => "eNAC",
+            Self::Reinforce => "REINFORCE",
+        }
+    }
 }
 
 /// Step rule kinds (also the values of `cargo xtask baseline --step`).
@@ -358,6 +390,7 @@ impl Experiment {
             );
         }
         if self.learning.alpha == AlphaKind::Trained
+            && self.base.estimator == EstimatorKind::Enac
             && self.base.ridge == 0.0
             && self.learning.training_trajectories < self.dim() + 1
         {
@@ -390,7 +423,10 @@ impl Experiment {
                 );
             }
         }
-        if self.base.ridge == 0.0 && self.evaluation.trajectories < self.dim() + 1 {
+        if self.base.estimator == EstimatorKind::Enac
+            && self.base.ridge == 0.0
+            && self.evaluation.trajectories < self.dim() + 1
+        {
             bail!(
                 "key `evaluation.trajectories` = {}: eNAC without a ridge needs at least d + 1 = {}",
                 self.evaluation.trajectories,
@@ -433,6 +469,25 @@ impl Experiment {
     pub fn dim(&self) -> usize {
         policy_gradient::Features::GoalRelativeWithBias.dim(self.domain.state_dim())
             * self.domain.action_dim()
+    }
+
+    /// The base learner's estimator, with its settings.
+    pub fn estimator(&self) -> AnyEstimator {
+        match self.base.estimator {
+            EstimatorKind::Enac => AnyEstimator::Enac(Enac { ridge: self.base.ridge }),
+            EstimatorKind::Reinforce => AnyEstimator::Reinforce(Reinforce),
+        }
+    }
+
+    /// The base learner with `trajectories` rollouts of `horizon` steps per iteration.
+    pub fn base_learner(&self, trajectories: usize, horizon: usize) -> PolicyGradient<AnyEstimator> {
+        PolicyGradient {
+            estimator: self.estimator(),
+            step: self.step_rule(),
+            trajectories,
+            horizon,
+            gamma: self.base.gamma,
+        }
     }
 
     /// The step rule.

@@ -232,7 +232,10 @@ pub fn write_learned(dir: &Path, experiment: &Experiment, learned: &[Learned]) -
         "layout": "θ = vec(Θ) of d = n·m entries, column-major: action j's n feature weights are θ[j·n .. (j+1)·n], features [x − g, 1]; basis: d rows of k columns (L[i][j]); s: k coefficients, null for a task not observed at that fraction; theta: the policy eNAC starts from on that task, L s(t), or initial_theta for a task not observed; own_alpha: α(t) per task as the final learner holds it; random_basis: the control's random L with s fitted by the same lasso; tasks: each task's seed for the config's ranges (cargo xtask simulate <domain> --policy learned.json --task T rebuilds it and runs θ(t)), its system parameters and goal",
         "seeds": seeds,
     });
-    write_atomic(&dir.join("learned.json"), serde_json::to_string_pretty(&json)?.as_bytes())
+    write_atomic(
+        &dir.join("learned.json"),
+        named_base(experiment, &serde_json::to_string_pretty(&json)?).as_bytes(),
+    )
 }
 
 /// Writes `summary.json`.
@@ -268,7 +271,10 @@ pub fn write_summary(
         },
         "statistics": "mean and 95% confidence interval (Student's t) over seeds; performance is the mean over tasks of the average reward over episodes; paired_differences are, per seed, a curve's value minus standard eNAC's on the same tasks; transfer rows are, per seed, transfer_curve's value minus own_alpha's (beyond_own_alpha) and minus random_basis's (beyond_random_basis); in_bounds is the mean over tasks of the fraction of evaluation episodes that reached the horizon without leaving the domain",
     });
-    write_atomic(&dir.join("summary.json"), serde_json::to_string_pretty(&json)?.as_bytes())
+    write_atomic(
+        &dir.join("summary.json"),
+        named_base(experiment, &serde_json::to_string_pretty(&json)?).as_bytes(),
+    )
 }
 
 fn git_revision() -> Option<String> {
@@ -471,7 +477,8 @@ pub fn write_figure(
         }
         root.present()?;
     }
-    write_atomic(&dir.join("figure.svg"), svg.as_bytes()).context("writing figure.svg")
+    write_atomic(&dir.join("figure.svg"), named_base(experiment, &svg).as_bytes())
+        .context("writing figure.svg")
 }
 
 fn label(name: &str) -> String {
@@ -603,7 +610,19 @@ pub fn decimals(d: &Interval) -> usize {
 }
 
 /// The report's text.
+/// The texts of the outputs are written for the paper's base learner, eNAC; this names the
+/// configured one in them (`base.estimator`), so that a REINFORCE run's report, figure and
+/// summary say REINFORCE.
+fn named_base(experiment: &Experiment, text: &str) -> String {
+    text.replace("eNAC", experiment.base.estimator.name())
+}
+
+/// The report, naming the configured base learner.
 pub fn report(experiment: &Experiment, summary: &Summary, timing: &Timing, quick: bool) -> String {
+    named_base(experiment, &report_for_enac(experiment, summary, timing, quick))
+}
+
+fn report_for_enac(experiment: &Experiment, summary: &Summary, timing: &Timing, quick: bool) -> String {
     let mut s = String::new();
     let domain = experiment.domain.name();
     writeln!(s, "# Reproduction report: `{domain}`\n").unwrap();

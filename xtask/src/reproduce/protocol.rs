@@ -11,7 +11,7 @@ use dynamics::{AnyRanges, AnyTask, Domain, Environment, discretize};
 use faer::Mat;
 use pgella::{Config, FirstVisit, Learner, fit_coefficients};
 use policy_gradient::{
-    Enac, Features, LinearGaussianPolicy, PolicyGradient, StepRule, Stream, evaluate_detailed,
+    AnyEstimator, Features, LinearGaussianPolicy, PolicyGradient, StepRule, Stream, evaluate_detailed,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -103,16 +103,6 @@ pub fn initial_policy(experiment: &Experiment, task: &AnyTask) -> anyhow::Result
         }
     }
     Ok(theta)
-}
-
-fn base_learner(experiment: &Experiment, trajectories: usize, horizon: usize) -> PolicyGradient<Enac> {
-    PolicyGradient {
-        estimator: Enac { ridge: experiment.base.ridge },
-        step: experiment.step_rule(),
-        trajectories,
-        horizon,
-        gamma: experiment.base.gamma,
-    }
 }
 
 /// Where a curve's eNAC starts, and in which space it runs.
@@ -555,7 +545,7 @@ fn pretrain(phase: &Phase<'_>) -> anyhow::Result<Pretraining> {
             for &rate in &learning.training_rates {
                 let pg = PolicyGradient {
                     step: StepRule::Fixed { size: rate },
-                    ..base_learner(experiment, learning.training_trajectories, learning.training_horizon)
+                    ..experiment.base_learner(learning.training_trajectories, learning.training_horizon)
                 };
                 let mut policy = template.clone();
                 policy.theta.clone_from(&phase.initial[t]);
@@ -647,9 +637,9 @@ fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
         AlphaKind::Trained => Some(pretrain(phase)?),
     };
     let config = pgella_config(experiment, seed)?;
-    let base = base_learner(experiment, learning.trajectories, learning.horizon);
+    let base = experiment.base_learner(learning.trajectories, learning.horizon);
     // Per task: the base learner of its sessions and its first visit's sampling policy.
-    let visit_base: Vec<PolicyGradient<Enac>> = match &pretraining {
+    let visit_base: Vec<PolicyGradient<AnyEstimator>> = match &pretraining {
         None => vec![base.clone(); tasks.len()],
         Some(p) => p
             .rates
@@ -838,7 +828,7 @@ pub fn evaluate_tasks(
     progress: &Progress,
 ) -> anyhow::Result<(Vec<usize>, Vec<Vec<policy_gradient::Evaluation>>)> {
     let ev = &experiment.evaluation;
-    let base = base_learner(experiment, ev.trajectories, ev.horizon);
+    let base = experiment.base_learner(ev.trajectories, ev.horizon);
     let template = template(experiment, &tasks[0])?;
     let checkpoints: Vec<usize> =
         (0..=ev.iterations).filter(|i| i % ev.every == 0 || *i == ev.iterations).collect();
@@ -956,6 +946,41 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// The base learner is the config's: REINFORCE runs the same protocol with its own
+    /// estimates (other curves than eNAC's on the same streams), its fingerprint differs from
+    /// eNAC's, and an eNAC file's fingerprint is that of the file without the key.
+    #[test]
+    fn the_base_learner_is_chosen_in_the_config() {
+        let (enac, ranges) = quick_sm();
+        let text = std::fs::read_to_string(experiment_path(Domain::MassSpring)).unwrap();
+        let with = |estimator: &str| {
+            let text = text.replacen("[base]\n", &format!("[base]\nestimator = \"{estimator}\"\n"), 1);
+            Experiment::parse(&text).unwrap().0.quick()
+        };
+        assert_eq!(with("enac"), enac);
+        assert_eq!(fingerprint(&with("enac")), fingerprint(&enac));
+        let reinforce = with("reinforce");
+        assert_eq!(reinforce.estimator(), AnyEstimator::Reinforce(policy_gradient::Reinforce));
+        assert_ne!(fingerprint(&reinforce), fingerprint(&enac));
+        let (dir_a, dir_b) = (scratch("enac"), scratch("reinforce"));
+        let a = run(&enac, &ranges, &dir_a, false, &Progress::new()).unwrap();
+        let b = run(&reinforce, &ranges, &dir_b, false, &Progress::new()).unwrap();
+        let start =
+            |o: &Outcome| o.curves.iter().find(|c| c.name == "pg" && c.seed == 0).unwrap().points.clone();
+        // The same start (iteration 0, before any step), different learning after it.
+        assert_eq!(start(&a)[0], start(&b)[0]);
+        assert_ne!(start(&a)[1..], start(&b)[1..]);
+        let summary = super::super::outputs::summarize(&reinforce, &b.curves, &b.learning);
+        let report = super::super::outputs::report(&reinforce, &summary, &b.timing, true);
+        assert!(report.contains("Standard REINFORCE") && !report.contains("eNAC"), "{report}");
+        let message = format!(
+            "{:#}",
+            Experiment::parse(&text.replacen("[base]\n", "[base]\nestimator = \"npg\"\n", 1)).unwrap_err()
+        );
+        assert!(message.contains("npg"), "{message}");
+        let _ = (std::fs::remove_dir_all(dir_a), std::fs::remove_dir_all(dir_b));
+    }
+
     /// The recorded seconds of the units in `dir/state` whose file names start with `prefix`.
     fn unit_seconds(dir: &Path, prefix: &str) -> f64 {
         std::fs::read_dir(dir.join("state"))
@@ -1019,7 +1044,7 @@ mod tests {
             let mut results = Vec::new();
             for &rate in &experiment.learning.training_rates {
                 let pg = PolicyGradient {
-                    estimator: Enac { ridge: experiment.base.ridge },
+                    estimator: experiment.estimator(),
                     step: StepRule::Fixed { size: rate },
                     trajectories: 10,
                     horizon: experiment.learning.training_horizon,
