@@ -13,6 +13,10 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::io::write_atomic;
 use crate::reproduce::{Experiment, experiment_path};
 
+/// The stream of a simulation's initial state and random actions: the task seed XOR this tag
+/// (ASCII "SIMULATE"), so that it never coincides with the task draw's own stream.
+const SIMULATE_STREAM: u64 = 0x5349_4d55_4c41_5445;
+
 /// Which actions to apply.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Actions {
@@ -189,7 +193,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         );
     }
     // Initial state and actions come from their own stream, derived from the task seed.
-    let mut rng = ChaCha8Rng::seed_from_u64(task_seed ^ 0x5349_4d55_4c41_5445);
+    let mut rng = ChaCha8Rng::seed_from_u64(task_seed ^ SIMULATE_STREAM);
     let noise: Vec<f64> = (0..p).map(|_| StandardNormal.sample(&mut rng)).collect();
     let mut x = vec![0.0; p];
     task.reset(&noise, &mut x);

@@ -15,6 +15,13 @@ use rayon::prelude::*;
 
 use crate::reproduce::{Experiment, experiment_path, learner_config, mix};
 
+/// The random streams of `tune`, under its own seed `mix(experiment seed, TUNE, 0)` (the tag is
+/// ASCII "tune"): its task draws, each task's line search, and each fold's learner.
+const TUNE: u64 = 0x7475_6e65;
+const TASK_DRAWS: u64 = 1;
+const LINE_SEARCH: u64 = 2;
+const FOLDS: u64 = 3;
+
 /// Arguments of `tune`.
 #[derive(Debug, clap::Args)]
 pub struct TuneArgs {
@@ -32,8 +39,8 @@ pub struct TuneArgs {
 pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     let path = args.config.clone().unwrap_or_else(|| experiment_path(args.domain));
     let (experiment, ranges) = Experiment::load(&path)?;
-    let seed = mix(experiment.seed, 0x7475_6e65, 0);
-    let tasks: Vec<_> = (0..10).map(|i| ranges.sample(mix(seed, 1, i))).collect::<Result<_, _>>()?;
+    let seed = mix(experiment.seed, TUNE, 0);
+    let tasks: Vec<_> = (0..10).map(|i| ranges.sample(mix(seed, TASK_DRAWS, i))).collect::<Result<_, _>>()?;
     let p = dynamics::Environment::state_dim(&tasks[0]);
     let template =
         LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, p, experiment.policy.sigma.clone())?;
@@ -56,7 +63,15 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
         .map(|t| {
             let mut start = template.clone();
             start.theta.clone_from(&initial[t]);
-            line_search(&learner, &tasks[t], &start, &candidates, args.iterations, 20, mix(seed, 2, t as u64))
+            line_search(
+                &learner,
+                &tasks[t],
+                &start,
+                &candidates,
+                args.iterations,
+                20,
+                mix(seed, LINE_SEARCH, t as u64),
+            )
         })
         .collect();
     println!(
@@ -85,7 +100,8 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
         let folds: anyhow::Result<Vec<f64>> = (0..5usize)
             .into_par_iter()
             .map(|fold| -> anyhow::Result<f64> {
-                let config = learner_config(&experiment, k, FirstVisit::Initial, mix(seed, 3, fold as u64));
+                let config =
+                    learner_config(&experiment, k, FirstVisit::Initial, mix(seed, FOLDS, fold as u64));
                 let mut learner = Learner::new(config.check()?, template.dim())?;
                 let held = [2 * fold, 2 * fold + 1];
                 for round in 0..3 {

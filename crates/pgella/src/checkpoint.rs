@@ -9,9 +9,8 @@
 //! `d × k`, column-major), `tasks` (by key: `alpha`, `hessian` (`Γ`, `d × d` column-major),
 //! `coefficients` (`s`), `sessions`), `system` (the incremental solver's state) and
 //! `sessions`. Floats are written so that they read back bit for bit, so a resumed run
-//! continues exactly as one that never stopped. Version 1 files (a header line
-//! `pgella-checkpoint v1 fnv1a64=<16 hex digits> bytes=<n>` and `n` bytes of the same payload)
-//! are still read.
+//! continues exactly as one that never stopped. Files of version 1 (a header line
+//! `pgella-checkpoint v1 …`) are refused with [`CheckpointError::Older`].
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -22,7 +21,7 @@ use linalg_kron::{BasisSystem, Snapshot};
 use serde::{Deserialize, Serialize};
 
 use crate::config::ValidConfig;
-use crate::error::{Error, Result};
+use crate::error::{CheckpointError, Error, Result};
 use crate::learner::{Learner, TaskState};
 
 const MAGIC: &str = "pgella-checkpoint";
@@ -41,7 +40,7 @@ struct Payload {
 
 /// 64-bit FNV-1a of `bytes`: the workspace's one copy. It keys each task's random streams by
 /// its name, fingerprints a reproduction's configuration, and was the checksum of version 1
-/// checkpoint files (read, no longer written). Not a cryptographic hash.
+/// checkpoint files. Not a cryptographic hash.
 pub fn fnv1a(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
 }
@@ -89,74 +88,81 @@ impl Learner {
     pub fn restore(path: &Path) -> Result<Self> {
         let bytes = std::fs::read(path).map_err(|source| Error::Io { path: path.to_path_buf(), source })?;
         Self::from_checkpoint_bytes(&bytes)
-            .map_err(|reason| Error::Checkpoint { path: path.to_path_buf(), reason })
+            .map_err(|source| Error::Checkpoint { path: path.to_path_buf(), source })
     }
 
-    /// Parses checkpoint bytes (format version 2, or 1); the error says what is wrong.
+    /// Parses checkpoint bytes (format version 2).
     ///
     /// # Errors
-    /// A description of the problem.
-    pub fn from_checkpoint_bytes(bytes: &[u8]) -> Result<Self, String> {
+    /// The [`CheckpointError`] that says what is wrong.
+    pub fn from_checkpoint_bytes(bytes: &[u8]) -> Result<Self, CheckpointError> {
+        use CheckpointError::{Corrupted, NotACheckpoint, Truncated};
         if bytes.starts_with(MAGIC.as_bytes()) {
-            return Self::from_payload(version_one(bytes)?);
+            return Err(CheckpointError::Older { version: 1 });
         }
         let document: serde_json::Value = serde_json::from_slice(bytes).map_err(|e| {
             if e.is_eof() {
-                format!("truncated: {e}")
+                Truncated(e.to_string())
             } else if bytes.first().is_some_and(|b| *b == b'{') {
-                format!("corrupted: {e}")
+                Corrupted(e.to_string())
             } else {
-                "not a PG-ELLA checkpoint (neither JSON nor a version 1 header)".to_string()
+                NotACheckpoint("neither JSON nor a version 1 header".into())
             }
         })?;
         if document.get("format").and_then(|f| f.as_str()) != Some(MAGIC) {
-            return Err("not a PG-ELLA checkpoint (no \"format\": \"pgella-checkpoint\")".into());
+            return Err(NotACheckpoint("no \"format\": \"pgella-checkpoint\"".into()));
         }
-        let version =
-            document.get("version").and_then(serde_json::Value::as_u64).ok_or("bad version field")?;
-        if version > u64::from(FORMAT_VERSION) {
-            return Err(format!(
-                "written by a newer version (format v{version}); this build reads up to v{FORMAT_VERSION}"
-            ));
+        let version = document
+            .get("version")
+            .and_then(serde_json::Value::as_u64)
+            .ok_or_else(|| Corrupted("bad version field".into()))?;
+        match version.cmp(&u64::from(FORMAT_VERSION)) {
+            std::cmp::Ordering::Greater => return Err(CheckpointError::Newer { version }),
+            std::cmp::Ordering::Less => return Err(CheckpointError::Older { version }),
+            std::cmp::Ordering::Equal => {}
         }
         let crc = document
             .get("crc32")
             .and_then(|c| c.as_str())
             .and_then(|c| u32::from_str_radix(c, 16).ok())
-            .ok_or("bad crc32 field")?;
-        let payload = document.get("payload").and_then(|p| p.as_str()).ok_or("corrupted: no payload text")?;
+            .ok_or_else(|| Corrupted("bad crc32 field".into()))?;
+        let payload = document
+            .get("payload")
+            .and_then(|p| p.as_str())
+            .ok_or_else(|| Corrupted("no payload text".into()))?;
         if crc32fast::hash(payload.as_bytes()) != crc {
-            return Err("corrupted: the checksum does not match".into());
+            return Err(Corrupted("the checksum does not match".into()));
         }
-        Self::from_payload(serde_json::from_str(payload).map_err(|e| format!("corrupted: {e}"))?)
+        Self::from_payload(serde_json::from_str(payload).map_err(|e| Corrupted(e.to_string()))?)
     }
 
     /// The learner a checksummed payload describes, after checking that it is consistent.
-    fn from_payload(payload: Payload) -> Result<Self, String> {
+    fn from_payload(payload: Payload) -> Result<Self, CheckpointError> {
+        use CheckpointError::Inconsistent;
         let k = payload.config.get().k;
         if payload.basis.len() != payload.d * k || payload.basis.iter().any(|v| !v.is_finite()) {
-            return Err("inconsistent: the basis does not have d × k finite entries".into());
+            return Err(Inconsistent("the basis does not have d × k finite entries".into()));
         }
-        let system =
-            BasisSystem::restore(&payload.system).ok_or("inconsistent: the basis system does not restore")?;
+        let system = BasisSystem::restore(&payload.system)
+            .ok_or_else(|| Inconsistent("the basis system does not restore".into()))?;
         if system.dim() != payload.d || system.latent_dim() != k || system.task_count() != payload.tasks.len()
         {
-            return Err("inconsistent: the basis system does not match the learner".into());
+            return Err(Inconsistent("the basis system does not match the learner".into()));
         }
         let d = payload.d;
         for (key, task) in &payload.tasks {
             let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
             if task.alpha.len() != d || task.hessian.len() != d * d || task.coefficients.len() != k {
-                return Err(format!(
-                    "inconsistent: task `{key}` has α of {}, Γ of {} and s of {} entries, not {d}, {} and {k}",
+                return Err(Inconsistent(format!(
+                    "task `{key}` has α of {}, Γ of {} and s of {} entries, not {d}, {} and {k}",
                     task.alpha.len(),
                     task.hessian.len(),
                     task.coefficients.len(),
                     d * d
-                ));
+                )));
             }
             if !(finite(&task.alpha) && finite(&task.hessian) && finite(&task.coefficients)) {
-                return Err(format!("inconsistent: task `{key}` has a non-finite entry"));
+                return Err(Inconsistent(format!("task `{key}` has a non-finite entry")));
             }
         }
         Ok(Learner {
@@ -168,43 +174,6 @@ impl Learner {
             sessions: payload.sessions,
         })
     }
-}
-
-/// The payload of a version 1 file: a header line
-/// `pgella-checkpoint v1 fnv1a64=<16 hex digits> bytes=<n>`, then `n` bytes of JSON whose
-/// FNV-1a hash the header gives.
-fn version_one(bytes: &[u8]) -> Result<Payload, String> {
-    let newline = bytes.iter().position(|&b| b == b'\n').ok_or("truncated: no header line")?;
-    let header =
-        std::str::from_utf8(&bytes[..newline]).map_err(|_| "not a PG-ELLA checkpoint (binary header)")?;
-    let body = &bytes[newline + 1..];
-    let fields: Vec<&str> = header.split(' ').collect();
-    if fields.first() != Some(&MAGIC) || fields.len() != 4 {
-        return Err(format!("not a PG-ELLA checkpoint (header `{header}`)"));
-    }
-    let version: u32 = fields[1]
-        .strip_prefix('v')
-        .and_then(|v| v.parse().ok())
-        .ok_or(format!("bad version field `{}`", fields[1]))?;
-    if version != 1 {
-        return Err(format!("a header line of format v{version}; only v1 files have one"));
-    }
-    let hash = fields[2]
-        .strip_prefix("fnv1a64=")
-        .and_then(|h| u64::from_str_radix(h, 16).ok())
-        .ok_or("bad checksum field")?;
-    let len: usize =
-        fields[3].strip_prefix("bytes=").and_then(|n| n.parse().ok()).ok_or("bad length field")?;
-    if body.len() < len {
-        return Err(format!("truncated: {} of {len} bytes", body.len()));
-    }
-    if body.len() > len {
-        return Err(format!("corrupted: {} bytes where the header says {len}", body.len()));
-    }
-    if fnv1a(body) != hash {
-        return Err("corrupted: the checksum does not match".into());
-    }
-    serde_json::from_slice(body).map_err(|e| format!("corrupted: {e}"))
 }
 
 /// Writes `bytes` to `path` atomically: a uniquely named temporary file beside it, flushed to

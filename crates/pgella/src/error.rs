@@ -32,6 +32,9 @@ pub enum Error {
         /// The cause.
         source: linalg_kron::Error,
     },
+    /// The basis system could not be set up (before any task).
+    #[error("basis system: {0}")]
+    System(linalg_kron::Error),
     /// The coefficient lasso failed.
     #[error("task `{task}`: coefficient lasso failed: {source}")]
     Lasso {
@@ -57,13 +60,43 @@ pub enum Error {
         source: std::io::Error,
     },
     /// A checkpoint file is not one this version can read.
-    #[error("checkpoint {}: {reason}", path.display())]
+    #[error("checkpoint {}: {source}", path.display())]
     Checkpoint {
         /// The file.
         path: PathBuf,
         /// What is wrong with it.
-        reason: String,
+        source: CheckpointError,
     },
+}
+
+/// Why checkpoint bytes do not restore a learner.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CheckpointError {
+    /// Not a PG-ELLA checkpoint at all.
+    #[error("not a PG-ELLA checkpoint ({0})")]
+    NotACheckpoint(String),
+    /// Written by a newer version of the format.
+    #[error("written by a newer version (format v{version}); this build reads v{}", crate::FORMAT_VERSION)]
+    Newer {
+        /// The file's format version.
+        version: u64,
+    },
+    /// Of an older version of the format, which this build no longer reads.
+    #[error("format v{version}, which this build no longer reads (it reads v{})", crate::FORMAT_VERSION)]
+    Older {
+        /// The file's format version.
+        version: u64,
+    },
+    /// The file ends early.
+    #[error("truncated: {0}")]
+    Truncated(String),
+    /// The bytes are damaged: unparsable, or the checksum does not match.
+    #[error("corrupted: {0}")]
+    Corrupted(String),
+    /// Intact, but describes no valid learner (sizes that disagree, non-finite entries).
+    #[error("inconsistent: {0}")]
+    Inconsistent(String),
 }
 
 /// `Result` with this crate's [`Error`].

@@ -17,6 +17,11 @@ use serde::{Deserialize, Serialize};
 use crate::config::{FirstVisit, ValidConfig};
 use crate::error::{Error, Result};
 
+/// The random stream of a column re-initialization, per session (the tag is ASCII "reinit").
+const REINIT_STREAM: u64 = 0x7265_696e_6974;
+/// The random stream of a first visit's random sampling parameters, per task ("first").
+const FIRST_VISIT_STREAM: u64 = 0x0066_6972_7374;
+
 /// What the learner keeps of a task: its single-task parameters `α(t)`, Hessian `Γ(t)` and
 /// coefficients `s(t)` from its last session.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -113,8 +118,7 @@ impl Learner {
             return Err(Error::Config { field: "d", value: "0".into(), reason: "must be at least 1" });
         }
         let c = config.get();
-        let system = BasisSystem::new(d, c.k, c.lambda)
-            .map_err(|source| Error::Basis { task: String::new(), source })?;
+        let system = BasisSystem::new(d, c.k, c.lambda).map_err(Error::System)?;
         Ok(Self { config, d, basis: Mat::zeros(d, c.k), tasks: BTreeMap::new(), system, sessions: 0 })
     }
 
@@ -250,7 +254,7 @@ impl Learner {
     /// unit vector, seeded by the run seed and the session number.
     fn reinitialize_zero_columns(&self, basis: &mut Mat<f64>) -> usize {
         let c = self.config.get();
-        let mut rng = ChaCha8Rng::seed_from_u64(crate::mix(c.seed, 0x7265_696e_6974, self.sessions));
+        let mut rng = ChaCha8Rng::seed_from_u64(crate::mix(c.seed, REINIT_STREAM, self.sessions));
         let mut count = 0;
         for j in 0..basis.ncols() {
             let norm_sq: f64 = (0..self.d).map(|i| basis[(i, j)] * basis[(i, j)]).sum();
@@ -287,7 +291,8 @@ impl Learner {
                 what: "first_visit = initial needs an initial policy".into(),
             }),
             (FirstVisit::Random { scale }, _) => {
-                let mut rng = ChaCha8Rng::seed_from_u64(crate::mix(c.seed, 0x0066_6972_7374, task_hash(key)));
+                let mut rng =
+                    ChaCha8Rng::seed_from_u64(crate::mix(c.seed, FIRST_VISIT_STREAM, task_hash(key)));
                 Ok((0..self.d)
                     .map(|_| scale * Distribution::<f64>::sample(&StandardNormal, &mut rng))
                     .collect())

@@ -7,7 +7,7 @@ mod learner;
 
 pub use checkpoint::{FORMAT_VERSION, fnv1a, write_atomic, write_atomic_with};
 pub use config::{Config, FirstVisit, ValidConfig};
-pub use error::{Error, Result};
+pub use error::{CheckpointError, Error, Result};
 /// The faer version whose matrix types appear in this crate's API.
 pub use faer;
 pub use learner::{Learner, SessionReport, TaskState, fit_coefficients};

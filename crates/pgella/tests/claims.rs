@@ -4,7 +4,7 @@ use dynamics::Domain;
 use faer::linalg::solvers::Solve;
 use faer::{Mat, Side};
 use lasso::{GramLasso, Options};
-use pgella::{Config, Error, FirstVisit, Learner};
+use pgella::{CheckpointError, Config, Error, FirstVisit, Learner};
 use policy_gradient::{Enac, Features, HessianForm, LinearGaussianPolicy, PolicyGradient, StepRule};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -310,29 +310,38 @@ fn checkpoints_detect_truncation_corruption_and_newer_versions() {
     let mut back = Learner::from_checkpoint_bytes(&bytes).unwrap();
     assert_eq!(back.to_checkpoint_bytes(), bytes);
     let truncated = &bytes[..bytes.len() - 10];
-    assert!(Learner::from_checkpoint_bytes(truncated).unwrap_err().contains("truncated"));
+    assert!(matches!(Learner::from_checkpoint_bytes(truncated), Err(CheckpointError::Truncated(_))));
     let mut corrupted = bytes.clone();
     let at = corrupted.len() - 30;
     corrupted[at] = if corrupted[at] == b'1' { b'2' } else { b'1' };
-    assert!(Learner::from_checkpoint_bytes(&corrupted).unwrap_err().contains("corrupted"));
+    assert!(matches!(Learner::from_checkpoint_bytes(&corrupted), Err(CheckpointError::Corrupted(_))));
     let text = String::from_utf8(bytes.clone()).unwrap();
     assert!(text.contains("\"version\": 2"), "{}", &text[..100]);
     let newer = text.replacen("\"version\": 2", "\"version\": 3", 1);
-    assert!(Learner::from_checkpoint_bytes(newer.as_bytes()).unwrap_err().contains("newer version"));
+    assert_eq!(
+        Learner::from_checkpoint_bytes(newer.as_bytes()).unwrap_err(),
+        CheckpointError::Newer { version: 3 }
+    );
     // Any JSON parser and CRC-32 check it: the payload is JSON text, its CRC-32 in the file.
     let document: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
     let payload = document["payload"].as_str().unwrap();
     assert_eq!(document["crc32"].as_str().unwrap(), format!("{:08x}", crc32fast::hash(payload.as_bytes())));
     let state: serde_json::Value = serde_json::from_str(payload).unwrap();
     assert_eq!(state["basis"].as_array().unwrap().len(), d * k);
-    // A file of the first format (a header line, then the payload) still restores.
+    // A file of the first format (a header line, then the payload) is refused as older.
     assert_eq!(
-        Learner::from_checkpoint_bytes(&version_one(payload.as_bytes())).unwrap().to_checkpoint_bytes(),
-        bytes
+        Learner::from_checkpoint_bytes(&version_one(payload.as_bytes())).unwrap_err(),
+        CheckpointError::Older { version: 1 }
     );
-    assert!(
-        Learner::from_checkpoint_bytes(b"hello\nworld").unwrap_err().contains("not a PG-ELLA checkpoint")
+    let older = text.replacen("\"version\": 2", "\"version\": 1", 1);
+    assert_eq!(
+        Learner::from_checkpoint_bytes(older.as_bytes()).unwrap_err(),
+        CheckpointError::Older { version: 1 }
     );
+    assert!(matches!(
+        Learner::from_checkpoint_bytes(b"hello\nworld"),
+        Err(CheckpointError::NotACheckpoint(_))
+    ));
 
     let dir = std::env::temp_dir().join(format!("pgella-ckpt-{}", std::process::id()));
     let path = dir.join("learner.ckpt");
@@ -416,7 +425,12 @@ fn checkpoints_with_a_valid_checksum_but_inconsistent_content_are_refused() {
     // The unedited, resealed body is accepted (the helper is right).
     assert!(Learner::from_checkpoint_bytes(&resealed(&bytes, |_| ())).is_ok());
     let refused = |edit: &dyn Fn(&mut serde_json::Value), what: &str| {
-        let message = Learner::from_checkpoint_bytes(&resealed(&bytes, edit)).unwrap_err();
+        let error = Learner::from_checkpoint_bytes(&resealed(&bytes, edit)).unwrap_err();
+        let message = error.to_string();
+        assert!(
+            matches!(error, CheckpointError::Corrupted(_) | CheckpointError::Inconsistent(_)),
+            "{error:?}"
+        );
         assert!(message.contains(what), "expected {what:?} in {message}");
     };
     refused(&|v| v["config"]["inner_steps"] = 0.into(), "inner_steps");

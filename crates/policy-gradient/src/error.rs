@@ -51,6 +51,18 @@ pub enum Error {
     /// The batch is empty.
     #[error("the batch holds no trajectories")]
     EmptyBatch,
+    /// An estimator's own setting is out of range (eNAC's ridge, the Hessian's ridge).
+    #[error("invalid estimator setting: {what} = {value}: must be finite and ≥ 0")]
+    InvalidEstimator {
+        /// Which setting.
+        what: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// eNAC's least-squares regression gave a non-finite solution from finite inputs (a
+    /// rank-deficient design beyond what the column scaling and the ridge absorb).
+    #[error("the eNAC regression's solution is not finite; add a ridge or more trajectories")]
+    RegressionFailed,
     /// A policy parameter is not finite, or a standard deviation not positive.
     #[error("invalid policy: {what}")]
     InvalidPolicy {

@@ -161,7 +161,7 @@ impl Estimator for Enac {
         let d = policy.dim();
         let count = batch.len();
         if !(self.ridge.is_finite() && self.ridge >= 0.0) {
-            return Err(Error::InvalidStep { what: "eNAC ridge", value: self.ridge });
+            return Err(Error::InvalidEstimator { what: "eNAC ridge", value: self.ridge });
         }
         if self.ridge == 0.0 && count < d + 1 {
             return Err(Error::TooFewTrajectories { got: count, needed: d + 1 });
@@ -197,7 +197,7 @@ impl Estimator for Enac {
         let solution = design.qr().solve_lstsq(&target);
         let coefficients: Vec<f64> = (0..=d).map(|j| solution[(j, 0)] / scale[j]).collect();
         if coefficients.iter().any(|v| !v.is_finite()) {
-            return Err(Error::NonFinite { trajectory: 0, what: "score" });
+            return Err(Error::RegressionFailed);
         }
         let scores: Vec<&[f64]> =
             batch.trajectories.iter().map(|t| t.discounted_score_sum.as_slice()).collect();
@@ -242,7 +242,7 @@ pub fn hessian<F: FeatureMap>(
         });
     }
     if !(ridge.is_finite() && ridge >= 0.0) {
-        return Err(Error::InvalidStep { what: "Hessian ridge", value: ridge });
+        return Err(Error::InvalidEstimator { what: "Hessian ridge", value: ridge });
     }
     let (n, m, d) = (policy.n, policy.m, policy.dim());
     let mut outer = vec![0.0; n * n];

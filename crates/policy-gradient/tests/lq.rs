@@ -696,3 +696,20 @@ fn the_kl_step_is_never_a_silent_zero_for_huge_returns() {
     // A zero direction is a zero step (no information), not an error.
     assert_eq!(rule.step(&estimate(0.0)).unwrap(), vec![0.0, 0.0]);
 }
+
+/// A bad ridge is reported as the estimator setting it is, naming it and its value.
+#[test]
+fn a_bad_ridge_is_an_estimator_setting_error() {
+    let env = scalar_system();
+    let k = faer::mat![[-0.5, -0.5]];
+    let policy = policy(&env, &k, vec![0.5]);
+    let mut batch = Batch::new(8, 20, 0.99);
+    rollout(&env, &policy, Stream { seed: 1, task: 0, iteration: 0 }, 8, &mut batch).unwrap();
+    for ridge in [-1.0, f64::NAN, f64::INFINITY] {
+        let error = Enac { ridge }.estimate(&batch, &policy).unwrap_err();
+        assert!(matches!(error, Error::InvalidEstimator { what: "eNAC ridge", .. }), "{error:?}");
+        assert!(error.to_string().contains("eNAC ridge"), "{error}");
+        let error = hessian(&batch, &policy, HessianForm::Fisher, ridge).unwrap_err();
+        assert!(matches!(error, Error::InvalidEstimator { what: "Hessian ridge", .. }), "{error:?}");
+    }
+}

@@ -20,6 +20,9 @@ use std::time::{Duration, SystemTime};
 use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
+/// The tag of a claim's token (ASCII "lock"): a value unlikely to repeat, not a random stream.
+const LOCK_TOKEN: u64 = 0x6c6f_636b;
+
 /// Shard `index` of `count` (written `I/N`, `0 ≤ I < N`): unit `u` of a run belongs to shard
 /// `u mod N`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -73,7 +76,7 @@ impl Holder {
             let host = gethostname::gethostname().to_string_lossy().into_owned();
             let pid = std::process::id();
             let nanos = SystemTime::now().duration_since(SystemTime::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
-            let token = policy_gradient::derive_seed(nanos as u64, u64::from(pid), 0x6c6f_636b);
+            let token = policy_gradient::derive_seed(nanos as u64, u64::from(pid), LOCK_TOKEN);
             Self { host, pid, token }
         })
     }

@@ -26,6 +26,10 @@ use super::state::{self, load, save};
 
 pub use policy_gradient::derive_seed as mix;
 
+/// The random streams of a run, each `mix(seed, TAG, index)`: each seed index's own base seed
+/// (from the experiment's), and under it the task draws, the session order, the learner, the
+/// evaluation curves' training and evaluation streams, the pre-training and the random basis.
+const SEEDS: u64 = 0;
 const TASK_DRAWS: u64 = 1;
 const SESSION_ORDER: u64 = 2;
 const LEARNING: u64 = 3;
@@ -780,7 +784,7 @@ pub fn seed_tasks(
     ranges: &AnyRanges,
     seed_index: usize,
 ) -> anyhow::Result<(u64, Vec<AnyTask>, Vec<Vec<f64>>)> {
-    let seed = mix(experiment.seed, 0, seed_index as u64);
+    let seed = mix(experiment.seed, SEEDS, seed_index as u64);
     let tasks: Vec<AnyTask> =
         (0..experiment.tasks).map(|i| ranges.sample(task_seed(seed, i))).collect::<Result<_, _>>()?;
     let initial = tasks.iter().map(|t| initial_policy(experiment, t)).collect::<anyhow::Result<_>>()?;
@@ -953,13 +957,15 @@ mod tests {
     fn the_base_learner_is_chosen_in_the_config() {
         let (enac, ranges) = quick_sm();
         let text = std::fs::read_to_string(experiment_path(Domain::MassSpring)).unwrap();
-        let with = |estimator: &str| {
-            let text = text.replacen("[base]\n", &format!("[base]\nestimator = \"{estimator}\"\n"), 1);
-            Experiment::parse(&text).unwrap().0.quick()
+        assert!(text.contains("estimator = \"enac\"\n"));
+        let with = |line: &str| {
+            let text = text.replacen("estimator = \"enac\"\n", line, 1);
+            Experiment::parse(&text).map(|(e, _)| e.quick())
         };
-        assert_eq!(with("enac"), enac);
-        assert_eq!(fingerprint(&with("enac")), fingerprint(&enac));
-        let reinforce = with("reinforce");
+        let without = with("").unwrap();
+        assert_eq!(without, enac);
+        assert_eq!(fingerprint(&without), fingerprint(&enac));
+        let reinforce = with("estimator = \"reinforce\"\n").unwrap();
         assert_eq!(reinforce.estimator(), AnyEstimator::Reinforce(policy_gradient::Reinforce));
         assert_ne!(fingerprint(&reinforce), fingerprint(&enac));
         let (dir_a, dir_b) = (scratch("enac"), scratch("reinforce"));
@@ -973,10 +979,7 @@ mod tests {
         let summary = super::super::outputs::summarize(&reinforce, &b.curves, &b.learning);
         let report = super::super::outputs::report(&reinforce, &summary, &b.timing, true);
         assert!(report.contains("Standard REINFORCE") && !report.contains("eNAC"), "{report}");
-        let message = format!(
-            "{:#}",
-            Experiment::parse(&text.replacen("[base]\n", "[base]\nestimator = \"npg\"\n", 1)).unwrap_err()
-        );
+        let message = format!("{:#}", with("estimator = \"npg\"\n").unwrap_err());
         assert!(message.contains("npg"), "{message}");
         let _ = (std::fs::remove_dir_all(dir_a), std::fs::remove_dir_all(dir_b));
     }

@@ -3,7 +3,6 @@
 use faer::Mat;
 
 use super::block::{Block, Factor};
-use super::compensated::two_sum;
 use super::{BasisSystem, SolveStats, Structure, UpdateStrategy};
 
 /// The complete state of a [`BasisSystem`] with no pending work, as plain data: serialize it
@@ -29,8 +28,7 @@ struct BlockSnapshot {
     b_lo: Vec<f64>,
     b_eff: Vec<f64>,
     factor: Option<(Vec<f64>, f64)>,
-    /// Whether the factor has drifted (absent in older snapshots: not known to have).
-    #[serde(default)]
+    /// Whether the factor has drifted.
     drifted: bool,
 }
 
@@ -106,7 +104,7 @@ impl BasisSystem {
                         Some(factor)
                     }
                 };
-                let mut block = Block {
+                let block = Block {
                     a: vec_to_mat(&b.a, size, size)?,
                     a_lo: vec_to_mat(&b.a_lo, size, size)?,
                     b: vec_to_mat(&b.b, size, 1)?,
@@ -117,13 +115,6 @@ impl BasisSystem {
                     index,
                     n: d / m,
                 };
-                // Snapshots written before the pairs were kept normalized.
-                for j in 0..size {
-                    for i in j..size {
-                        let (hi, lo) = (block.a[(i, j)], block.a_lo[(i, j)]);
-                        (block.a[(i, j)], block.a_lo[(i, j)]) = two_sum(hi, lo);
-                    }
-                }
                 Some(block)
             })
             .collect::<Option<Vec<_>>>()?;
