@@ -8,9 +8,9 @@ use std::time::Instant;
 
 use dynamics::Domain;
 
-use crate::reproduce::progress::Progress;
-use crate::reproduce::stats::Interval;
-use crate::reproduce::{Experiment, Start, StepKind, evaluate_tasks, experiment_path, seed_tasks};
+use crate::experiment::progress::Progress;
+use crate::experiment::stats::Interval;
+use crate::experiment::{Experiment, Start, StepKind, evaluate_tasks, experiment_path, seed_tasks};
 
 /// Arguments of `baseline`.
 #[derive(Debug, clap::Args)]

@@ -3,6 +3,7 @@
 mod baseline;
 mod bench_report;
 mod cli;
+mod experiment;
 mod io;
 mod reproduce;
 mod simulate;

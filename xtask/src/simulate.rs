@@ -10,8 +10,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+use crate::experiment::{Experiment, experiment_path};
 use crate::io::write_atomic;
-use crate::reproduce::{Experiment, experiment_path};
 
 /// The stream of a simulation's initial state and random actions: the task seed XOR this tag
 /// (ASCII "SIMULATE"), so that it never coincides with the task draw's own stream.
@@ -332,8 +332,8 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
         let (experiment, ranges) = Experiment::load(&experiment_path(Domain::MassSpring)).unwrap();
         let experiment = experiment.quick();
-        let progress = crate::reproduce::progress::Progress::new();
-        crate::reproduce::run_experiment(&experiment, &ranges, &dir, ("test", true), false, None, &progress)
+        let progress = crate::experiment::progress::Progress::new();
+        crate::experiment::run_experiment(&experiment, &ranges, &dir, ("test", true), false, None, &progress)
             .unwrap();
         let learned = dir.join("learned.json");
         let out = dir.join("trajectory.csv");

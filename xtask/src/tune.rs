@@ -13,7 +13,7 @@ use policy_gradient::{
 };
 use rayon::prelude::*;
 
-use crate::reproduce::{Experiment, experiment_path, learner_config, mix};
+use crate::experiment::{Experiment, experiment_path, learner_config, mix};
 
 /// The random streams of `tune`, under its own seed `mix(experiment seed, TUNE, 0)` (the tag is
 /// ASCII "tune"): its task draws, each task's line search, and each fold's learner.
@@ -46,7 +46,7 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
         LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, p, experiment.policy.sigma.clone())?;
     let initial: Vec<Vec<f64>> = tasks
         .iter()
-        .map(|t| crate::reproduce::initial_policy(&experiment, t))
+        .map(|t| crate::experiment::initial_policy(&experiment, t))
         .collect::<anyhow::Result<_>>()?;
 
     // Step size: the paper's line search on 10 trajectories of 150 steps, on three tasks.

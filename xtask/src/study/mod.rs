@@ -39,10 +39,10 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 
-use crate::reproduce::progress::Progress;
+use crate::experiment::progress::Progress;
 use dynamics::AnyRanges;
 
-use crate::reproduce::{Experiment, configure_threads, run_experiment};
+use crate::experiment::{Experiment, configure_threads, run_experiment};
 
 /// Arguments of `study`.
 #[derive(Debug, clap::Args)]
@@ -71,7 +71,7 @@ pub struct StudyArgs {
     /// Compute only shard `I` of `N` (`I/N`) of every variant's units (as `reproduce
     /// --shard`); a final `--resume` without it writes the outputs.
     #[arg(long)]
-    shard: Option<crate::reproduce::Shard>,
+    shard: Option<crate::experiment::Shard>,
 }
 
 /// A validated study: its variants' experiments, ready to run.

@@ -8,9 +8,9 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use super::{Study, Variant};
+use crate::experiment::stats::Interval;
+use crate::experiment::{CurveSummary, Summary, Timing, decimals, reading_text};
 use crate::io::write_atomic;
-use crate::reproduce::stats::Interval;
-use crate::reproduce::{CurveSummary, Summary, Timing, decimals, reading_text};
 
 /// One variant's findings, each a mean and 95% interval over seeds. The differences are paired:
 /// per seed, on the same tasks and random streams.

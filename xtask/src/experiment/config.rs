@@ -637,7 +637,7 @@ mod tests {
         assert!(message.contains("key `policy.lqr_q` has 1 entries: `linear` has 2 states"), "{message}");
         // On an oscillator the LQR gain stabilizes: the closed loop's trajectories shrink.
         let task = ranges.sample(3).unwrap();
-        let theta = crate::reproduce::initial_policy(&experiment, &task).unwrap();
+        let theta = crate::experiment::initial_policy(&experiment, &task).unwrap();
         assert!(theta[..2].iter().all(|v| *v < 0.0) && theta[2] == 0.0, "{theta:?}");
         let AnyTask::Linear(t) = &task else { unreachable!() };
         let (mut x, mut scratch) = (vec![1.0, 0.0], dynamics::Environment::scratch(&task));

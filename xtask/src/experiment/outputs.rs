@@ -791,7 +791,7 @@ fn fmt_share(iv: &Interval) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::reproduce::protocol::experiment_path;
+    use crate::experiment::protocol::experiment_path;
 
     #[test]
     fn the_summary_names_the_compiler_it_was_built_with() {

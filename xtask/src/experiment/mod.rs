@@ -1,0 +1,117 @@
+//! The experiment layer under the subcommands (`reproduce`, `study`, `baseline`, `tune`,
+//! `simulate`): an experiment file validated (`config`), its protocol run unit by unit and
+//! resumable (`protocol`, `state`, `claim`), its statistics (`stats`), progress and outputs
+//! (`outputs`: curves, learned policies, summary, figure, report).
+
+pub mod claim;
+pub mod config;
+pub mod outputs;
+pub mod progress;
+pub mod protocol;
+mod state;
+pub mod stats;
+
+use std::path::Path;
+
+use anyhow::Context;
+use dynamics::AnyRanges;
+
+pub use claim::Shard;
+pub use config::Experiment;
+pub use config::StepKind;
+pub use outputs::{CurveSummary, Summary, decimals, reading_text};
+pub use protocol::Timing;
+pub use protocol::{Start, evaluate_tasks, experiment_path, initial_policy, learner_config, mix, seed_tasks};
+
+/// Sizes the global thread pool (`None`: all cores). The results do not depend on it.
+pub fn configure_threads(threads: Option<usize>) -> anyhow::Result<()> {
+    if let Some(threads) = threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build_global()
+            .context("configuring the thread pool")?;
+    }
+    Ok(())
+}
+
+/// Runs one validated experiment into `out` (resumable) and writes its `curves.csv`,
+/// `curves_by_task.csv`, `learned.json`, `summary.json`, `figure.svg` and `report.md`; `name`
+/// titles the figure (the paper's protocol, a config, a study's variant).
+pub fn run_experiment(
+    experiment: &Experiment,
+    ranges: &AnyRanges,
+    out: &Path,
+    (name, quick): (&str, bool),
+    resume: bool,
+    shard: Option<Shard>,
+    progress: &progress::Progress,
+) -> anyhow::Result<Option<(Summary, Timing)>> {
+    let _lock = lock(out, shard.is_some())?;
+    let Some(protocol::Outcome { curves, timing, learning, learned }) =
+        protocol::run_shard(experiment, ranges, out, resume, shard, progress)?
+    else {
+        progress.finish();
+        return Ok(None);
+    };
+    progress.finish();
+    let summary = outputs::summarize(experiment, &curves, &learning);
+    outputs::write_curves(out, &curves)?;
+    outputs::write_curves_by_task(out, &curves)?;
+    outputs::write_learned(out, experiment, &learned)?;
+    outputs::write_summary(out, experiment, &summary, &timing, quick)?;
+    outputs::write_figure(out, experiment, &curves, name, quick)?;
+    outputs::write_report(out, experiment, &summary, &timing, quick)?;
+    Ok(Some((summary, timing)))
+}
+
+/// A lock on `out` for the whole run: exclusive for a run without shards, so that two such runs
+/// never share an output folder, and shared by the shards of one run, so that a run without
+/// shards is refused while shards are at work (and the other way round). The operating system
+/// releases it when the process ends, how ever it ends, so a killed run can be resumed at
+/// once. Across machines, where the filesystem may not share such locks, the per-unit claims
+/// (`state/locks/`) keep the units apart.
+///
+/// # Errors
+/// When `out` cannot be created, or a run it excludes holds it.
+pub fn lock(out: &Path, shared: bool) -> anyhow::Result<std::fs::File> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let path = out.join(".lock");
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    let attempt = if shared { file.try_lock_shared() } else { file.try_lock() };
+    match attempt {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => anyhow::bail!(
+            "{} is in use by another run{} (it holds {}); wait for it to finish or choose another --out",
+            out.display(),
+            if shared { " without --shard" } else { "" },
+            path.display()
+        ),
+        Err(std::fs::TryLockError::Error(e)) => Err(e).with_context(|| format!("locking {}", path.display())),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_second_run_on_the_same_folder_is_refused_until_the_first_ends() {
+        let dir = std::env::temp_dir().join(format!("pgella-lock-{}", std::process::id()));
+        let first = super::lock(&dir, false).unwrap();
+        let message = format!("{:#}", super::lock(&dir, false).unwrap_err());
+        assert!(message.contains("is in use by another run"), "{message}");
+        let message = format!("{:#}", super::lock(&dir, true).unwrap_err());
+        assert!(message.contains("in use by another run without --shard"), "{message}");
+        drop(first);
+        // Shards share the folder, and keep a run without shards out.
+        let (a, b) = (super::lock(&dir, true).unwrap(), super::lock(&dir, true).unwrap());
+        assert!(super::lock(&dir, false).is_err());
+        drop((a, b));
+        let again = super::lock(&dir, false).unwrap();
+        drop(again);
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
