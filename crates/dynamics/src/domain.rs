@@ -263,6 +263,10 @@ impl AnyTask {
     pub fn initial_mean(&self) -> &[f64] {
         dispatch!(self, t => &t.initial_mean)
     }
+    /// The per-component bounds `|x_i − g_i| ≤ bounds[i]`; beyond them a trajectory leaves.
+    pub fn bounds(&self) -> &[f64] {
+        dispatch!(self, t => &t.bounds)
+    }
     /// The per-component bounds `|x_i − g_i|` of the domain, to change them (e.g. to
     /// `f64::INFINITY` for trajectories that never leave).
     pub fn bounds_mut(&mut self) -> &mut [f64] {

@@ -1,0 +1,114 @@
+"""Type stubs of the Rust core (``pgella._core``)."""
+
+from os import PathLike
+from typing import Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+F64 = npt.NDArray[np.float64]
+
+class PgellaError(ValueError):
+    """An error reported by the Rust core, with its message."""
+
+class Env:
+    """One task of a domain, stepped by hand."""
+
+    def __init__(self, domain: str, task_seed: int = 0, horizon: int = 150) -> None: ...
+    def reset(self, seed: int) -> F64: ...
+    def step(self, action: F64) -> tuple[F64, float, bool, bool]: ...
+    @property
+    def state_dim(self) -> int: ...
+    @property
+    def action_dim(self) -> int: ...
+    @property
+    def goal(self) -> F64: ...
+    @property
+    def bounds(self) -> F64: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def worst_reward(self) -> float: ...
+    @property
+    def domain(self) -> str: ...
+    @property
+    def task_seed(self) -> int: ...
+    @property
+    def parameters_json(self) -> str: ...
+    @property
+    def state_names(self) -> list[str]: ...
+    @property
+    def action_names(self) -> list[str]: ...
+
+def rollout(
+    domain: str,
+    task_seed: int,
+    theta: F64,
+    sigma: F64,
+    trajectories: int,
+    horizon: int = 150,
+    seed: int = 0,
+    iteration: int = 0,
+    gamma: float = 0.99,
+) -> dict[str, np.ndarray]:
+    """``states (N, H, p)``, ``actions (N, H, m)``, ``rewards (N, H)`` (NaN after a trajectory
+    left), ``steps (N,)``, ``terminated (N,)``, ``average_reward (N,)``, ``discounted_return (N,)``."""
+
+def estimate(
+    method: str,
+    theta: F64,
+    sigma: F64,
+    goal: F64,
+    states: Sequence[F64],
+    actions: Sequence[F64],
+    rewards: Sequence[F64],
+    terminated: Sequence[bool],
+    horizon: int,
+    worst_reward: float,
+    gamma: float = 0.99,
+    ridge: float = 1e-6,
+) -> tuple[F64, F64]:
+    """``(direction, fisher)`` of ``"enac"`` or ``"reinforce"`` from logged trajectories."""
+
+class Learner:
+    """The PG-ELLA learner (Algorithm 1)."""
+
+    def __init__(self, d: int, k: int, mu: float, lam: float, seed: int = 0, hessian_ridge: float = 1e-6) -> None: ...
+    def update(self, key: str, alpha: F64, gamma: F64) -> tuple[bool, float]: ...
+    def session_from_trajectories(
+        self,
+        key: str,
+        states: Sequence[F64],
+        actions: Sequence[F64],
+        rewards: Sequence[F64],
+        terminated: Sequence[bool],
+        theta: F64,
+        sigma: F64,
+        goal: F64,
+        horizon: int,
+        worst_reward: float,
+        gamma: float = 0.99,
+        epsilon: float = 0.01,
+        ridge: float = 1e-6,
+    ) -> float: ...
+    def policy(self, key: str) -> F64: ...
+    def coefficients(self, key: str) -> F64: ...
+    @property
+    def basis(self) -> F64: ...
+    @property
+    def tasks(self) -> list[str]: ...
+    @property
+    def dim(self) -> int: ...
+    def save(self, path: str | PathLike[str]) -> None: ...
+    @staticmethod
+    def load(path: str | PathLike[str]) -> "Learner": ...
+
+def sample_task(domain: str, seed: int) -> str: ...
+def domains() -> list[str]: ...
+def lasso_design(x: F64, y: F64, mu: float, tolerance: float = 1e-12, max_iterations: int = 10000) -> F64:
+    """``min ‖y − Xw‖²/(2n) + μ‖w‖₁`` (scikit-learn's ``Lasso(alpha=μ, fit_intercept=False)``)."""
+def lasso_gram(
+    q: F64, c: F64, mu: float, y_sq: float = 0.0, tolerance: float = 1e-12, max_iterations: int = 10000
+) -> F64:
+    """``min wᵀQw − 2cᵀw + ‖y‖² + μ‖w‖₁``; with ``Q = XᵀX/n``, ``c = Xᵀy/n`` and ``2μ`` it is
+    ``lasso_design(X, y, μ)``."""

@@ -1,0 +1,82 @@
+"""The environments: gymnasium's checker, the documented behaviour, and bit-identical agreement
+with the Rust command line on the same seeds."""
+
+import csv
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+import pgella
+
+SIMULATE_STREAM = 0x5349_4D55_4C41_5445  # xtask simulate's initial-state stream tag
+
+
+def test_every_domain_passes_gymnasiums_checker():
+    checker = pytest.importorskip("gymnasium.utils.env_checker")
+    for name in pgella.domains():
+        env = pgella.envs.make(name, task_seed=2)
+        checker.check_env(env, skip_render_check=True)
+
+
+def test_reset_step_and_attributes():
+    env = pgella.envs.make("cp", task_seed=3, horizon=5)
+    obs, info = env.reset(seed=1)
+    assert obs.shape == (4,) and info == {}
+    again, _ = env.reset(seed=1)
+    np.testing.assert_array_equal(obs, again)
+    assert env.state_names == ["x", "x_dot", "theta", "theta_dot"]
+    assert env.action_names == ["F"]
+    assert set(env.parameters) == {"mc", "mp", "l", "i", "d"}
+    for h in range(5):
+        obs, reward, terminated, truncated, _ = env.step([0.0])
+        assert reward <= 0.0 and not terminated
+        assert truncated == (h == 4)
+    with pytest.raises(pgella.PgellaError, match="over"):
+        env.step([0.0])
+
+
+def test_bad_input_is_a_python_exception_with_the_rust_message():
+    with pytest.raises(pgella.PgellaError, match="unknown domain `cartpole`"):
+        pgella.envs.make("cartpole")
+    env = pgella.envs.make("sm")
+    env.reset(seed=0)
+    with pytest.raises(pgella.PgellaError):
+        env.step([1.0, 2.0])
+    with pytest.raises(pgella.PgellaError):
+        env.step([float("nan")])
+
+
+def test_leaving_the_bounds_terminates():
+    env = pgella.envs.make("cp", task_seed=1)
+    env.reset(seed=0)
+    for _ in range(150):
+        obs, reward, terminated, truncated, _ = env.step([1e6])
+        if terminated:
+            break
+    assert terminated and reward >= env.worst_reward
+    assert np.all(np.abs(obs - env.goal) <= env.bounds)
+
+
+@pytest.mark.skipif(shutil.which("cargo") is None, reason="needs cargo for the Rust side")
+@pytest.mark.parametrize("name", ["sm", "cp", "3cp", "quad", "linear"])
+def test_stepping_agrees_bit_for_bit_with_cargo_xtask_simulate(name, root, tmp_path):
+    seed = 5
+    out = tmp_path / f"{name}.csv"
+    subprocess.run(
+        ["cargo", "run", "-q", "-p", "xtask", "--", "simulate", name, "--task-seed", str(seed),
+         "--steps", "40", "--actions", "zero", "--out", str(out)],
+        cwd=root, check=True,
+    )
+    rows = list(csv.DictReader(out.open()))
+    env = pgella.envs.make(name, task_seed=seed, horizon=40)
+    obs, _ = env.reset(seed=seed ^ SIMULATE_STREAM)
+    names = env.state_names
+    for row in rows:
+        expected = np.array([float(row[n]) for n in names])
+        np.testing.assert_array_equal(obs, expected)
+        obs, reward, terminated, _, _ = env.step(np.zeros(len(env.action_names)))
+        assert reward == float(row["reward"])
+        if terminated:
+            break
