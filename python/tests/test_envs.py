@@ -80,3 +80,45 @@ def test_stepping_agrees_bit_for_bit_with_cargo_xtask_simulate(name, root, tmp_p
         assert reward == float(row["reward"])
         if terminated:
             break
+
+
+def test_sample_task_and_domains():
+    assert pgella.domains() == ["sm", "cp", "3cp", "quad", "linear"]
+    params = pgella.sample_task("sm", 4)
+    assert set(params) == {"k", "d", "m", "goal"}
+    assert 1.0 <= params["k"] <= 10.0 and 0.5 <= params["m"] <= 5.0
+    assert pgella.sample_task("sm", 4) == params != pgella.sample_task("sm", 5)
+    assert pgella.envs.make("sm", task_seed=4).parameters == params
+    with pytest.raises(pgella.PgellaError):
+        pgella.sample_task("nope", 0)
+
+
+def test_the_environments_work_without_gymnasium():
+    # A fresh interpreter in which `import gymnasium` fails.
+    code = (
+        "import sys; sys.modules['gymnasium'] = None\n"
+        "import pgella\n"
+        "env = pgella.envs.make('quad', task_seed=1)\n"
+        "assert env.observation_space is None and env.action_space is None\n"
+        "obs, info = env.reset(seed=2)\n"
+        "out = env.step([0.0] * 4)\n"
+        "assert len(out) == 5 and out[0].shape == (6,)\n"
+        "print('ok')\n"
+    )
+    import sys
+
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == "ok"
+
+
+def test_nothing_panics_on_degenerate_input():
+    # Empty logs, zero horizons and zero trajectories are errors, never a crash.
+    env = pgella.envs.make("sm")
+    with pytest.raises(pgella.PgellaError):
+        pgella.estimate("enac", np.zeros(3), np.ones(1), env.goal, [], [], [], [], 150, -1.0)
+    with pytest.raises(pgella.PgellaError):
+        pgella.rollout("sm", 0, np.zeros(3), np.ones(1), 0)
+    with pytest.raises(pgella.PgellaError):
+        pgella.envs.make("sm", horizon=0)
+    with pytest.raises(pgella.PgellaError):
+        pgella.Learner(0, 2, 1e-3, 1e-5)
