@@ -64,11 +64,6 @@ impl Domain {
         Self::ALL.into_iter().find(|d| d.name() == name)
     }
 
-    /// Whether the domain is one of the paper's four (Sec. 7.1).
-    pub fn in_paper(self) -> bool {
-        self != Self::Linear
-    }
-
     /// The state dimension `p` of every task of the domain.
     pub fn state_dim(self) -> usize {
         match self {
@@ -83,14 +78,17 @@ impl Domain {
     pub fn action_dim(self) -> usize {
         match self {
             Self::Quadrotor => 4,
-            _ => 1,
+            Self::MassSpring | Self::CartPole | Self::ThreeLink | Self::Linear => 1,
         }
     }
 
     /// Whether the domain's tasks have a linearization about their goal
     /// ([`AnyTask::linearization`]), from which an LQR initial policy can be computed.
     pub fn has_linearization(self) -> bool {
-        matches!(self, Self::Quadrotor | Self::Linear)
+        match self {
+            Self::Quadrotor | Self::Linear => true,
+            Self::MassSpring | Self::CartPole | Self::ThreeLink => false,
+        }
     }
 
     /// A scale for random exploratory actions, in the action's units: the standard deviation
@@ -290,7 +288,7 @@ impl AnyTask {
         match self {
             Self::Quadrotor(t) => Some(t.system.hover_linearization()),
             Self::Linear(t) => Some((t.system.a_matrix(), t.system.b_matrix())),
-            _ => None,
+            Self::MassSpring(_) | Self::CartPole(_) | Self::ThreeLink(_) => None,
         }
     }
     /// The system's parameters, serialized as the system's own fields (`k`, `d`, `m`, … for
