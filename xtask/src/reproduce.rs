@@ -84,7 +84,13 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             out.display()
         ));
         let name = args.config.as_deref().and_then(|c| c.file_stem()).map_or_else(
-            || "the paper's protocol".to_string(),
+            || {
+                if domain.in_paper() {
+                    "the paper's protocol".to_string()
+                } else {
+                    format!("the protocol of experiments/{domain}.toml")
+                }
+            },
             |s| format!("config {}", s.to_string_lossy()),
         );
         match run_experiment(

@@ -64,6 +64,14 @@ impl Domain {
         Self::ALL.into_iter().find(|d| d.name() == name)
     }
 
+    /// Whether the domain is one of the paper's four (Sec. 7.1); `linear` is this project's.
+    pub fn in_paper(self) -> bool {
+        match self {
+            Self::MassSpring | Self::CartPole | Self::ThreeLink | Self::Quadrotor => true,
+            Self::Linear => false,
+        }
+    }
+
     /// The state dimension `p` of every task of the domain.
     pub fn state_dim(self) -> usize {
         match self {
