@@ -139,7 +139,7 @@ fn an_environment_without_lanes_runs_one_trajectory_at_a_time() {
 /// by order one).
 #[test]
 fn recorded_trajectories_rebuild_the_batch_and_the_estimate() {
-    use policy_gradient::{Enac, Estimator, rollout_recorded};
+    use policy_gradient::rollout_recorded;
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     for domain in [Domain::MassSpring, Domain::CartPole, Domain::Quadrotor] {
         let task = domain.sample(4);
@@ -165,14 +165,7 @@ fn recorded_trajectories_rebuild_the_batch_and_the_estimate() {
         let rebuilt =
             Batch::from_trajectories(&policy, task.goal(), &recorded, HORIZON, 0.99, task.worst_reward())
                 .unwrap();
-        let (a, b) = (
-            Enac { ridge: 1e-6 }.estimate(&direct, &policy).unwrap(),
-            Enac { ridge: 1e-6 }.estimate(&rebuilt, &policy).unwrap(),
-        );
-        let scale = a.direction.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        for (x, y) in a.direction.iter().zip(&b.direction) {
-            assert!((x - y).abs() <= 1e-9 * scale, "{domain}: {x} against {y}");
-        }
+        assert_same_enac(&direct, &rebuilt, &policy, domain);
         for (s, r) in direct.trajectories.iter().zip(&rebuilt.trajectories) {
             assert_eq!(
                 (s.discounted_return, s.average_reward, s.steps),
@@ -299,7 +292,7 @@ impl FeatureMap for WithSines {
 /// the direct rollout's estimate.
 #[test]
 fn a_custom_feature_map_is_bit_identical_in_lockstep_and_rebuilds_from_logs() {
-    use policy_gradient::{Enac, Estimator, rollout_recorded};
+    use policy_gradient::rollout_recorded;
     let mut rng = ChaCha8Rng::seed_from_u64(21);
     for domain in Domain::ALL {
         let task = domain.sample(6);
@@ -315,7 +308,7 @@ fn a_custom_feature_map_is_bit_identical_in_lockstep_and_rebuilds_from_logs() {
         for (i, (a, b)) in lanes.trajectories.iter().zip(&reference.trajectories).enumerate() {
             assert_eq!(bits(a), bits(b), "{domain}, trajectory {i}");
         }
-        // Σφφᵀ's bias-by-bias entry counts the steps, and its sine block is not the state's.
+        // Σφφᵀ is the map's: its bias-by-bias entry counts the steps.
         let first = &reference.trajectories[0];
         let n = policy.n;
         assert_eq!(first.feature_outer[n * n - 1], first.steps as f64, "{domain}");
@@ -325,13 +318,26 @@ fn a_custom_feature_map_is_bit_identical_in_lockstep_and_rebuilds_from_logs() {
         let rebuilt =
             Batch::from_trajectories(&policy, task.goal(), &recorded, HORIZON, 0.99, task.worst_reward())
                 .unwrap();
-        let (a, b) = (
-            Enac { ridge: 1e-6 }.estimate(&reference, &policy).unwrap(),
-            Enac { ridge: 1e-6 }.estimate(&rebuilt, &policy).unwrap(),
-        );
-        let scale = a.direction.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        for (x, y) in a.direction.iter().zip(&b.direction) {
-            assert!((x - y).abs() <= 1e-9 * scale, "{domain}: {x} against {y}");
-        }
+        assert_same_enac(&reference, &rebuilt, &policy, domain);
+    }
+}
+
+/// eNAC gives the same direction from a direct rollout and from its recorded trajectories, to
+/// 1e-9 of its largest entry (`from_trajectories` forms ψ from the actions, the rollout from
+/// its noise, so the two differ by rounding only).
+fn assert_same_enac<F: FeatureMap>(
+    direct: &Batch,
+    rebuilt: &Batch,
+    policy: &LinearGaussianPolicy<F>,
+    domain: Domain,
+) {
+    use policy_gradient::{Enac, Estimator};
+    let (a, b) = (
+        Enac { ridge: 1e-6 }.estimate(direct, policy).unwrap(),
+        Enac { ridge: 1e-6 }.estimate(rebuilt, policy).unwrap(),
+    );
+    let scale = a.direction.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+    for (x, y) in a.direction.iter().zip(&b.direction) {
+        assert!((x - y).abs() <= 1e-9 * scale, "{domain}: {x} against {y}");
     }
 }
