@@ -10,7 +10,9 @@ use dynamics::Domain;
 
 use crate::experiment::progress::Progress;
 use crate::experiment::stats::Interval;
-use crate::experiment::{Experiment, Start, StepKind, evaluate_tasks, experiment_path, seed_tasks};
+use anyhow::Context;
+
+use crate::experiment::{Experiment, Start, StepKind, ValidExperiment, evaluate_tasks, experiment_path, seed_tasks};
 
 /// Arguments of `baseline`.
 #[derive(Debug, clap::Args)]
@@ -47,8 +49,9 @@ pub struct BaselineArgs {
 
 pub fn run(args: &BaselineArgs) -> anyhow::Result<()> {
     let path = args.config.clone().unwrap_or_else(|| experiment_path(args.domain));
-    let (mut experiment, ranges) = Experiment::load(&path)?;
-    override_settings(&mut experiment, args)?;
+    let mut experiment = ValidExperiment::load(&path)?.into_inner();
+    override_settings(&mut experiment, args);
+    let experiment = experiment.check().context("with the settings of the command line")?;
     let ev = &experiment.evaluation;
     println!(
         "{}: eNAC from the default initial policy, {} tasks × {} seeds, {} iterations of {} trajectories × {} steps, step {:?} {}",
@@ -67,7 +70,7 @@ pub fn run(args: &BaselineArgs) -> anyhow::Result<()> {
     let (mut improved, mut total) = (0, 0);
     let (mut in_bounds_start, mut in_bounds_end) = (vec![], vec![]);
     for seed_index in 0..experiment.seeds {
-        let (seed, tasks, starts) = seed_tasks(&experiment, &ranges, seed_index)?;
+        let (seed, tasks, starts) = seed_tasks(&experiment, seed_index)?;
         progress.phase(&format!("seed {} of {}", seed_index + 1, experiment.seeds), tasks.len() as u64);
         let (_, evaluations) =
             evaluate_tasks(&experiment, &tasks, &Start::Parameters(starts), seed, &progress)?;
@@ -118,29 +121,27 @@ pub fn run(args: &BaselineArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn override_settings(experiment: &mut Experiment, args: &BaselineArgs) -> anyhow::Result<()> {
+/// The command line's settings in place of the file's; [`Experiment::check`] then validates
+/// them as it validates the file's keys (`--seeds` is `seeds`, `--iterations` is
+/// `evaluation.iterations`, `--step-size` is `base.step_size`).
+fn override_settings(experiment: &mut Experiment, args: &BaselineArgs) {
     if let Some(seeds) = args.seeds {
-        anyhow::ensure!(seeds >= 1, "--seeds must be at least 1");
         experiment.seeds = seeds;
     }
     if let Some(tasks) = args.tasks {
-        anyhow::ensure!(tasks >= 1, "--tasks must be at least 1");
         experiment.tasks = tasks;
     }
     if let Some(seed) = args.seed {
         experiment.seed = seed;
     }
     if let Some(iterations) = args.iterations {
-        anyhow::ensure!(iterations >= 1, "--iterations must be at least 1");
         experiment.evaluation.iterations = iterations;
     }
     if let Some(step) = args.step {
         experiment.base.step = step;
     }
     if let Some(size) = args.step_size {
-        anyhow::ensure!(size.is_finite() && size > 0.0, "--step-size {size}: must be finite and positive");
         experiment.base.step_size = size;
     }
-    experiment.evaluation.every = experiment.evaluation.every.min(experiment.evaluation.iterations);
-    Ok(())
+    experiment.evaluation.every = experiment.evaluation.every.clamp(1, experiment.evaluation.iterations.max(1));
 }

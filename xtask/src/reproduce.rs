@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use dynamics::Domain;
 
 use crate::cli::Target;
-use crate::experiment::{Experiment, Shard, configure_threads, outputs, progress, protocol, run_experiment};
+use crate::experiment::{Shard, ValidExperiment, configure_threads, outputs, progress, protocol, run_experiment};
 
 /// Arguments of `reproduce`.
 #[derive(Debug, clap::Args)]
@@ -52,7 +52,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
     }
     for domain in domains {
         let path = args.config.clone().unwrap_or_else(|| protocol::experiment_path(domain));
-        let (mut experiment, ranges) = Experiment::load(&path)?;
+        let mut experiment = ValidExperiment::load(&path)?;
         if experiment.domain != domain {
             anyhow::bail!(
                 "{}: key `domain` = \"{}\", expected \"{}\"",
@@ -62,14 +62,13 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             );
         }
         if args.quick {
-            experiment = experiment.quick();
+            experiment = experiment.quick()?;
         }
         if let Some(seeds) = args.seeds {
-            anyhow::ensure!(seeds >= 1, "--seeds must be at least 1");
-            experiment.seeds = seeds;
+            experiment = experiment.with_seeds(seeds)?;
         }
         if let Some(seed) = args.seed {
-            experiment.seed = seed;
+            experiment = experiment.with_seed(seed);
         }
         let out = args.out.clone().map_or_else(
             || default_out(domain, args.config.as_deref(), args.seed, args.quick),
@@ -95,7 +94,6 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
         );
         match run_experiment(
             &experiment,
-            &ranges,
             &out,
             (&name, args.quick),
             args.resume,

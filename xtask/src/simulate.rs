@@ -10,7 +10,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::experiment::{Experiment, experiment_path};
+use crate::experiment::{ValidExperiment, experiment_path};
 use crate::io::write_atomic;
 
 /// The stream of a simulation's initial state and random actions: the task seed XOR this tag
@@ -134,8 +134,8 @@ fn chosen_policy(args: &SimulateArgs, path: &Path) -> anyhow::Result<Chosen> {
     let recorded = &seed["tasks"][args.task];
     let task_seed = recorded["task_seed"].as_u64().context("learned.json: a task without its task_seed")?;
     let config = args.config.clone().unwrap_or_else(|| experiment_path(args.system));
-    let (experiment, ranges) = Experiment::load(&config)?;
-    let task = ranges.sample(task_seed)?;
+    let experiment = ValidExperiment::load(&config)?;
+    let task = experiment.ranges().sample(task_seed)?;
     anyhow::ensure!(
         params(&task)? == recorded["params"],
         "{}'s ranges do not give task {} of {}: pass the run's experiment file with --config",
@@ -330,10 +330,9 @@ mod tests {
     fn a_learned_policy_runs_on_the_task_it_was_learned_for() {
         let dir = std::env::temp_dir().join(format!("xtask-simulate-policy-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let (experiment, ranges) = Experiment::load(&experiment_path(Domain::MassSpring)).unwrap();
-        let experiment = experiment.quick();
+        let experiment = ValidExperiment::load(&experiment_path(Domain::MassSpring)).unwrap().quick().unwrap();
         let progress = crate::experiment::progress::Progress::new();
-        crate::experiment::run_experiment(&experiment, &ranges, &dir, ("test", true), false, None, &progress)
+        crate::experiment::run_experiment(&experiment, &dir, ("test", true), false, None, &progress)
             .unwrap();
         let learned = dir.join("learned.json");
         let out = dir.join("trajectory.csv");

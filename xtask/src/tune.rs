@@ -13,7 +13,7 @@ use policy_gradient::{
 };
 use rayon::prelude::*;
 
-use crate::experiment::{Experiment, experiment_path, learner_config, mix};
+use crate::experiment::{ValidExperiment, experiment_path, mix};
 
 /// The random streams of `tune`, under its own seed `mix(experiment seed, TUNE, 0)` (the tag is
 /// ASCII "tune"): its task draws, each task's line search, and each fold's learner.
@@ -38,9 +38,9 @@ pub struct TuneArgs {
 
 pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     let path = args.config.clone().unwrap_or_else(|| experiment_path(args.domain));
-    let (experiment, ranges) = Experiment::load(&path)?;
+    let experiment = ValidExperiment::load(&path)?;
     let seed = mix(experiment.seed, TUNE, 0);
-    let tasks: Vec<_> = (0..10).map(|i| ranges.sample(mix(seed, TASK_DRAWS, i))).collect::<Result<_, _>>()?;
+    let tasks: Vec<_> = (0..10).map(|i| experiment.ranges().sample(mix(seed, TASK_DRAWS, i))).collect::<Result<_, _>>()?;
     let p = dynamics::Environment::state_dim(&tasks[0]);
     let template =
         LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, p, experiment.policy.sigma.clone())?;
@@ -100,8 +100,7 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
         let folds: anyhow::Result<Vec<f64>> = (0..5usize)
             .into_par_iter()
             .map(|fold| -> anyhow::Result<f64> {
-                let config =
-                    learner_config(&experiment, k, FirstVisit::Initial, mix(seed, FOLDS, fold as u64));
+                let config = experiment.learner_config(k, FirstVisit::Initial, mix(seed, FOLDS, fold as u64));
                 let mut learner = Learner::new(config.check()?, template.dim())?;
                 let held = [2 * fold, 2 * fold + 1];
                 for round in 0..3 {

@@ -4,6 +4,7 @@ use std::path::Path;
 
 use anyhow::{Context, bail};
 use dynamics::{AnyRanges, Domain};
+use pgella::FirstVisit;
 use policy_gradient::{AnyEstimator, Enac, HessianForm, PolicyGradient, Reinforce, StepRule};
 use serde::{Deserialize, Serialize};
 
@@ -264,21 +265,142 @@ pub fn fraction_names(fractions: &[f64]) -> Vec<String> {
         .collect()
 }
 
-impl Experiment {
+/// An experiment that passed every check, with the task ranges its `ranges` table holds: the
+/// only form the protocol, the studies and the tools run (the `ValidConfig` pattern of
+/// `pgella::Config`). It derefs to the experiment's fields, and builds the learners the
+/// experiment names. To change a field, take the experiment out with
+/// [`ValidExperiment::into_inner`], change it and [`Experiment::check`] it again.
+#[derive(Debug, Clone)]
+pub struct ValidExperiment {
+    experiment: Experiment,
+    ranges: AnyRanges,
+}
+
+impl std::ops::Deref for ValidExperiment {
+    type Target = Experiment;
+
+    fn deref(&self) -> &Experiment {
+        &self.experiment
+    }
+}
+
+impl ValidExperiment {
     /// Reads and validates `path`; errors name the file, the key and the value.
-    pub fn load(path: &Path) -> anyhow::Result<(Self, AnyRanges)> {
+    pub fn load(path: &Path) -> anyhow::Result<Self> {
         let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
         Self::parse(&text).with_context(|| format!("in {}", path.display()))
     }
 
     /// Parses and validates a TOML text.
-    pub fn parse(text: &str) -> anyhow::Result<(Self, AnyRanges)> {
-        let experiment: Self = toml::from_str(text)?;
-        let ranges = experiment.check()?;
-        Ok((experiment, ranges))
+    pub fn parse(text: &str) -> anyhow::Result<Self> {
+        toml::from_str::<Experiment>(text)?.check()
     }
 
-    fn check(&self) -> anyhow::Result<AnyRanges> {
+    /// The experiment, to be changed and checked again.
+    pub fn into_inner(self) -> Experiment {
+        self.experiment
+    }
+
+    /// The ranges tasks are drawn from.
+    pub fn ranges(&self) -> &AnyRanges {
+        &self.ranges
+    }
+
+    /// With `seeds` repetitions instead (validated like the file's key).
+    pub fn with_seeds(self, seeds: usize) -> anyhow::Result<Self> {
+        Experiment { seeds, ..self.experiment }.check().context("--seeds")
+    }
+
+    /// With base seed `seed` instead.
+    pub fn with_seed(self, seed: u64) -> Self {
+        Self { experiment: Experiment { seed, ..self.experiment }, ..self }
+    }
+
+    /// The scaled-down protocol of `--quick`: few tasks, seeds, iterations and episodes.
+    pub fn quick(&self) -> anyhow::Result<Self> {
+        let mut q = self.experiment.clone();
+        q.tasks = q.tasks.min(6);
+        q.seeds = q.seeds.min(2);
+        q.learning.trajectories = q.learning.trajectories.min(20);
+        q.evaluation.iterations = q.evaluation.iterations.min(20);
+        q.evaluation.every = q.evaluation.every.min(5);
+        q.evaluation.episodes = q.evaluation.episodes.min(10);
+        q.evaluation.trajectories = q.evaluation.trajectories.min(20).max(self.dim() + 1);
+        q.check().context("the --quick protocol")
+    }
+
+    /// The base learner's estimator, with its settings.
+    pub fn estimator(&self) -> AnyEstimator {
+        match self.base.estimator {
+            EstimatorKind::Enac => AnyEstimator::Enac(Enac { ridge: self.base.ridge }),
+            EstimatorKind::Reinforce => AnyEstimator::Reinforce(Reinforce),
+        }
+    }
+
+    /// The base learner with `trajectories` rollouts of `horizon` steps per iteration.
+    pub fn base_learner(&self, trajectories: usize, horizon: usize) -> PolicyGradient<AnyEstimator> {
+        PolicyGradient {
+            estimator: self.estimator(),
+            step: self.step_rule(),
+            trajectories,
+            horizon,
+            gamma: self.base.gamma,
+        }
+    }
+
+    /// The step rule.
+    pub fn step_rule(&self) -> StepRule {
+        match self.base.step {
+            StepKind::Kl => StepRule::KlBounded { epsilon: self.base.step_size },
+            StepKind::Fixed => StepRule::Fixed { size: self.base.step_size },
+        }
+    }
+
+    /// The `Γ` form.
+    pub fn hessian_form(&self) -> HessianForm {
+        match self.learning.hessian {
+            HessianKind::Fisher => HessianForm::Fisher,
+            HessianKind::ReturnWeighted => HessianForm::ReturnWeighted,
+        }
+    }
+
+    /// PG-ELLA's options of the learning phase, for a learner seeded with `seed`.
+    ///
+    /// # Errors
+    /// If `pgella` refuses them (the experiment's checks make this a bug).
+    pub fn pgella_config(&self, seed: u64) -> anyhow::Result<pgella::ValidConfig> {
+        let learning = &self.learning;
+        let first_visit = match (learning.alpha, learning.first_visit) {
+            // Trained policies are the first visit's sampling policy.
+            (AlphaKind::Trained, _) | (AlphaKind::OneStep, FirstVisitKind::Initial) => FirstVisit::Initial,
+            (AlphaKind::OneStep, FirstVisitKind::Random) => {
+                FirstVisit::Random { scale: learning.first_visit_scale }
+            }
+        };
+        Ok(self.learner_config(learning.k, first_visit, seed).check()?)
+    }
+
+    /// PG-ELLA's options from the learning section, with `k`, the first visit and the learner's
+    /// seed given (`tune` varies them); the rest keep the library's defaults.
+    pub fn learner_config(&self, k: usize, first_visit: FirstVisit, seed: u64) -> pgella::Config {
+        let learning = &self.learning;
+        pgella::Config::new(k, learning.mu, learning.lambda)
+            .with_hessian(self.hessian_form())
+            .with_hessian_ridge(learning.hessian_ridge)
+            .with_inner_steps(learning.inner_steps)
+            .with_first_visit(first_visit)
+            .with_seed(seed)
+    }
+}
+
+impl Experiment {
+    /// Validates the experiment; errors name the key and the value.
+    pub fn check(self) -> anyhow::Result<ValidExperiment> {
+        let ranges = self.validate()?;
+        Ok(ValidExperiment { experiment: self, ranges })
+    }
+
+    fn validate(&self) -> anyhow::Result<AnyRanges> {
         let positive = |key: &str, v: f64| -> anyhow::Result<()> {
             if v.is_finite() && v > 0.0 { Ok(()) } else { bail!("key `{key}` = {v}: must be finite and > 0") }
         };
@@ -470,54 +592,6 @@ impl Experiment {
         policy_gradient::Features::GoalRelativeWithBias.dim(self.domain.state_dim())
             * self.domain.action_dim()
     }
-
-    /// The base learner's estimator, with its settings.
-    pub fn estimator(&self) -> AnyEstimator {
-        match self.base.estimator {
-            EstimatorKind::Enac => AnyEstimator::Enac(Enac { ridge: self.base.ridge }),
-            EstimatorKind::Reinforce => AnyEstimator::Reinforce(Reinforce),
-        }
-    }
-
-    /// The base learner with `trajectories` rollouts of `horizon` steps per iteration.
-    pub fn base_learner(&self, trajectories: usize, horizon: usize) -> PolicyGradient<AnyEstimator> {
-        PolicyGradient {
-            estimator: self.estimator(),
-            step: self.step_rule(),
-            trajectories,
-            horizon,
-            gamma: self.base.gamma,
-        }
-    }
-
-    /// The step rule.
-    pub fn step_rule(&self) -> StepRule {
-        match self.base.step {
-            StepKind::Kl => StepRule::KlBounded { epsilon: self.base.step_size },
-            StepKind::Fixed => StepRule::Fixed { size: self.base.step_size },
-        }
-    }
-
-    /// The `Γ` form.
-    pub fn hessian_form(&self) -> HessianForm {
-        match self.learning.hessian {
-            HessianKind::Fisher => HessianForm::Fisher,
-            HessianKind::ReturnWeighted => HessianForm::ReturnWeighted,
-        }
-    }
-
-    /// The scaled-down protocol of `--quick`: few tasks, seeds, iterations and episodes.
-    pub fn quick(&self) -> Self {
-        let mut q = self.clone();
-        q.tasks = q.tasks.min(6);
-        q.seeds = q.seeds.min(2);
-        q.learning.trajectories = q.learning.trajectories.min(20);
-        q.evaluation.iterations = q.evaluation.iterations.min(20);
-        q.evaluation.every = q.evaluation.every.min(5);
-        q.evaluation.episodes = q.evaluation.episodes.min(10);
-        q.evaluation.trajectories = q.evaluation.trajectories.min(20).max(self.dim() + 1);
-        q
-    }
 }
 
 #[cfg(test)]
@@ -525,11 +599,11 @@ mod tests {
     use super::*;
     use dynamics::AnyTask;
 
-    fn sm_with(from: &str, to: &str) -> anyhow::Result<(Experiment, AnyRanges)> {
+    fn sm_with(from: &str, to: &str) -> anyhow::Result<ValidExperiment> {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments/sm.toml");
         let text = std::fs::read_to_string(path).unwrap();
         assert!(text.contains(from), "{from}");
-        Experiment::parse(&text.replacen(from, to, 1))
+        ValidExperiment::parse(&text.replacen(from, to, 1))
     }
 
     #[test]
@@ -551,6 +625,25 @@ mod tests {
         for (from, to) in [("alpha = \"one_step\"", "alpha = \"trained\""), ("passes = 1", "passes = 10")] {
             sm_with(from, to).unwrap();
         }
+    }
+
+    /// A setting changed after the file was read (`--seeds`, a study's `seeds`, `--quick`) is
+    /// validated as the file's key is: a valid experiment cannot be made invalid in place.
+    #[test]
+    fn settings_changed_after_loading_are_validated_like_the_files_keys() {
+        let sm = sm_with("", "").unwrap();
+        let message = format!("{:#}", sm.clone().with_seeds(0).unwrap_err());
+        assert!(message.contains("--seeds") && message.contains("key `seeds` = 0"), "{message}");
+        let message = format!("{:#}", sm.clone().with_seeds(limits::TASKS + 1).unwrap_err());
+        assert!(message.contains("must be at most"), "{message}");
+        assert_eq!(sm.clone().with_seeds(3).unwrap().seeds, 3);
+        assert_eq!(sm.clone().with_seed(7).seed, 7);
+        let quick = sm.quick().unwrap();
+        assert!(quick.tasks <= 6 && quick.seeds <= 2);
+        assert!(quick.evaluation.trajectories > quick.dim(), "eNAC without a ridge needs d + 1");
+        let mut edited = quick.into_inner();
+        edited.learning.k = 0;
+        assert!(format!("{:#}", edited.check().unwrap_err()).contains("key `learning.k` = 0"));
     }
 
     #[test]
@@ -609,8 +702,8 @@ mod tests {
     #[test]
     fn every_domain_has_a_valid_experiment_file() {
         for domain in Domain::ALL {
-            let (experiment, ranges) = Experiment::load(&super::super::experiment_path(domain)).unwrap();
-            assert_eq!((experiment.domain, ranges.domain()), (domain, domain));
+            let experiment = ValidExperiment::load(&super::super::experiment_path(domain)).unwrap();
+            assert_eq!((experiment.domain, experiment.ranges().domain()), (domain, domain));
             assert_eq!(experiment.policy.sigma.len(), domain.action_dim(), "{domain}");
             assert_eq!(experiment.dim(), (domain.state_dim() + 1) * domain.action_dim(), "{domain}");
         }
@@ -629,14 +722,14 @@ mod tests {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments/linear.toml");
         let text =
             std::fs::read_to_string(path).unwrap().replacen("initial = \"zero\"", "initial = \"lqr\"", 1);
-        let (experiment, ranges) = Experiment::parse(&text).unwrap();
+        let experiment = ValidExperiment::parse(&text).unwrap();
         let message = format!(
             "{:#}",
-            Experiment::parse(&text.replacen("lqr_q = [1.0, 1.0]", "lqr_q = [1.0]", 1)).unwrap_err()
+            ValidExperiment::parse(&text.replacen("lqr_q = [1.0, 1.0]", "lqr_q = [1.0]", 1)).unwrap_err()
         );
         assert!(message.contains("key `policy.lqr_q` has 1 entries: `linear` has 2 states"), "{message}");
         // On an oscillator the LQR gain stabilizes: the closed loop's trajectories shrink.
-        let task = ranges.sample(3).unwrap();
+        let task = experiment.ranges().sample(3).unwrap();
         let theta = crate::experiment::initial_policy(&experiment, &task).unwrap();
         assert!(theta[..2].iter().all(|v| *v < 0.0) && theta[2] == 0.0, "{theta:?}");
         let AnyTask::Linear(t) = &task else { unreachable!() };

@@ -14,14 +14,13 @@ pub mod stats;
 use std::path::Path;
 
 use anyhow::Context;
-use dynamics::AnyRanges;
 
 pub use claim::Shard;
-pub use config::Experiment;
+pub use config::{Experiment, ValidExperiment};
 pub use config::StepKind;
 pub use outputs::{CurveSummary, Summary, decimals, reading_text};
 pub use protocol::Timing;
-pub use protocol::{Start, evaluate_tasks, experiment_path, initial_policy, learner_config, mix, seed_tasks};
+pub use protocol::{Start, evaluate_tasks, experiment_path, initial_policy, mix, seed_tasks};
 
 /// Sizes the global thread pool (`None`: all cores). The results do not depend on it.
 pub fn configure_threads(threads: Option<usize>) -> anyhow::Result<()> {
@@ -38,8 +37,7 @@ pub fn configure_threads(threads: Option<usize>) -> anyhow::Result<()> {
 /// `curves_by_task.csv`, `learned.json`, `summary.json`, `figure.svg` and `report.md`; `name`
 /// titles the figure (the paper's protocol, a config, a study's variant).
 pub fn run_experiment(
-    experiment: &Experiment,
-    ranges: &AnyRanges,
+    experiment: &ValidExperiment,
     out: &Path,
     (name, quick): (&str, bool),
     resume: bool,
@@ -48,7 +46,7 @@ pub fn run_experiment(
 ) -> anyhow::Result<Option<(Summary, Timing)>> {
     let _lock = lock(out, shard.is_some())?;
     let Some(protocol::Outcome { curves, timing, learning, learned }) =
-        protocol::run_shard(experiment, ranges, out, resume, shard, progress)?
+        protocol::run_shard(experiment, out, resume, shard, progress)?
     else {
         progress.finish();
         return Ok(None);

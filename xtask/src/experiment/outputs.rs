@@ -791,6 +791,7 @@ fn fmt_share(iv: &Interval) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::experiment::ValidExperiment;
     use crate::experiment::protocol::experiment_path;
 
     #[test]
@@ -813,7 +814,7 @@ mod tests {
 
     #[test]
     fn pairing_by_seed_sees_a_jumpstart_that_the_unpaired_intervals_hide() {
-        let (experiment, _) = Experiment::load(&experiment_path(Domain::MassSpring)).expect("sm.toml loads");
+        let experiment = ValidExperiment::load(&experiment_path(Domain::MassSpring)).expect("sm.toml loads");
         let names = curve_names(&experiment);
         // Seeds whose tasks differ a lot (starts −1, −3, −5); every PG-ELLA curve starts
         // 0.1 ± 0.02 above eNAC on its own seed and ends where eNAC ends. Curves in scrambled

@@ -7,9 +7,9 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use dynamics::lqr::dlqr;
-use dynamics::{AnyRanges, AnyTask, Domain, Environment, discretize};
+use dynamics::{AnyTask, Domain, Environment, discretize};
 use faer::Mat;
-use pgella::{Config, FirstVisit, Learner, fit_coefficients};
+use pgella::{Learner, fit_coefficients};
 use policy_gradient::{
     AnyEstimator, Features, LinearGaussianPolicy, PolicyGradient, StepRule, Stream, evaluate_detailed,
 };
@@ -20,7 +20,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::claim::{self, Shard};
-use super::config::{AlphaKind, Experiment, FirstVisitKind, InitialPolicy, SpaceKind, fraction_names};
+use super::config::{AlphaKind, Experiment, FirstVisitKind, InitialPolicy, SpaceKind, ValidExperiment, fraction_names};
 use super::progress::Progress;
 use super::state::{self, load, save};
 
@@ -304,13 +304,12 @@ fn unit_time(seconds: f64) -> UnitTime {
 /// Runs the whole protocol and returns every curve of every seed.
 #[cfg(test)]
 pub fn run(
-    experiment: &Experiment,
-    ranges: &AnyRanges,
+    experiment: &ValidExperiment,
     out: &Path,
     resume: bool,
     progress: &Progress,
 ) -> anyhow::Result<Outcome> {
-    let outcome = run_shard(experiment, ranges, out, resume, None, progress)?;
+    let outcome = run_shard(experiment, out, resume, None, progress)?;
     Ok(outcome.expect("a run without shards computes every unit"))
 }
 
@@ -330,8 +329,7 @@ struct SeedRun {
 /// returns `None`; without a shard, the units other processes hold are waited for, and every
 /// curve is returned.
 pub fn run_shard(
-    experiment: &Experiment,
-    ranges: &AnyRanges,
+    experiment: &ValidExperiment,
     out: &Path,
     resume: bool,
     shard: Option<Shard>,
@@ -409,7 +407,7 @@ pub fn run_shard(
             seeds.push(None);
             continue;
         }
-        let (seed, tasks, initial) = seed_tasks(experiment, ranges, seed_index)?;
+        let (seed, tasks, initial) = seed_tasks(experiment, seed_index)?;
         let prefix = state.join(format!("seed{seed_index}-learning"));
         let done = with_suffix(&prefix, ".json");
         let phase = Phase {
@@ -516,7 +514,7 @@ pub fn random_basis(d: usize, k: usize, seed: u64) -> Vec<f64> {
 /// The setup shared by a seed's learning phase: the experiment, the tasks and their default
 /// initial policies, the seed, and where its state lives.
 struct Phase<'a> {
-    experiment: &'a Experiment,
+    experiment: &'a ValidExperiment,
     tasks: &'a [AnyTask],
     initial: &'a [Vec<f64>],
     seed: u64,
@@ -591,35 +589,6 @@ fn pretrain(phase: &Phase<'_>) -> anyhow::Result<Pretraining> {
     Ok(result)
 }
 
-/// The learner's options from the experiment.
-fn pgella_config(experiment: &Experiment, seed: u64) -> anyhow::Result<pgella::ValidConfig> {
-    let learning = &experiment.learning;
-    let first_visit = match (learning.alpha, learning.first_visit) {
-        // Trained policies are the first visit's sampling policy.
-        (AlphaKind::Trained, _) | (AlphaKind::OneStep, FirstVisitKind::Initial) => FirstVisit::Initial,
-        (AlphaKind::OneStep, FirstVisitKind::Random) => {
-            FirstVisit::Random { scale: learning.first_visit_scale }
-        }
-    };
-    Ok(learner_config(experiment, learning.k, first_visit, mix(seed, LEARNING, 0)).check()?)
-}
-
-/// PG-ELLA's options from the experiment's learning section, with `k`, the first visit and
-/// the learner's seed given (`tune` varies them); the rest keep the library's defaults.
-pub fn learner_config(experiment: &Experiment, k: usize, first_visit: FirstVisit, seed: u64) -> Config {
-    let learning = &experiment.learning;
-    let mut config = Config::default();
-    config.k = k;
-    config.mu = learning.mu;
-    config.lambda = learning.lambda;
-    config.hessian = experiment.hessian_form();
-    config.hessian_ridge = learning.hessian_ridge;
-    config.inner_steps = learning.inner_steps;
-    config.first_visit = first_visit;
-    config.seed = seed;
-    config
-}
-
 /// The basis, and every task's coefficients, as the learner holds them now.
 fn snapshot(learner: &Learner, fraction: f64, tasks: usize) -> BasisSnapshot {
     let l = learner.basis();
@@ -640,7 +609,7 @@ fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
         AlphaKind::OneStep => None,
         AlphaKind::Trained => Some(pretrain(phase)?),
     };
-    let config = pgella_config(experiment, seed)?;
+    let config = experiment.pgella_config(mix(seed, LEARNING, 0))?;
     let base = experiment.base_learner(learning.trajectories, learning.horizon);
     // Per task: the base learner of its sessions and its first visit's sampling policy.
     let visit_base: Vec<PolicyGradient<AnyEstimator>> = match &pretraining {
@@ -780,13 +749,12 @@ pub fn task_seed(seed: u64, index: usize) -> u64 {
 }
 
 pub fn seed_tasks(
-    experiment: &Experiment,
-    ranges: &AnyRanges,
+    experiment: &ValidExperiment,
     seed_index: usize,
 ) -> anyhow::Result<(u64, Vec<AnyTask>, Vec<Vec<f64>>)> {
     let seed = mix(experiment.seed, SEEDS, seed_index as u64);
     let tasks: Vec<AnyTask> =
-        (0..experiment.tasks).map(|i| ranges.sample(task_seed(seed, i))).collect::<Result<_, _>>()?;
+        (0..experiment.tasks).map(|i| experiment.ranges().sample(task_seed(seed, i))).collect::<Result<_, _>>()?;
     let initial = tasks.iter().map(|t| initial_policy(experiment, t)).collect::<anyhow::Result<_>>()?;
     Ok((seed, tasks, initial))
 }
@@ -804,7 +772,7 @@ struct CurvePoints {
 /// of the fraction of episodes in bounds every `every` iterations. All curves of a seed share
 /// the same random streams, so they differ only by their starts (and the space eNAC runs in).
 fn evaluate_curve(
-    experiment: &Experiment,
+    experiment: &ValidExperiment,
     tasks: &[AnyTask],
     starts: &Start,
     seed: u64,
@@ -825,7 +793,7 @@ fn evaluate_curve(
 /// The per-task values behind [`evaluate_curve`]: the checkpoint iterations and, for each
 /// task, its evaluation at each of them.
 pub fn evaluate_tasks(
-    experiment: &Experiment,
+    experiment: &ValidExperiment,
     tasks: &[AnyTask],
     starts: &Start,
     seed: u64,
@@ -896,10 +864,8 @@ pub fn experiment_path(domain: Domain) -> PathBuf {
 mod tests {
     use super::*;
 
-    fn quick_sm() -> (Experiment, AnyRanges) {
-        let (experiment, ranges) =
-            Experiment::load(&experiment_path(Domain::MassSpring)).expect("sm.toml loads");
-        (experiment.quick(), ranges)
+    fn quick_sm() -> ValidExperiment {
+        ValidExperiment::load(&experiment_path(Domain::MassSpring)).expect("sm.toml loads").quick().unwrap()
     }
 
     fn scratch(name: &str) -> PathBuf {
@@ -914,14 +880,14 @@ mod tests {
     /// task at iteration 0, bit for bit, and each curve point is the mean of its tasks'.
     #[test]
     fn learned_json_holds_the_starting_policies_and_by_task_values_average_to_the_curves() {
-        let (experiment, ranges) = quick_sm();
+        let experiment = quick_sm();
         let dir = scratch("learned");
-        let outcome = run(&experiment, &ranges, &dir, false, &Progress::new()).unwrap();
+        let outcome = run(&experiment, &dir, false, &Progress::new()).unwrap();
         super::super::outputs::write_learned(&dir, &experiment, &outcome.learned).unwrap();
         super::super::outputs::write_curves_by_task(&dir, &outcome.curves).unwrap();
         let json: serde_json::Value =
             serde_json::from_slice(&std::fs::read(dir.join("learned.json")).unwrap()).unwrap();
-        let (seed, tasks, _) = seed_tasks(&experiment, &ranges, 0).unwrap();
+        let (seed, tasks, _) = seed_tasks(&experiment, 0).unwrap();
         assert_eq!(json["seeds"][0]["seed"].as_u64(), Some(seed));
         let full = json["seeds"][0]["fractions"].as_array().unwrap().last().unwrap().clone();
         assert_eq!(full["fraction"].as_f64(), Some(1.0));
@@ -955,22 +921,22 @@ mod tests {
     /// eNAC's, and an eNAC file's fingerprint is that of the file without the key.
     #[test]
     fn the_base_learner_is_chosen_in_the_config() {
-        let (enac, ranges) = quick_sm();
+        let enac = quick_sm();
         let text = std::fs::read_to_string(experiment_path(Domain::MassSpring)).unwrap();
         assert!(text.contains("estimator = \"enac\"\n"));
         let with = |line: &str| {
             let text = text.replacen("estimator = \"enac\"\n", line, 1);
-            Experiment::parse(&text).map(|(e, _)| e.quick())
+            ValidExperiment::parse(&text).and_then(|e| e.quick())
         };
         let without = with("").unwrap();
-        assert_eq!(without, enac);
+        assert_eq!(*without, *enac);
         assert_eq!(fingerprint(&without), fingerprint(&enac));
         let reinforce = with("estimator = \"reinforce\"\n").unwrap();
         assert_eq!(reinforce.estimator(), AnyEstimator::Reinforce(policy_gradient::Reinforce));
         assert_ne!(fingerprint(&reinforce), fingerprint(&enac));
         let (dir_a, dir_b) = (scratch("enac"), scratch("reinforce"));
-        let a = run(&enac, &ranges, &dir_a, false, &Progress::new()).unwrap();
-        let b = run(&reinforce, &ranges, &dir_b, false, &Progress::new()).unwrap();
+        let a = run(&enac, &dir_a, false, &Progress::new()).unwrap();
+        let b = run(&reinforce, &dir_b, false, &Progress::new()).unwrap();
         let start =
             |o: &Outcome| o.curves.iter().find(|c| c.name == "pg" && c.seed == 0).unwrap().points.clone();
         // The same start (iteration 0, before any step), different learning after it.
@@ -1020,13 +986,14 @@ mod tests {
 
     #[test]
     fn trained_alpha_keeps_each_tasks_best_rate_and_the_policy_it_reached() {
-        let (mut experiment, ranges) = quick_sm();
+        let mut experiment = quick_sm().into_inner();
         experiment.tasks = 2;
         experiment.learning.alpha = AlphaKind::Trained;
         experiment.learning.training_iterations = 4;
         experiment.learning.training_trajectories = 10;
         experiment.learning.training_rates = vec![0.01, 0.3, 30.0];
-        let (seed, tasks, initial) = seed_tasks(&experiment, &ranges, 0).unwrap();
+        let experiment = experiment.check().unwrap();
+        let (seed, tasks, initial) = seed_tasks(&experiment, 0).unwrap();
         let dir = scratch("pretrain");
         let progress = Progress::new();
         let phase = Phase {
@@ -1088,13 +1055,13 @@ mod tests {
 
     #[test]
     fn an_interrupted_run_resumes_to_the_same_curves_and_counts_all_its_time() {
-        let (experiment, ranges) = quick_sm();
+        let experiment = quick_sm();
         let progress = Progress::new();
         let dir = scratch("resumed");
-        let original = run(&experiment, &ranges, &dir, false, &progress).unwrap();
+        let original = run(&experiment, &dir, false, &progress).unwrap();
         assert!(original.timing.seconds > 0.0 && original.timing.untimed == 0);
         // Nothing is recomputed on a complete state, and the time reported is the original run's.
-        let again = run(&experiment, &ranges, &dir, true, &progress).unwrap();
+        let again = run(&experiment, &dir, true, &progress).unwrap();
         assert_eq!(again.timing, original.timing);
 
         // Interrupt after the first seed: drop the second seed's units, then resume.
@@ -1105,7 +1072,7 @@ mod tests {
                 std::fs::remove_file(path).unwrap();
             }
         }
-        let resumed = run(&experiment, &ranges, &dir, true, &progress).unwrap();
+        let resumed = run(&experiment, &dir, true, &progress).unwrap();
         assert_eq!(resumed.curves, original.curves);
         // The kept units keep their recorded time; the recomputed ones add their new time.
         let expected = original.timing.seconds - dropped + unit_seconds(&dir, "seed1-");
@@ -1120,16 +1087,16 @@ mod tests {
 
     #[test]
     fn state_without_recorded_time_still_resumes_and_is_counted_as_untimed() {
-        let (experiment, ranges) = quick_sm();
+        let experiment = quick_sm();
         let progress = Progress::new();
         let dir = scratch("untimed");
-        let whole = run(&experiment, &ranges, &dir, false, &progress).unwrap();
+        let whole = run(&experiment, &dir, false, &progress).unwrap();
         let path = dir.join("state").join("seed0-pg.json");
         let fp = fingerprint(&experiment);
         let mut value: serde_json::Value = load(&path, true, fp).unwrap().unwrap();
         value.as_object_mut().unwrap().remove("time");
         save(&path, fp, &value).unwrap();
-        let resumed = run(&experiment, &ranges, &dir, true, &progress).unwrap();
+        let resumed = run(&experiment, &dir, true, &progress).unwrap();
         assert_eq!(resumed.curves, whole.curves);
         assert_eq!(resumed.timing.untimed, 1);
         let _ = std::fs::remove_dir_all(dir);
@@ -1137,13 +1104,13 @@ mod tests {
 
     #[test]
     fn state_from_another_unit_another_run_or_edited_is_refused_on_resume() {
-        let (experiment, ranges) = quick_sm();
+        let experiment = quick_sm();
         let progress = Progress::new();
         let dir = scratch("foreign");
-        run(&experiment, &ranges, &dir, false, &progress).unwrap();
+        run(&experiment, &dir, false, &progress).unwrap();
         let state = dir.join("state");
         let refused = |what: &str| {
-            let message = format!("{:#}", run(&experiment, &ranges, &dir, true, &progress).unwrap_err());
+            let message = format!("{:#}", run(&experiment, &dir, true, &progress).unwrap_err());
             assert!(message.contains(what), "expected {what:?} in {message}");
         };
         // Swapped seeds: each file holds the other's unit.
@@ -1160,7 +1127,7 @@ mod tests {
         refused("holds unit `seed0-pg`, not `seed1-pg`");
         // One digit edited in a curve.
         let other = scratch("foreign-other");
-        run(&experiment, &ranges, &other, false, &progress).unwrap();
+        run(&experiment, &other, false, &progress).unwrap();
         let pg1 = std::fs::read(other.join("state/seed1-pg.json")).unwrap();
         let text = String::from_utf8(pg1.clone()).unwrap();
         let at = text.find("\"points\":[[0,-").unwrap() + 14;
@@ -1170,15 +1137,14 @@ mod tests {
         refused("checksum does not match");
         std::fs::write(state.join("seed1-pg.json"), &pg1).unwrap();
         // The same unit from a run with another base seed.
-        let mut seed9 = experiment.clone();
-        seed9.seed = 9;
+        let seed9 = experiment.clone().with_seed(9);
         let other = scratch("foreign-seed9");
-        run(&seed9, &ranges, &other, false, &progress).unwrap();
+        run(&seed9, &other, false, &progress).unwrap();
         std::fs::copy(other.join("state/seed1-pg.json"), state.join("seed1-pg.json")).unwrap();
         refused("another configuration or base seed");
         std::fs::write(state.join("seed1-pg.json"), &pg1).unwrap();
         // Restored, the run resumes.
-        run(&experiment, &ranges, &dir, true, &progress).unwrap();
+        run(&experiment, &dir, true, &progress).unwrap();
         let _ = std::fs::remove_dir_all(dir);
         let _ = std::fs::remove_dir_all(other);
         let _ = std::fs::remove_dir_all(scratch("foreign-other"));
@@ -1186,22 +1152,22 @@ mod tests {
 
     #[test]
     fn a_second_run_without_resume_is_refused_and_destroys_nothing() {
-        let (experiment, ranges) = quick_sm();
+        let experiment = quick_sm();
         let progress = Progress::new();
         let dir = scratch("again");
-        let first = run(&experiment, &ranges, &dir, false, &progress).unwrap();
+        let first = run(&experiment, &dir, false, &progress).unwrap();
         let before = std::fs::read(dir.join("state/seed0-pg.json")).unwrap();
-        let message = format!("{:#}", run(&experiment, &ranges, &dir, false, &progress).unwrap_err());
+        let message = format!("{:#}", run(&experiment, &dir, false, &progress).unwrap_err());
         assert!(message.contains("saved units of an earlier run; pass --resume"), "{message}");
         assert_eq!(std::fs::read(dir.join("state/seed0-pg.json")).unwrap(), before);
-        assert_eq!(run(&experiment, &ranges, &dir, true, &progress).unwrap().curves, first.curves);
+        assert_eq!(run(&experiment, &dir, true, &progress).unwrap().curves, first.curves);
         let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]
     fn a_checkpoint_that_is_not_the_one_the_progress_was_written_with_is_refused() {
-        let (experiment, ranges) = quick_sm();
-        let (seed, tasks, initial) = seed_tasks(&experiment, &ranges, 0).unwrap();
+        let experiment = quick_sm();
+        let (seed, tasks, initial) = seed_tasks(&experiment, 0).unwrap();
         let dir = scratch("checkpoint");
         std::fs::create_dir_all(&dir).unwrap();
         let progress = Progress::new();
@@ -1216,7 +1182,7 @@ mod tests {
             progress: &progress,
         };
         // A learner's checkpoint from elsewhere, beside a progress file that names another.
-        let mut learner = Learner::new(pgella_config(&experiment, seed).unwrap(), experiment.dim()).unwrap();
+        let mut learner = Learner::new(experiment.pgella_config(mix(seed, LEARNING, 0)).unwrap(), experiment.dim()).unwrap();
         learner.checkpoint(&dir.join("seed0-learning.ckpt")).unwrap();
         let saved = LearningProgress { done: 0, checkpoint_crc32: 0, bases: Vec::new(), seconds: 0.0 };
         save(&dir.join("seed0-learning-progress.json"), phase.fingerprint, &saved).unwrap();

@@ -40,9 +40,8 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 
 use crate::experiment::progress::Progress;
-use dynamics::AnyRanges;
 
-use crate::experiment::{Experiment, configure_threads, run_experiment};
+use crate::experiment::{ValidExperiment, configure_threads, run_experiment};
 
 /// Arguments of `study`.
 #[derive(Debug, clap::Args)]
@@ -98,10 +97,8 @@ pub struct Variant {
     pub config: PathBuf,
     /// The overrides, as `(dotted key, value)`, in the file's order.
     pub overrides: Vec<(String, toml::Value)>,
-    /// The validated experiment.
-    pub experiment: Experiment,
-    /// Its task ranges.
-    pub ranges: AnyRanges,
+    /// The validated experiment, with its task ranges.
+    pub experiment: ValidExperiment,
 }
 
 /// Keys of the study that every variant shares.
@@ -216,7 +213,7 @@ impl Study {
                     );
                 }
             }
-            let (mut experiment, ranges) = validate(&experiment_table, &overrides, &unchanged)
+            let mut experiment = validate(&experiment_table, &overrides, &unchanged)
                 .with_context(|| format!("{what} (config {})", config_path.display()))?;
             if !experiment.evaluation.controls {
                 bail!(
@@ -224,12 +221,12 @@ impl Study {
                 );
             }
             if let Some(seed) = seed {
-                experiment.seed = seed;
+                experiment = experiment.with_seed(seed);
             }
             if let Some(seeds) = seeds {
-                experiment.seeds = seeds;
+                experiment = experiment.with_seeds(seeds).with_context(|| format!("{what}: the study's `seeds`"))?;
             }
-            variants.push(Variant { name, why, config: config_path, overrides, experiment, ranges });
+            variants.push(Variant { name, why, config: config_path, overrides, experiment });
         }
         Ok(Self { name, why, config: base_path, variants })
     }
@@ -284,9 +281,9 @@ fn validate(
     table: &toml::Table,
     overrides: &[(String, toml::Value)],
     base: &toml::Table,
-) -> anyhow::Result<(Experiment, AnyRanges)> {
-    let parse = |t: &toml::Table| -> anyhow::Result<(Experiment, AnyRanges)> {
-        Experiment::parse(&toml::to_string(t).context("writing the overridden experiment")?)
+) -> anyhow::Result<ValidExperiment> {
+    let parse = |t: &toml::Table| -> anyhow::Result<ValidExperiment> {
+        ValidExperiment::parse(&toml::to_string(t).context("writing the overridden experiment")?)
     };
     match parse(table) {
         Ok(done) => Ok(done),
@@ -309,14 +306,13 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
     let mut study = Study::load(&args.file)?;
     for variant in &mut study.variants {
         if args.quick {
-            variant.experiment = variant.experiment.quick();
+            variant.experiment = variant.experiment.quick()?;
         }
         if let Some(seeds) = args.seeds {
-            anyhow::ensure!(seeds >= 1, "--seeds must be at least 1");
-            variant.experiment.seeds = seeds;
+            variant.experiment = variant.experiment.clone().with_seeds(seeds)?;
         }
         if let Some(seed) = args.seed {
-            variant.experiment.seed = seed;
+            variant.experiment = variant.experiment.clone().with_seed(seed);
         }
     }
     let out = args.out.clone().unwrap_or_else(|| {
@@ -345,7 +341,6 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
         let name = format!("study {}, variant {}", study.name, variant.name);
         if let Some((summary, timing)) = run_experiment(
             &variant.experiment,
-            &variant.ranges,
             &dir,
             (&name, args.quick),
             args.resume,
@@ -398,11 +393,11 @@ mod tests {
         assert_ne!(trained.learning.alpha, paper.learning.alpha);
         assert_eq!(trained.learning.passes, 3);
         assert_eq!(trained.base.step_size, 0.5);
-        let mut undone = trained.clone();
+        let mut undone = (**trained).clone();
         undone.learning.alpha = paper.learning.alpha;
         undone.learning.passes = paper.learning.passes;
         undone.base.step_size = paper.base.step_size;
-        assert_eq!(&undone, paper);
+        assert_eq!(&undone, &**paper);
     }
 
     #[test]
