@@ -1,16 +1,18 @@
 //! Checkpoint and resume: the learner's whole state in a versioned file with an integrity
 //! check, written atomically.
 //!
-//! Format (version 2): one JSON object,
-//! `{"crc32": "<8 hex digits>", "format": "pgella-checkpoint", "payload": "<JSON text>", "version": 2}`.
+//! Format (version 3): one JSON object,
+//! `{"crc32": "<8 hex digits>", "format": "pgella-checkpoint", "payload": "<JSON text>", "version": 3}`.
 //! `payload` is the state as JSON text inside a string, and `crc32` is the CRC-32 (IEEE, as
 //! zlib's `crc32`) of that text's UTF-8 bytes, so any language verifies it with a JSON parser
 //! and a CRC-32, and then parses the payload: `config` (the options), `d`, `basis` (`L`,
 //! `d × k`, column-major), `tasks` (by key: `alpha`, `hessian` (`Γ`, `d × d` column-major),
 //! `coefficients` (`s`), `sessions`), `system` (the incremental solver's state) and
 //! `sessions`. Floats are written so that they read back bit for bit, so a resumed run
-//! continues exactly as one that never stopped. Files of version 1 (a header line
-//! `pgella-checkpoint v1 …`) are refused with [`CheckpointError::Older`].
+//! continues exactly as one that never stopped. Older files are refused with
+//! [`CheckpointError::Older`]: version 1 (a header line `pgella-checkpoint v1 …`), and version
+//! 2 (this document, before `config` held the lasso options `lasso_tolerance` and
+//! `lasso_max_iterations`).
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -26,7 +28,7 @@ use crate::learner::{Learner, TaskState};
 
 const MAGIC: &str = "pgella-checkpoint";
 /// The checkpoint format version this build writes and the newest it reads.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 #[derive(Serialize, Deserialize)]
 struct Payload {
@@ -46,7 +48,7 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
 }
 
 impl Learner {
-    /// The checkpoint file's bytes (format version 2, see the module documentation).
+    /// The checkpoint file's bytes (format version 3, see the module documentation).
     pub fn to_checkpoint_bytes(&mut self) -> Vec<u8> {
         let k = self.basis.ncols();
         let payload = Payload {

@@ -40,6 +40,12 @@ pub struct Config {
     pub first_visit: FirstVisit,
     /// A column of `L` whose squared norm is below this is reinitialized at random.
     pub reinit_tolerance: f64,
+    /// The coefficient step's lasso stops when its duality gap is at most this fraction of the
+    /// objective at `s = 0` (see `lasso::Options::tolerance`).
+    pub lasso_tolerance: f64,
+    /// The coefficient step's limit of coordinate-descent sweeps; reaching it is
+    /// [`Error::Lasso`](crate::Error::Lasso), never a silently unconverged `s(t)`.
+    pub lasso_max_iterations: usize,
     /// Seed of every random choice the learner makes.
     pub seed: u64,
 }
@@ -55,6 +61,8 @@ impl Default for Config {
             inner_steps: 1,
             first_visit: FirstVisit::Random { scale: 0.1 },
             reinit_tolerance: 1e-12,
+            lasso_tolerance: 1e-10,
+            lasso_max_iterations: 100_000,
             seed: 0,
         }
     }
@@ -63,7 +71,9 @@ impl Default for Config {
 impl Config {
     /// The paper's three hyperparameters `k`, `μ` and `λ`, with the other options at their
     /// defaults (the [`Default`] values: the Fisher Hessian with ridge `1e-6`, one inner step,
-    /// a random first visit of scale 0.1, seed 0); the `with_*` methods change one each.
+    /// a random first visit of scale 0.1, columns of `L` reinitialized below squared norm
+    /// `1e-12`, the lasso certified to a relative gap of `1e-10` within 100 000 sweeps, seed
+    /// 0); the `with_*` methods change them.
     /// Checked by [`Config::check`], not here.
     pub fn new(k: usize, mu: f64, lambda: f64) -> Self {
         Self { k, mu, lambda, ..Self::default() }
@@ -97,6 +107,18 @@ impl Config {
     #[must_use]
     pub fn with_reinit_tolerance(self, reinit_tolerance: f64) -> Self {
         Self { reinit_tolerance, ..self }
+    }
+
+    /// With the coefficient step's lasso stopped at relative duality gap `tolerance`, within
+    /// `max_iterations` sweeps.
+    #[must_use]
+    pub fn with_lasso(self, tolerance: f64, max_iterations: usize) -> Self {
+        Self { lasso_tolerance: tolerance, lasso_max_iterations: max_iterations, ..self }
+    }
+
+    /// The coefficient step's lasso options.
+    pub fn lasso_options(&self) -> lasso::Options {
+        lasso::Options::new(self.lasso_tolerance, self.lasso_max_iterations)
     }
 
     /// With seed `seed` for the learner's random choices.
@@ -167,6 +189,12 @@ impl Config {
         }
         if !(self.reinit_tolerance.is_finite() && self.reinit_tolerance >= 0.0) {
             return Err(bad("reinit_tolerance", self.reinit_tolerance, "must be finite and ≥ 0"));
+        }
+        if !(self.lasso_tolerance.is_finite() && self.lasso_tolerance > 0.0 && self.lasso_tolerance < 1.0) {
+            return Err(bad("lasso_tolerance", self.lasso_tolerance, "must lie in (0, 1)"));
+        }
+        if self.lasso_max_iterations == 0 {
+            return Err(bad("lasso_max_iterations", self.lasso_max_iterations, "must be at least 1"));
         }
         Ok(ValidConfig(self))
     }

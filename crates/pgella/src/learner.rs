@@ -71,16 +71,11 @@ pub(crate) fn task_hash(key: &str) -> u64 {
     crate::checkpoint::fnv1a(key.as_bytes())
 }
 
-/// The lasso tolerance of the coefficient step: the duality gap is certified to this fraction of
-/// the objective at `s = 0`.
-const LASSO_TOLERANCE: f64 = 1e-10;
-/// The coefficient step's iteration cap (coordinate-descent sweeps).
-const LASSO_MAX_ITERATIONS: usize = 100_000;
-
 /// The coefficient step of Algorithm 1 for any basis: `s = argmin_s μ‖s‖₁ + (α − Ls)ᵀΓ(α − Ls)`,
 /// solved as a Gram-form lasso with `Q = LᵀΓL`, `c = LᵀΓα` (no matrix square root), from
-/// `warm` (or zero), with the duality gap certified to 1e-10 of the objective at `s = 0`.
-/// Also fits the coefficients of a basis the learner did not learn, such as a random one.
+/// `warm` (or zero), to the certificate of `options` (the learner's are
+/// [`Config::lasso_options`](crate::Config::lasso_options)). Also fits the coefficients of a
+/// basis the learner did not learn, such as a random one.
 ///
 /// # Errors
 /// [`lasso::Error`] if the problem is invalid (sizes, non-finite entries) or does not converge.
@@ -90,6 +85,7 @@ pub fn fit_coefficients(
     gamma: MatRef<'_, f64>,
     mu: f64,
     warm: Option<&[f64]>,
+    options: &Options,
 ) -> std::result::Result<Vec<f64>, lasso::Error> {
     let (d, k) = (basis.nrows(), basis.ncols());
     let lg = basis.transpose() * gamma;
@@ -100,11 +96,10 @@ pub fn fit_coefficients(
     let q_flat: Vec<f64> = (0..k * k).map(|i| q[(i % k, i / k)]).collect();
     let c_flat: Vec<f64> = (0..k).map(|i| cvec[(i, 0)]).collect();
     let problem = GramLasso::new(&q_flat, &c_flat, y_sq.max(0.0), mu)?;
-    let options = Options::new(LASSO_TOLERANCE, LASSO_MAX_ITERATIONS);
     let zeros = vec![0.0; k];
     Ok(problem
-        .solve_warm(warm.unwrap_or(&zeros), &options)
-        .and_then(|sol| sol.into_converged(&options))?
+        .solve_warm(warm.unwrap_or(&zeros), options)
+        .and_then(|sol| sol.into_converged(options))?
         .coefficients)
 }
 
@@ -230,7 +225,7 @@ impl Learner {
 
         // s(t) ← argmin_s μ‖s‖₁ + (α − Ls)ᵀΓ(α − Ls), a Gram-form lasso.
         let warm = previous.map(|p| p.coefficients.as_slice());
-        let s = fit_coefficients(basis.as_ref(), alpha, gamma, c.mu, warm)
+        let s = fit_coefficients(basis.as_ref(), alpha, gamma, c.mu, warm, &c.lasso_options())
             .map_err(|source| Error::Lasso { task: key.into(), source })?;
 
         // A ← A + (s sᵀ) ⊗ Γ, b ← b + s ⊗ Γα, vec(L) ← (A/T + λI)⁻¹ b/T.

@@ -295,6 +295,39 @@ fn configuration_errors_name_the_field() {
     let huge = err(Config::default().with_first_visit(FirstVisit::Random { scale: 1e300 }));
     assert!(huge.contains("first_visit.scale") && huge.contains("at most 1e100"), "{huge}");
     assert!(Config::default().with_first_visit(FirstVisit::Random { scale: 1e100 }).check().is_ok());
+    assert!(err(Config::default().with_lasso(0.0, 10)).contains("`lasso_tolerance` = 0"));
+    assert!(err(Config::default().with_lasso(f64::NAN, 10)).contains("lasso_tolerance"));
+    assert!(err(Config::default().with_lasso(1e-10, 0)).contains("`lasso_max_iterations` = 0"));
+}
+
+/// The lasso options in the configuration are the ones the coefficient step runs with: a
+/// sweep limit too small for the certificate fails the session as a lasso error, naming the
+/// task, and leaves the learner unchanged; the defaults solve the same session.
+#[test]
+fn the_configured_lasso_options_are_the_coefficient_steps() {
+    let (d, k) = (4, 3);
+    let mut world = Planted::new(d, k, 0.1, 5);
+    let sessions: Vec<_> = (0..4).map(|_| world.task()).collect();
+    let config = Config::new(k, 1e-3, 1e-5).with_seed(3);
+    assert_eq!(config.lasso_options(), Options::new(1e-10, 100_000));
+    let mut strict = Learner::new(config.with_lasso(1e-14, 1).check().unwrap(), d).unwrap();
+    let mut default = Learner::new(config.check().unwrap(), d).unwrap();
+    let mut refused = 0;
+    for (t, (alpha, gamma)) in sessions.iter().enumerate() {
+        let key = format!("t{t}");
+        default.update(&key, alpha, gamma.as_ref()).unwrap();
+        let before = strict.to_checkpoint_bytes();
+        match strict.update(&key, alpha, gamma.as_ref()) {
+            Ok(_) => {}
+            Err(Error::Lasso { task, .. }) => {
+                assert_eq!(task, key);
+                assert_eq!(strict.to_checkpoint_bytes(), before);
+                refused += 1;
+            }
+            Err(other) => panic!("{other}"),
+        }
+    }
+    assert!(refused > 0, "one sweep certified every session to 1e-14");
 }
 
 #[test]
@@ -316,11 +349,11 @@ fn checkpoints_detect_truncation_corruption_and_newer_versions() {
     corrupted[at] = if corrupted[at] == b'1' { b'2' } else { b'1' };
     assert!(matches!(Learner::from_checkpoint_bytes(&corrupted), Err(CheckpointError::Corrupted(_))));
     let text = String::from_utf8(bytes.clone()).unwrap();
-    assert!(text.contains("\"version\": 2"), "{}", &text[..100]);
-    let newer = text.replacen("\"version\": 2", "\"version\": 3", 1);
+    assert!(text.contains("\"version\": 3"), "{}", &text[..100]);
+    let newer = text.replacen("\"version\": 3", "\"version\": 4", 1);
     assert_eq!(
         Learner::from_checkpoint_bytes(newer.as_bytes()).unwrap_err(),
-        CheckpointError::Newer { version: 3 }
+        CheckpointError::Newer { version: 4 }
     );
     // Any JSON parser and CRC-32 check it: the payload is JSON text, its CRC-32 in the file.
     let document: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
@@ -333,11 +366,16 @@ fn checkpoints_detect_truncation_corruption_and_newer_versions() {
         Learner::from_checkpoint_bytes(&version_one(payload.as_bytes())).unwrap_err(),
         CheckpointError::Older { version: 1 }
     );
-    let older = text.replacen("\"version\": 2", "\"version\": 1", 1);
-    assert_eq!(
-        Learner::from_checkpoint_bytes(older.as_bytes()).unwrap_err(),
-        CheckpointError::Older { version: 1 }
-    );
+    for version in [1, 2] {
+        let older = text.replacen("\"version\": 3", &format!("\"version\": {version}"), 1);
+        assert_eq!(
+            Learner::from_checkpoint_bytes(older.as_bytes()).unwrap_err(),
+            CheckpointError::Older { version }
+        );
+    }
+    // Version 3 added the lasso options to the configuration.
+    assert_eq!(state["config"]["lasso_tolerance"].as_f64(), Some(1e-10));
+    assert_eq!(state["config"]["lasso_max_iterations"].as_u64(), Some(100_000));
     assert!(matches!(
         Learner::from_checkpoint_bytes(b"hello\nworld"),
         Err(CheckpointError::NotACheckpoint(_))

@@ -716,6 +716,7 @@ fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
             faer::MatRef::from_column_major_slice(&state.hessian, d, d),
             learning.mu,
             None,
+            &learner.config().get().lasso_options(),
         )
         .with_context(|| format!("fitting task {t} to the random basis"))?;
         coefficients_r.push(Some(s));
