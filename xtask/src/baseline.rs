@@ -12,7 +12,9 @@ use crate::experiment::progress::Progress;
 use crate::experiment::stats::Interval;
 use anyhow::Context;
 
-use crate::experiment::{Experiment, Start, StepKind, ValidExperiment, evaluate_tasks, experiment_path, seed_tasks};
+use crate::experiment::{
+    Experiment, Start, StepKind, ValidExperiment, evaluate_tasks, experiment_path, seed_tasks,
+};
 
 /// Arguments of `baseline`.
 #[derive(Debug, clap::Args)]
@@ -143,5 +145,6 @@ fn override_settings(experiment: &mut Experiment, args: &BaselineArgs) {
     if let Some(size) = args.step_size {
         experiment.base.step_size = size;
     }
-    experiment.evaluation.every = experiment.evaluation.every.clamp(1, experiment.evaluation.iterations.max(1));
+    experiment.evaluation.every =
+        experiment.evaluation.every.clamp(1, experiment.evaluation.iterations.max(1));
 }

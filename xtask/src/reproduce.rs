@@ -6,7 +6,9 @@ use std::path::{Path, PathBuf};
 use dynamics::Domain;
 
 use crate::cli::Target;
-use crate::experiment::{Shard, ValidExperiment, configure_threads, outputs, progress, protocol, run_experiment};
+use crate::experiment::{
+    Shard, ValidExperiment, configure_threads, outputs, progress, protocol, run_experiment,
+};
 
 /// Arguments of `reproduce`.
 #[derive(Debug, clap::Args)]
@@ -92,14 +94,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             },
             |s| format!("config {}", s.to_string_lossy()),
         );
-        match run_experiment(
-            &experiment,
-            &out,
-            (&name, args.quick),
-            args.resume,
-            args.shard,
-            &progress,
-        )? {
+        match run_experiment(&experiment, &out, (&name, args.quick), args.resume, args.shard, &progress)? {
             Some((summary, timing)) => {
                 println!("{}", outputs::report(&experiment, &summary, &timing, args.quick));
                 eprintln!("wrote {}/{{curves.csv, summary.json, figure.svg, report.md}}", out.display());

@@ -330,10 +330,10 @@ mod tests {
     fn a_learned_policy_runs_on_the_task_it_was_learned_for() {
         let dir = std::env::temp_dir().join(format!("xtask-simulate-policy-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let experiment = ValidExperiment::load(&experiment_path(Domain::MassSpring)).unwrap().quick().unwrap();
+        let experiment =
+            ValidExperiment::load(&experiment_path(Domain::MassSpring)).unwrap().quick().unwrap();
         let progress = crate::experiment::progress::Progress::new();
-        crate::experiment::run_experiment(&experiment, &dir, ("test", true), false, None, &progress)
-            .unwrap();
+        crate::experiment::run_experiment(&experiment, &dir, ("test", true), false, None, &progress).unwrap();
         let learned = dir.join("learned.json");
         let out = dir.join("trajectory.csv");
         let args = |task: usize, task_seed: Option<u64>, fraction: Option<f64>| SimulateArgs {

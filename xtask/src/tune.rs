@@ -40,7 +40,8 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     let path = args.config.clone().unwrap_or_else(|| experiment_path(args.domain));
     let experiment = ValidExperiment::load(&path)?;
     let seed = mix(experiment.seed, TUNE, 0);
-    let tasks: Vec<_> = (0..10).map(|i| experiment.ranges().sample(mix(seed, TASK_DRAWS, i))).collect::<Result<_, _>>()?;
+    let tasks: Vec<_> =
+        (0..10).map(|i| experiment.ranges().sample(mix(seed, TASK_DRAWS, i))).collect::<Result<_, _>>()?;
     let p = dynamics::Environment::state_dim(&tasks[0]);
     let template =
         LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, p, experiment.policy.sigma.clone())?;

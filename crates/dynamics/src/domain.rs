@@ -299,8 +299,8 @@ impl AnyTask {
             Self::MassSpring(_) | Self::CartPole(_) | Self::ThreeLink(_) => None,
         }
     }
-    /// The system's parameters, serialized as the system's own fields (`k`, `d`, `m`, … for
-    /// SM; `a`, `b` for a linear system).
+    /// The system's parameters, serialized as the system's own fields (`k`, `d`, `m` and the
+    /// goal drawn with them for SM; `a`, `b` for a linear system).
     pub fn parameters(&self) -> Parameters<'_> {
         Parameters(self)
     }
@@ -312,7 +312,18 @@ pub struct Parameters<'a>(&'a AnyTask);
 
 impl Serialize for Parameters<'_> {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        dispatch!(self.0, t => t.system.serialize(serializer))
+        /// SM's goal `⟨i, 0⟩` is drawn with its physical parameters, so it is one of them here;
+        /// it lives in the task (the system never reads it).
+        #[derive(Serialize)]
+        struct WithGoal<'a, S> {
+            #[serde(flatten)]
+            system: &'a S,
+            goal: &'a [f64],
+        }
+        match self.0 {
+            AnyTask::MassSpring(t) => WithGoal { system: &t.system, goal: &t.goal }.serialize(serializer),
+            other => dispatch!(other, t => t.system.serialize(serializer)),
+        }
     }
 }
 

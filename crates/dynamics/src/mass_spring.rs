@@ -8,8 +8,8 @@ use crate::lanes::Real;
 use crate::system::{System, derivative_from_eval, names};
 use crate::task::Task;
 
-/// Parameters (SPEC.md §4 names): spring `k` (N/m), damping `d` (N s/m), mass `m` (kg), and the
-/// task's `goal = ⟨i, 0⟩`.
+/// Parameters (SPEC.md §4 names): spring `k` (N/m), damping `d` (N s/m), mass `m` (kg). The
+/// goal `⟨i, 0⟩`, drawn with them, is the task's ([`Task::goal`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct MassSpringDamper {
     /// Spring constant, N/m.
@@ -18,8 +18,6 @@ pub struct MassSpringDamper {
     pub d: f64,
     /// Mass, kg.
     pub m: f64,
-    /// Goal state `(p, ṗ)`.
-    pub goal: [f64; 2],
 }
 
 impl MassSpringDamper {
@@ -91,7 +89,7 @@ impl MassSpringRanges {
         let goal = [f64::from(rng.random_range(0..=self.max_goal)), 0.0];
         let p0 = rng.random_range(-1.0..=1.0);
         Ok(Task {
-            system: MassSpringDamper { k, d, m, goal },
+            system: MassSpringDamper { k, d, m },
             dt: self.dt,
             substeps: 1,
             goal: goal.to_vec(),

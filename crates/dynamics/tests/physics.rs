@@ -31,7 +31,7 @@ fn simulate<S: System>(
 fn rk4_is_fourth_order_against_the_exact_flow() {
     // The mass-spring-damper is linear: with a constant force its exact flow over one step is
     // the zero-order-hold discretization exp([[A, B], [0, 0]] dt).
-    let sm = MassSpringDamper { k: 4.0, d: 0.3, m: 1.5, goal: [0.0, 0.0] };
+    let sm = MassSpringDamper { k: 4.0, d: 0.3, m: 1.5 };
     let a = faer::mat![[0.0, 1.0], [-sm.k / sm.m, -sm.d / sm.m]];
     let b = faer::mat![[0.0], [1.0 / sm.m]];
     let horizon = 5.0;

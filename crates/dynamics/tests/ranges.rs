@@ -55,6 +55,19 @@ fn the_domain_registry_agrees_with_its_tasks() {
     assert_eq!(message, "unknown domain `cartpole`: expected sm, cp, 3cp, quad or linear");
 }
 
+/// A task's parameters are its system's fields, and SM's include the goal drawn with them
+/// (which the task, not the system, holds).
+#[test]
+fn task_parameters_serialize_as_the_systems_fields_and_sms_goal() {
+    let sm = Domain::MassSpring.sample(3);
+    let json = serde_json::to_value(sm.parameters()).unwrap();
+    let dynamics::AnyTask::MassSpring(t) = &sm else { unreachable!() };
+    assert_eq!(json, serde_json::json!({"k": t.system.k, "d": t.system.d, "m": t.system.m, "goal": t.goal}));
+    let cp = Domain::CartPole.sample(3);
+    let dynamics::AnyTask::CartPole(t) = &cp else { unreachable!() };
+    assert_eq!(serde_json::to_value(cp.parameters()).unwrap(), serde_json::to_value(t.system).unwrap());
+}
+
 fn derivative_at_goal(task: &dynamics::AnyTask, dx: &mut [f64]) {
     use dynamics::{AnyTask, System};
     let u = vec![0.0; task.action_dim()];

@@ -45,9 +45,11 @@ impl Contribution {
         assert!(alpha.len() == d, "α has length {}, Γ is {d}×{d}", alpha.len());
         check_finite("s", s.iter().copied())?;
         check_finite("alpha", alpha.iter().copied())?;
-        check_finite("gamma", (0..d * d).map(|idx| gamma[(idx % d, idx / d)]))?;
+        // Column by column, so that an error's index is the entry's in vec(Γ).
+        let entries = || gamma.col_iter().flat_map(|c| c.iter().copied());
+        check_finite("gamma", entries())?;
 
-        let scale = (0..d * d).map(|idx| gamma[(idx % d, idx / d)].abs()).fold(0.0, f64::max);
+        let scale = entries().map(f64::abs).fold(0.0, f64::max);
         let tol = SYMMETRY_TOL * scale;
         let mut worst = (0, 0, 0.0f64);
         for j in 0..d {

@@ -53,6 +53,13 @@ pub fn vec(x: MatRef<'_, f64>) -> faer::Col<f64> {
     v
 }
 
+/// `vec(x)` as a plain `Vec`: the entries column by column, entry `(i, j)` at `i + j·r`. The
+/// workspace's one column-major flattening (checkpoints, snapshots and the lasso's Gram form
+/// store matrices this way); [`MatRef::from_column_major_slice`] reads one back.
+pub fn column_major(x: MatRef<'_, f64>) -> Vec<f64> {
+    x.col_iter().flat_map(|c| c.iter().copied()).collect()
+}
+
 /// The `nrows × ncols` matrix whose `vec` is `v`, allocating.
 ///
 /// # Panics
@@ -189,6 +196,10 @@ mod tests {
         let got: Vec<f64> = (0..6).map(|i| v[i]).collect();
         assert_eq!(got, vec![1.0, 4.0, 2.0, 5.0, 3.0, 6.0]);
         assert_eq!(unvec(v.as_ref(), 2, 3), x);
+        assert_eq!(column_major(x.as_ref()), got);
+        assert_eq!(MatRef::from_column_major_slice(&got, 2, 3), x.as_ref());
+        // A view with a row stride flattens by its logical layout.
+        assert_eq!(column_major(x.transpose()), vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
     }
 
     #[test]

@@ -50,11 +50,10 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
 impl Learner {
     /// The checkpoint file's bytes (format version 3, see the module documentation).
     pub fn to_checkpoint_bytes(&mut self) -> Vec<u8> {
-        let k = self.basis.ncols();
         let payload = Payload {
             config: self.config,
             d: self.d,
-            basis: (0..self.d * k).map(|i| self.basis[(i % self.d, i / self.d)]).collect(),
+            basis: linalg_kron::column_major(self.basis.as_ref()),
             tasks: self.tasks.clone(),
             system: self.system.snapshot(),
             sessions: self.sessions,

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use dynamics::Environment;
 use faer::{Mat, MatRef};
 use lasso::{GramLasso, Options};
-use linalg_kron::{BasisSystem, Contribution};
+use linalg_kron::{BasisSystem, Contribution, column_major};
 use policy_gradient::{
     Batch, Estimator, FeatureMap, LinearGaussianPolicy, PolicyGradient, Stream, Summaries, hessian,
 };
@@ -93,9 +93,8 @@ pub fn fit_coefficients(
     let alpha_col = MatRef::from_column_major_slice(alpha, d, 1);
     let cvec = &lg * alpha_col;
     let y_sq = (alpha_col.transpose() * gamma * alpha_col)[(0, 0)];
-    let q_flat: Vec<f64> = (0..k * k).map(|i| q[(i % k, i / k)]).collect();
-    let c_flat: Vec<f64> = (0..k).map(|i| cvec[(i, 0)]).collect();
-    let problem = GramLasso::new(&q_flat, &c_flat, y_sq.max(0.0), mu)?;
+    let (q, c) = (column_major(q.as_ref()), column_major(cvec.as_ref()));
+    let problem = GramLasso::new(&q, &c, y_sq.max(0.0), mu)?;
     let zeros = vec![0.0; k];
     Ok(problem
         .solve_warm(warm.unwrap_or(&zeros), options)
@@ -238,7 +237,7 @@ impl Learner {
         let basis_change = (&next - &self.basis).norm_l2();
         self.basis = next;
         let sessions = previous.map_or(0, |p| p.sessions) + 1;
-        let hessian = (0..self.d * self.d).map(|i| gamma[(i % self.d, i / self.d)]).collect();
+        let hessian = column_major(gamma);
         self.tasks
             .insert(key.to_string(), TaskState { alpha: alpha.to_vec(), hessian, coefficients: s, sessions });
         self.sessions += 1;

@@ -172,11 +172,23 @@ impl<F: FeatureMap> LinearGaussianPolicy<F> {
             .sum()
     }
 
+    /// The score's weight per action, `w_j = (a_j − μ_j)/σ_j²` with `μ = Θᵀφ`, into `out`
+    /// (length `m`): the score is `ψ = vec(φ wᵀ)`, so a trajectory's score sum is
+    /// `vec(Σ_h φ_h w_hᵀ)`. The one formula of the score from an action: [`Self::score`] and
+    /// `Batch::from_trajectories` use it. A rollout, which drew the action as `μ + σ ε`, uses
+    /// `ε_j/σ_j`: the same weight in exact arithmetic, without the cancellation in `a − μ`.
+    pub fn score_weights(&self, phi: &[f64], a: &[f64], out: &mut [f64]) {
+        self.mean(phi, out);
+        for ((w, &a), &sigma) in out.iter_mut().zip(a).zip(&self.sigma) {
+            *w = (a - *w) / (sigma * sigma);
+        }
+    }
+
     /// The score `∇_θ log π(a | x) = vec(φ (a − Θᵀφ)ᵀ diag(σ⁻²))` into `out` (length `d`).
     pub fn score(&self, phi: &[f64], a: &[f64], out: &mut [f64]) {
-        for j in 0..self.m {
-            let mu: f64 = self.theta[j * self.n..(j + 1) * self.n].iter().zip(phi).map(|(t, f)| t * f).sum();
-            let w = (a[j] - mu) / (self.sigma[j] * self.sigma[j]);
+        let mut w = vec![0.0; self.m];
+        self.score_weights(phi, a, &mut w);
+        for (j, &w) in w.iter().enumerate() {
             for (o, f) in out[j * self.n..(j + 1) * self.n].iter_mut().zip(phi) {
                 *o = f * w;
             }

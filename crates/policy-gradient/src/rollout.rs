@@ -228,7 +228,7 @@ impl Batch {
             weights: vec![0.0; m * horizon],
             discounted_weights: vec![0.0; m * horizon],
         };
-        let (mut phi, mut mean) = (vec![0.0; n], vec![0.0; m]);
+        let (mut phi, mut w) = (vec![0.0; n], vec![0.0; m]);
         for t in trajectories {
             let steps = t.steps();
             if steps == 0 || steps > horizon {
@@ -264,10 +264,8 @@ impl Batch {
                 for (i, &f) in phi.iter().enumerate() {
                     record.features[i * horizon + h] = f;
                 }
-                policy.mean(&phi, &mut mean);
-                for j in 0..m {
-                    let sigma = policy.sigma[j];
-                    let w = (t.actions[h * m + j] - mean[j]) / (sigma * sigma);
+                policy.score_weights(&phi, &t.actions[h * m..(h + 1) * m], &mut w);
+                for (j, &w) in w.iter().enumerate() {
                     record.weights[j * horizon + h] = w;
                     record.discounted_weights[j * horizon + h] = discount * w;
                 }
@@ -542,6 +540,7 @@ fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
             let sigma = F64x4::splat(policy.sigma[j]);
             let mean: F64x4 = lane_dot(&policy.theta[j * n..(j + 1) * n], &s.lphi);
             s.la[j] = mean + sigma * eps;
+            // ε/σ, as in the scalar rollout: the score weight of `score_weights`, from the noise.
             let w = eps / sigma;
             let dw = F64x4::splat(discount) * w;
             for (l, record) in s.records.iter_mut().enumerate() {
@@ -591,7 +590,8 @@ fn run_trajectory<E: Environment + ?Sized, F: FeatureMap>(
             let eps: f64 = StandardNormal.sample(rng);
             let mean: f64 = lane_dot(&policy.theta[j * n..(j + 1) * n], &s.phi);
             s.a[j] = mean + policy.sigma[j] * eps;
-            // ψ for action j: φ (a_j − μ_j)/σ_j² = φ ε_j/σ_j.
+            // The score's weight (`LinearGaussianPolicy::score_weights`) from the noise the
+            // action was drawn with: (a_j − μ_j)/σ_j² = ε_j/σ_j, without the cancellation.
             let w = eps / policy.sigma[j];
             record.weights[j * horizon + h] = w;
             record.discounted_weights[j * horizon + h] = discount * w;

@@ -16,8 +16,8 @@ use std::path::Path;
 use anyhow::Context;
 
 pub use claim::Shard;
-pub use config::{Experiment, ValidExperiment};
 pub use config::StepKind;
+pub use config::{Experiment, ValidExperiment};
 pub use outputs::{CurveSummary, Summary, decimals, reading_text};
 pub use protocol::Timing;
 pub use protocol::{Start, evaluate_tasks, experiment_path, initial_policy, mix, seed_tasks};

@@ -20,7 +20,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::claim::{self, Shard};
-use super::config::{AlphaKind, Experiment, FirstVisitKind, InitialPolicy, SpaceKind, ValidExperiment, fraction_names};
+use super::config::{
+    AlphaKind, Experiment, FirstVisitKind, InitialPolicy, SpaceKind, ValidExperiment, fraction_names,
+};
 use super::progress::Progress;
 use super::state::{self, load, save};
 
@@ -591,8 +593,7 @@ fn pretrain(phase: &Phase<'_>) -> anyhow::Result<Pretraining> {
 
 /// The basis, and every task's coefficients, as the learner holds them now.
 fn snapshot(learner: &Learner, fraction: f64, tasks: usize) -> BasisSnapshot {
-    let l = learner.basis();
-    let basis = (0..l.ncols()).flat_map(|j| (0..l.nrows()).map(move |i| l[(i, j)])).collect();
+    let basis = linalg_kron::column_major(learner.basis());
     let coefficients =
         (0..tasks).map(|t| learner.task(&format!("task{t}")).map(|s| s.coefficients.clone())).collect();
     BasisSnapshot { fraction, basis, coefficients }
@@ -754,8 +755,9 @@ pub fn seed_tasks(
     seed_index: usize,
 ) -> anyhow::Result<(u64, Vec<AnyTask>, Vec<Vec<f64>>)> {
     let seed = mix(experiment.seed, SEEDS, seed_index as u64);
-    let tasks: Vec<AnyTask> =
-        (0..experiment.tasks).map(|i| experiment.ranges().sample(task_seed(seed, i))).collect::<Result<_, _>>()?;
+    let tasks: Vec<AnyTask> = (0..experiment.tasks)
+        .map(|i| experiment.ranges().sample(task_seed(seed, i)))
+        .collect::<Result<_, _>>()?;
     let initial = tasks.iter().map(|t| initial_policy(experiment, t)).collect::<anyhow::Result<_>>()?;
     Ok((seed, tasks, initial))
 }
@@ -1183,7 +1185,9 @@ mod tests {
             progress: &progress,
         };
         // A learner's checkpoint from elsewhere, beside a progress file that names another.
-        let mut learner = Learner::new(experiment.pgella_config(mix(seed, LEARNING, 0)).unwrap(), experiment.dim()).unwrap();
+        let mut learner =
+            Learner::new(experiment.pgella_config(mix(seed, LEARNING, 0)).unwrap(), experiment.dim())
+                .unwrap();
         learner.checkpoint(&dir.join("seed0-learning.ckpt")).unwrap();
         let saved = LearningProgress { done: 0, checkpoint_crc32: 0, bases: Vec::new(), seconds: 0.0 };
         save(&dir.join("seed0-learning-progress.json"), phase.fingerprint, &saved).unwrap();

@@ -224,7 +224,8 @@ impl Study {
                 experiment = experiment.with_seed(seed);
             }
             if let Some(seeds) = seeds {
-                experiment = experiment.with_seeds(seeds).with_context(|| format!("{what}: the study's `seeds`"))?;
+                experiment =
+                    experiment.with_seeds(seeds).with_context(|| format!("{what}: the study's `seeds`"))?;
             }
             variants.push(Variant { name, why, config: config_path, overrides, experiment });
         }

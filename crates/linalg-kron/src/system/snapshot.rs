@@ -2,6 +2,8 @@
 
 use faer::Mat;
 
+use crate::kron::column_major;
+
 use super::block::{Block, Factor};
 use super::{BasisSystem, SolveStats, Structure, UpdateStrategy};
 
@@ -30,10 +32,6 @@ struct BlockSnapshot {
     factor: Option<(Vec<f64>, f64)>,
     /// Whether the factor has drifted.
     drifted: bool,
-}
-
-fn mat_to_vec(m: &Mat<f64>) -> Vec<f64> {
-    (0..m.ncols()).flat_map(|j| (0..m.nrows()).map(move |i| m[(i, j)])).collect()
 }
 
 fn vec_to_mat(v: &[f64], rows: usize, cols: usize) -> Option<Mat<f64>> {
@@ -65,11 +63,11 @@ impl BasisSystem {
                 .blocks
                 .iter()
                 .map(|b| BlockSnapshot {
-                    a: mat_to_vec(&b.a),
-                    a_lo: mat_to_vec(&b.a_lo),
-                    b: mat_to_vec(&b.b),
-                    b_lo: mat_to_vec(&b.b_lo),
-                    b_eff: mat_to_vec(&b.b_eff),
+                    a: column_major(b.a.as_ref()),
+                    a_lo: column_major(b.a_lo.as_ref()),
+                    b: column_major(b.b.as_ref()),
+                    b_lo: column_major(b.b_lo.as_ref()),
+                    b_eff: column_major(b.b_eff.as_ref()),
                     factor: b.factor.as_ref().map(|f| (f.to_vec(), f.shift)),
                     drifted: b.factor.as_ref().is_some_and(|f| f.drifted),
                 })
