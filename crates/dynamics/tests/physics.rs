@@ -150,7 +150,7 @@ proptest! {
         prop_assert_eq!(&t, &sm.sample(seed).unwrap());
         let s = t.system;
         prop_assert!((sm.k[0]..=sm.k[1]).contains(&s.k) && (sm.d[0]..=sm.d[1]).contains(&s.d) && (sm.m[0]..=sm.m[1]).contains(&s.m));
-        prop_assert!(s.goal[0] >= 0.0 && s.goal[0] <= 5.0 && s.goal[0].fract() == 0.0 && s.goal[1] == 0.0);
+        prop_assert!(t.goal[0] >= 0.0 && t.goal[0] <= 5.0 && t.goal[0].fract() == 0.0 && t.goal[1] == 0.0);
 
         let cp = CartPoleRanges::default();
         let t = cp.sample(seed).unwrap();
