@@ -4,6 +4,8 @@
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 use dynamics::Domain;
 
+use crate::experiment::{Shard, ValidExperiment};
+
 /// The domains as clap's possible values, each with its description for `--help`.
 fn domain_values() -> Vec<PossibleValue> {
     Domain::ALL.iter().map(|d| PossibleValue::new(d.name()).help(d.description())).collect()
@@ -44,6 +46,51 @@ pub fn target() -> impl TypedValueParser<Value = Target> {
     })
 }
 
+/// How a protocol runs, shared by `reproduce` and `study`: its scale, seeds, threads, and
+/// whether it continues saved state or computes one shard of it.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RunArgs {
+    /// A scaled-down protocol that finishes in under a minute per domain (a smoke test).
+    #[arg(long)]
+    pub quick: bool,
+    /// Number of seeds (default: the experiment file's; in a study, the study file's if it
+    /// sets one).
+    #[arg(long)]
+    pub seeds: Option<usize>,
+    /// Base seed from which the task draws and all other randomness derive (default: the
+    /// experiment file's; in a study, the study file's if it sets one).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Worker threads, at least 1 (default: all cores). The results do not depend on it.
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    pub threads: Option<usize>,
+    /// Continue an interrupted run from the state saved in the output directory.
+    #[arg(long)]
+    pub resume: bool,
+    /// Compute only shard `I` of `N` (`I/N`, from `0/N`) of the units, into the state folder
+    /// of `--out`; shards may run at the same time, on one machine or on many sharing the
+    /// folder. A shard implies `--resume` and writes no outputs: a final `--resume` without
+    /// `--shard` does, byte for byte those of one process.
+    #[arg(long)]
+    pub shard: Option<Shard>,
+}
+
+impl RunArgs {
+    /// `experiment` as these arguments change it (`--quick`, `--seeds`, `--seed`), validated.
+    pub fn apply(&self, mut experiment: ValidExperiment) -> anyhow::Result<ValidExperiment> {
+        if self.quick {
+            experiment = experiment.quick()?;
+        }
+        if let Some(seeds) = self.seeds {
+            experiment = experiment.with_seeds(seeds)?;
+        }
+        if let Some(seed) = self.seed {
+            experiment = experiment.with_seed(seed);
+        }
+        Ok(experiment)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -53,6 +100,28 @@ mod tests {
     struct Args {
         #[arg(value_parser = target())]
         target: Target,
+    }
+
+    #[derive(Debug, Parser)]
+    struct Run {
+        #[command(flatten)]
+        run: RunArgs,
+    }
+
+    /// The shared run flags change the experiment as `reproduce` and `study` document, and a
+    /// value the experiment refuses is an error naming the flag.
+    #[test]
+    fn the_run_flags_apply_to_the_experiment_and_are_validated() {
+        let sm = ValidExperiment::load(&crate::experiment::experiment_path(Domain::MassSpring)).unwrap();
+        let parse = |args: &[&str]| Run::try_parse_from([&["x"], args].concat()).unwrap().run;
+        let applied = parse(&["--quick", "--seeds", "3", "--seed", "9"]).apply(sm.clone()).unwrap();
+        assert_eq!((applied.seeds, applied.seed), (3, 9));
+        assert_eq!(applied.tasks, sm.quick().unwrap().tasks);
+        let unchanged = parse(&[]).apply(sm.clone()).unwrap();
+        assert_eq!(*unchanged, *sm);
+        let message = format!("{:#}", parse(&["--seeds", "0"]).apply(sm).unwrap_err());
+        assert!(message.contains("--seeds") && message.contains("`seeds` = 0"), "{message}");
+        assert!(Run::try_parse_from(["x", "--threads", "0"]).is_err());
     }
 
     #[test]

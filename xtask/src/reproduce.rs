@@ -5,10 +5,8 @@ use std::path::{Path, PathBuf};
 
 use dynamics::Domain;
 
-use crate::cli::Target;
-use crate::experiment::{
-    Shard, ValidExperiment, configure_threads, outputs, progress, protocol, run_experiment,
-};
+use crate::cli::{RunArgs, Target};
+use crate::experiment::{ValidExperiment, configure_threads, outputs, progress, protocol, run_experiment};
 
 /// Arguments of `reproduce`.
 #[derive(Debug, clap::Args)]
@@ -16,38 +14,18 @@ pub struct ReproduceArgs {
     /// The domain, or `all`.
     #[arg(value_parser = crate::cli::target())]
     target: Target,
-    /// A scaled-down protocol that finishes in under a minute per domain (a smoke test).
-    #[arg(long)]
-    quick: bool,
-    /// Number of seeds (default: the experiment file's).
-    #[arg(long)]
-    seeds: Option<usize>,
-    /// Base seed from which the task draws and all other randomness derive (default: the
-    /// experiment file's).
-    #[arg(long)]
-    seed: Option<u64>,
-    /// Worker threads, at least 1 (default: all cores). The results do not depend on it.
-    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
-    threads: Option<usize>,
+    #[command(flatten)]
+    run: RunArgs,
     /// Output directory (default: `results/<domain>/`, or `results/<domain>-quick/`).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Continue an interrupted run from the state saved in the output directory.
-    #[arg(long)]
-    resume: bool,
-    /// Compute only shard `I` of `N` (`I/N`, from `0/N`) of the units, into the state folder
-    /// of `--out`; shards may run at the same time, on one machine or on many sharing the
-    /// folder. A shard implies `--resume` and writes no outputs: a final `--resume` without
-    /// `--shard` does, byte for byte those of one process.
-    #[arg(long)]
-    shard: Option<Shard>,
     /// Read the experiment from this file instead of `experiments/<domain>.toml` (one domain).
     #[arg(long)]
     config: Option<PathBuf>,
 }
 
 pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
-    configure_threads(args.threads)?;
+    configure_threads(args.run.threads)?;
     let domains = args.target.domains();
     if args.config.is_some() && domains.len() > 1 {
         anyhow::bail!("--config needs a single domain");
@@ -63,17 +41,9 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
                 domain
             );
         }
-        if args.quick {
-            experiment = experiment.quick()?;
-        }
-        if let Some(seeds) = args.seeds {
-            experiment = experiment.with_seeds(seeds)?;
-        }
-        if let Some(seed) = args.seed {
-            experiment = experiment.with_seed(seed);
-        }
+        experiment = args.run.apply(experiment)?;
         let out = args.out.clone().map_or_else(
-            || default_out(domain, args.config.as_deref(), args.seed, args.quick),
+            || default_out(domain, args.config.as_deref(), args.run.seed, args.run.quick),
             |o| if args.target == Target::All { o.join(domain.name()) } else { o },
         );
         let progress = progress::Progress::new();
@@ -94,14 +64,21 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             },
             |s| format!("config {}", s.to_string_lossy()),
         );
-        match run_experiment(&experiment, &out, (&name, args.quick), args.resume, args.shard, &progress)? {
+        match run_experiment(
+            &experiment,
+            &out,
+            (&name, args.run.quick),
+            args.run.resume,
+            args.run.shard,
+            &progress,
+        )? {
             Some((summary, timing)) => {
-                println!("{}", outputs::report(&experiment, &summary, &timing, args.quick));
+                println!("{}", outputs::report(&experiment, &summary, &timing, args.run.quick));
                 eprintln!("wrote {}/{{curves.csv, summary.json, figure.svg, report.md}}", out.display());
             }
             None => eprintln!(
                 "shard {} of {domain}: its units are in {}/state; `--resume` without `--shard` writes the outputs once every shard is done",
-                args.shard.map_or_else(String::new, |s| s.to_string()),
+                args.run.shard.map_or_else(String::new, |s| s.to_string()),
                 out.display()
             ),
         }

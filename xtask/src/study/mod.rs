@@ -48,29 +48,12 @@ use crate::experiment::{ValidExperiment, configure_threads, run_experiment};
 pub struct StudyArgs {
     /// The study file.
     file: PathBuf,
-    /// Every variant's protocol scaled down as `reproduce --quick` does (a smoke test).
-    #[arg(long)]
-    quick: bool,
-    /// Number of seeds (default: the study file's, else the base experiment's).
-    #[arg(long)]
-    seeds: Option<usize>,
-    /// Base seed (default: the study file's, else the base experiment's).
-    #[arg(long)]
-    seed: Option<u64>,
-    /// Worker threads, at least 1 (default: all cores). The results do not depend on it.
-    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
-    threads: Option<usize>,
+    #[command(flatten)]
+    run: crate::cli::RunArgs,
     /// Output directory (default: `results/studies/<study name>/`, `-quick` appended with
     /// `--quick`).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Continue an interrupted study from the state saved in the output directory.
-    #[arg(long)]
-    resume: bool,
-    /// Compute only shard `I` of `N` (`I/N`) of every variant's units (as `reproduce
-    /// --shard`); a final `--resume` without it writes the outputs.
-    #[arg(long)]
-    shard: Option<crate::experiment::Shard>,
 }
 
 /// A validated study: its variants' experiments, ready to run.
@@ -303,21 +286,13 @@ fn validate(
 }
 
 pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
-    configure_threads(args.threads)?;
+    configure_threads(args.run.threads)?;
     let mut study = Study::load(&args.file)?;
     for variant in &mut study.variants {
-        if args.quick {
-            variant.experiment = variant.experiment.quick()?;
-        }
-        if let Some(seeds) = args.seeds {
-            variant.experiment = variant.experiment.clone().with_seeds(seeds)?;
-        }
-        if let Some(seed) = args.seed {
-            variant.experiment = variant.experiment.clone().with_seed(seed);
-        }
+        variant.experiment = args.run.apply(variant.experiment.clone())?;
     }
     let out = args.out.clone().unwrap_or_else(|| {
-        PathBuf::from(format!("results/studies/{}{}", study.name, if args.quick { "-quick" } else { "" }))
+        PathBuf::from(format!("results/studies/{}{}", study.name, if args.run.quick { "-quick" } else { "" }))
     });
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     crate::io::write_atomic(
@@ -343,15 +318,15 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
         if let Some((summary, timing)) = run_experiment(
             &variant.experiment,
             &dir,
-            (&name, args.quick),
-            args.resume,
-            args.shard,
+            (&name, args.run.quick),
+            args.run.resume,
+            args.run.shard,
             &progress,
         )? {
             rows.push(outputs::Row::new(variant, &summary, &timing));
         }
     }
-    if let Some(shard) = args.shard {
+    if let Some(shard) = args.run.shard {
         eprintln!(
             "shard {shard} of study {}: its units are in {}/*/state; `--resume` without `--shard` writes the outputs once every shard is done",
             study.name,
@@ -359,8 +334,8 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
         );
         return Ok(());
     }
-    outputs::write(&out, &study, &rows, args.quick)?;
-    println!("{}", outputs::markdown(&study, &rows, args.quick));
+    outputs::write(&out, &study, &rows, args.run.quick)?;
+    println!("{}", outputs::markdown(&study, &rows, args.run.quick));
     eprintln!(
         "wrote {}/{{study.md, study.json, study.svg}} and one folder per variant ({:.1} s)",
         out.display(),
