@@ -209,8 +209,10 @@ impl Estimator for Enac {
     }
 }
 
-/// Which Hessian estimate PG-ELLA uses (SPEC.md §2).
+/// Which Hessian estimate PG-ELLA uses (SPEC.md §2); serialized as `"fisher"` and
+/// `"return_weighted"` (an experiment file's `learning.hessian`, a checkpoint's options).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum HessianForm {
     /// `Γ = (1/(N·H)) Σ_i Σ_h blockdiag_j(φφᵀ/σ_j²)` (paper Sec. 5.1), the default.
     #[default]

@@ -129,7 +129,7 @@ pub struct LearningSection {
     /// Basis ridge `λ`.
     pub lambda: f64,
     /// `fisher` or `return_weighted`.
-    pub hessian: HessianKind,
+    pub hessian: HessianForm,
     /// Ridge added to `Γ`.
     pub hessian_ridge: f64,
     /// Base-learner steps per session.
@@ -178,16 +178,6 @@ pub enum SpaceKind {
     Parameters,
     /// In the coefficients `s` of the fixed basis `L` (`θ = L s`), unobserved tasks from `s = 0`.
     Coefficients,
-}
-
-/// `Γ` forms.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum HessianKind {
-    /// Fisher form.
-    Fisher,
-    /// Return-weighted form.
-    ReturnWeighted,
 }
 
 /// First-visit policies.
@@ -356,14 +346,6 @@ impl ValidExperiment {
         }
     }
 
-    /// The `Γ` form.
-    pub fn hessian_form(&self) -> HessianForm {
-        match self.learning.hessian {
-            HessianKind::Fisher => HessianForm::Fisher,
-            HessianKind::ReturnWeighted => HessianForm::ReturnWeighted,
-        }
-    }
-
     /// PG-ELLA's options of the learning phase, for a learner seeded with `seed`.
     ///
     /// # Errors
@@ -385,7 +367,7 @@ impl ValidExperiment {
     pub fn learner_config(&self, k: usize, first_visit: FirstVisit, seed: u64) -> pgella::Config {
         let learning = &self.learning;
         pgella::Config::new(k, learning.mu, learning.lambda)
-            .with_hessian(self.hessian_form())
+            .with_hessian(learning.hessian)
             .with_hessian_ridge(learning.hessian_ridge)
             .with_inner_steps(learning.inner_steps)
             .with_first_visit(first_visit)
