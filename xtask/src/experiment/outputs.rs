@@ -263,7 +263,6 @@ pub fn write_summary(
         "wall_time_seconds": timing.seconds,
         "wall_time": "summed over the protocol's units (each seed's learning phase and each curve of each seed), over every invocation that computed them",
         "threads": timing.threads,
-        "untimed_units": timing.untimed,
         "versions": {
             "pg-ella-rs": env!("CARGO_PKG_VERSION"),
             "rustc": env!("RUSTC_VERSION"),
@@ -576,11 +575,7 @@ fn wall_time(timing: &Timing) -> String {
         [one] => format!(" on {one} thread{}", if *one == 1 { "" } else { "s" }),
         many => format!(" on {} threads", many.iter().map(ToString::to_string).collect::<Vec<_>>().join("/")),
     };
-    let untimed = match timing.untimed {
-        0 => String::new(),
-        n => format!("; {n} units resumed from state without a recorded time are not included"),
-    };
-    format!("wall time {:.1} s{threads} (summed over the protocol's units{untimed})", timing.seconds)
+    format!("wall time {:.1} s{threads} (summed over the protocol's units)", timing.seconds)
 }
 
 /// A paired difference's verdict: whether its 95% interval lies above zero.

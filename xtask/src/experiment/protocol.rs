@@ -57,11 +57,9 @@ pub struct Curve {
     /// At each point, the mean over tasks of the fraction of evaluation episodes that reached
     /// the horizon in bounds.
     pub in_bounds: Vec<f64>,
-    /// Per task, its average reward at each point (empty in state saved before it was kept).
-    #[serde(default)]
+    /// Per task, its average reward at each point.
     pub by_task: Vec<Vec<f64>>,
-    /// Per task, its fraction of evaluation episodes in bounds at each point (likewise).
-    #[serde(default)]
+    /// Per task, its fraction of evaluation episodes in bounds at each point.
     pub by_task_in_bounds: Vec<Vec<f64>>,
 }
 
@@ -179,8 +177,7 @@ impl BasisSnapshot {
 }
 
 /// The wall time a unit of the protocol took to compute, and on how many worker threads. A unit
-/// interrupted and resumed adds up the time of each invocation that worked on it. `None` in
-/// state files written before units recorded their time.
+/// interrupted and resumed adds up the time of each invocation that worked on it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct UnitTime {
     pub seconds: f64,
@@ -195,26 +192,19 @@ pub struct Timing {
     pub seconds: f64,
     /// The distinct thread counts the units ran on, ascending.
     pub threads: Vec<usize>,
-    /// Units whose state predates time recording (their time is not in `seconds`).
-    pub untimed: usize,
     /// The summed wall time of each seed's units, by seed index.
     pub per_seed: Vec<f64>,
 }
 
 impl Timing {
-    fn add(&mut self, seed_index: usize, time: Option<UnitTime>) {
+    fn add(&mut self, seed_index: usize, time: UnitTime) {
         if self.per_seed.len() <= seed_index {
             self.per_seed.resize(seed_index + 1, 0.0);
         }
-        match time {
-            Some(t) => {
-                self.seconds += t.seconds;
-                self.per_seed[seed_index] += t.seconds;
-                if let Err(at) = self.threads.binary_search(&t.threads) {
-                    self.threads.insert(at, t.threads);
-                }
-            }
-            None => self.untimed += 1,
+        self.seconds += time.seconds;
+        self.per_seed[seed_index] += time.seconds;
+        if let Err(at) = self.threads.binary_search(&time.threads) {
+            self.threads.insert(at, time.threads);
         }
     }
 }
@@ -267,8 +257,7 @@ pub struct Snapshots {
     pub sessions: usize,
     /// Trajectories the learning phase sampled, the training of `alpha = "trained"` included.
     pub trajectories: u64,
-    #[serde(default)]
-    time: Option<UnitTime>,
+    time: UnitTime,
 }
 
 /// Each task's trained policy and training rate (`alpha = "trained"`).
@@ -288,15 +277,13 @@ struct LearningProgress {
     checkpoint_crc32: u32,
     bases: Vec<BasisSnapshot>,
     /// Wall time spent on the sessions done so far.
-    #[serde(default)]
     seconds: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct SavedCurve {
     curve: Curve,
-    #[serde(default)]
-    time: Option<UnitTime>,
+    time: UnitTime,
 }
 
 fn unit_time(seconds: f64) -> UnitTime {
@@ -394,7 +381,7 @@ pub fn run_shard(
                         by_task,
                         by_task_in_bounds,
                     },
-                    time: Some(unit_time(clock.elapsed().as_secs_f64())),
+                    time: unit_time(clock.elapsed().as_secs_f64()),
                 };
                 save(&path, fingerprint, &saved)?;
                 Ok(saved)
@@ -730,7 +717,7 @@ fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
         random: BasisSnapshot { fraction: 1.0, basis: basis_r, coefficients: coefficients_r },
         sessions: order.len(),
         trajectories,
-        time: Some(unit_time(seconds() + pretraining.as_ref().map_or(0.0, |p| p.seconds))),
+        time: unit_time(seconds() + pretraining.as_ref().map_or(0.0, |p| p.seconds)),
     };
     save(&done_path, phase.fingerprint, &snapshots)?;
     let _ = std::fs::remove_file(&checkpoint);
@@ -1062,7 +1049,7 @@ mod tests {
         let progress = Progress::new();
         let dir = scratch("resumed");
         let original = run(&experiment, &dir, false, &progress).unwrap();
-        assert!(original.timing.seconds > 0.0 && original.timing.untimed == 0);
+        assert!(original.timing.seconds > 0.0);
         // Nothing is recomputed on a complete state, and the time reported is the original run's.
         let again = run(&experiment, &dir, true, &progress).unwrap();
         assert_eq!(again.timing, original.timing);
@@ -1089,19 +1076,18 @@ mod tests {
     }
 
     #[test]
-    fn state_without_recorded_time_still_resumes_and_is_counted_as_untimed() {
+    fn state_without_a_required_field_is_refused_by_name() {
         let experiment = quick_sm();
         let progress = Progress::new();
         let dir = scratch("untimed");
-        let whole = run(&experiment, &dir, false, &progress).unwrap();
+        run(&experiment, &dir, false, &progress).unwrap();
         let path = dir.join("state").join("seed0-pg.json");
         let fp = fingerprint(&experiment);
         let mut value: serde_json::Value = load(&path, true, fp).unwrap().unwrap();
         value.as_object_mut().unwrap().remove("time");
         save(&path, fp, &value).unwrap();
-        let resumed = run(&experiment, &dir, true, &progress).unwrap();
-        assert_eq!(resumed.curves, whole.curves);
-        assert_eq!(resumed.timing.untimed, 1);
+        let message = format!("{:#}", run(&experiment, &dir, true, &progress).unwrap_err());
+        assert!(message.contains("seed0-pg.json") && message.contains("missing field `time`"), "{message}");
         let _ = std::fs::remove_dir_all(dir);
     }
 
@@ -1201,7 +1187,8 @@ mod tests {
         save(&dir.join("seed0-learning-progress.json"), phase.fingerprint, &right).unwrap();
         let resumed = learning_phase(&phase).unwrap();
         let fresh = learning_phase(&Phase { resume: false, ..phase }).unwrap();
-        assert_eq!(Snapshots { time: None, ..resumed }, Snapshots { time: None, ..fresh });
+        let untimed = UnitTime { seconds: 0.0, threads: 0 };
+        assert_eq!(Snapshots { time: untimed, ..resumed }, Snapshots { time: untimed, ..fresh });
         let _ = std::fs::remove_dir_all(dir);
     }
 }

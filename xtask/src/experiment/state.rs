@@ -19,7 +19,9 @@ use serde::de::DeserializeOwned;
 use crate::io::write_atomic;
 
 const MAGIC: &str = "pgella-state";
-const VERSION: u32 = 1;
+/// The state format. Version 2: every unit records its wall time and every curve its per-task
+/// values; files of version 1, which might lack them, are refused.
+const VERSION: u32 = 2;
 
 /// The unit a state file holds: its file name without `.json`.
 fn unit_of(path: &Path) -> anyhow::Result<String> {
@@ -129,6 +131,11 @@ mod tests {
         assert!(error(&path, 42).contains("no header line"));
         std::fs::write(&path, "{\"config\":42}\n[1.5]").unwrap();
         assert!(error(&path, 42).contains("not a state file of this version"));
+        // A file of an earlier version, intact otherwise.
+        let text = String::from_utf8(good).unwrap();
+        std::fs::write(&path, text.replacen(&format!("{MAGIC} v{VERSION} "), &format!("{MAGIC} v1 "), 1))
+            .unwrap();
+        assert!(error(&path, 42).contains("state format \"v1\", expected v2"), "{}", error(&path, 42));
         let _ = std::fs::remove_dir_all(dir);
     }
 }
