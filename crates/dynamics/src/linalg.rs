@@ -6,46 +6,61 @@ use faer::Mat;
 use crate::lanes::Real;
 
 /// Solves `M z = rhs` in place for a symmetric positive definite `N × N` matrix `M` given as
-/// row-major nested arrays, by Cholesky, for one system or for one per lane. Allocates
-/// nothing. Where `M` is not numerically positive definite (a pivot is not positive, or NaN),
-/// every entry of `z` is NaN.
+/// row-major nested arrays, for one system or for one per lane. Allocates nothing. Where `M` is
+/// not numerically positive definite (a pivot is not positive, or NaN), every entry of `z` is
+/// NaN.
+///
+/// By `M = L D Lᵀ` with `L` unit lower triangular: one division per pivot and no square
+/// root, where a Cholesky factor takes a square root per pivot and a division per entry and
+/// per substitution step. On the three-link cart-pole, which solves its 4 × 4 mass matrix at
+/// every RK4 stage, those long-latency operations in series were most of the simulation's
+/// time. Only correctly rounded operations (no fused multiply-add), so every lane and every
+/// instruction set gives the same bits.
+#[allow(clippy::inline_always)] // inlined into each RK4 stage of the derivative
+#[inline(always)]
 pub(crate) fn solve_spd<T: Real, const N: usize>(m: &[[T; N]; N], rhs: &mut [T; N]) {
-    let mut l = [[T::splat(0.0); N]; N];
-    let mut pivots = [T::splat(1.0); N];
+    let zero = T::splat(0.0);
+    // l[i][j] (i > j): L's entries; ld[i][j] = l[i][j]·d[j] before the division, as computed.
+    let mut l = [[zero; N]; N];
+    let mut ld = [[zero; N]; N];
+    let mut inv = [zero; N];
+    let mut positive = T::splat(1.0);
     for j in 0..N {
-        let mut diag = m[j][j];
+        let mut d = m[j][j];
         for k in 0..j {
-            diag = diag - l[j][k] * l[j][k];
+            d = d - l[j][k] * ld[j][k];
         }
-        pivots[j] = diag;
-        let ljj = diag.sqrt();
-        l[j][j] = ljj;
+        positive = positive.nan_unless_positive(d);
+        inv[j] = T::splat(1.0) / d;
         for i in j + 1..N {
             let mut v = m[i][j];
             for k in 0..j {
-                v = v - l[i][k] * l[j][k];
+                v = v - l[i][k] * ld[j][k];
             }
-            l[i][j] = v / ljj;
+            ld[i][j] = v;
+            l[i][j] = v * inv[j];
         }
     }
+    // L y = rhs, then D w = y, then Lᵀ z = w.
     for i in 0..N {
         let mut v = rhs[i];
         for k in 0..i {
             v = v - l[i][k] * rhs[k];
         }
-        rhs[i] = v / l[i][i];
+        rhs[i] = v;
+    }
+    for (z, inv) in rhs.iter_mut().zip(inv) {
+        *z = *z * inv;
     }
     for i in (0..N).rev() {
         let mut v = rhs[i];
         for k in i + 1..N {
             v = v - l[k][i] * rhs[k];
         }
-        rhs[i] = v / l[i][i];
+        rhs[i] = v;
     }
-    for pivot in pivots {
-        for z in rhs.iter_mut() {
-            *z = z.nan_unless_positive(pivot);
-        }
+    for z in rhs.iter_mut() {
+        *z = z.nan_unless_positive(positive);
     }
 }
 
@@ -119,6 +134,38 @@ mod tests {
         let mut z = [1.0, 1.0];
         solve_spd(&[[1.0, 2.0], [2.0, 1.0]], &mut z);
         assert!(z.iter().all(|v| v.is_nan()), "{z:?}");
+        let mut z = [1.0, 1.0];
+        solve_spd(&[[f64::NAN, 0.0], [0.0, 1.0]], &mut z);
+        assert!(z.iter().all(|v| v.is_nan()), "{z:?}");
+    }
+
+    /// Against faer's LLT on random SPD 4 × 4 matrices `B Bᵀ + c I` of condition numbers up to
+    /// about 1e8 (the three-link mass matrices reach about 1e4): the residual is a backward
+    /// error, `‖M z − rhs‖ ≤ 64 ε ‖M‖ ‖z‖` (Higham's bound for LDLᵀ is a small multiple of
+    /// `n ε`, n = 4), and the solutions agree to the condition number times that.
+    #[test]
+    fn spd_solve_is_backward_stable_against_faer() {
+        use faer::linalg::solvers::Solve;
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for trial in 0..500 {
+            let b = Mat::<f64>::from_fn(4, 4, |_, _| rng.random_range(-1.0..1.0));
+            let shift = 10f64.powf(rng.random_range(-8.0..1.0));
+            let mm = &b * b.transpose() + Mat::<f64>::identity(4, 4) * faer::Scale(shift);
+            let m: [[f64; 4]; 4] = std::array::from_fn(|i| std::array::from_fn(|j| mm[(i, j)]));
+            let rhs: [f64; 4] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+            let mut z = rhs;
+            solve_spd(&m, &mut z);
+            let zc = Mat::from_fn(4, 1, |i, _| z[i]);
+            let residual = (&mm * &zc - Mat::from_fn(4, 1, |i, _| rhs[i])).norm_l2();
+            let bound = 64.0 * f64::EPSILON * mm.norm_l2() * zc.norm_l2();
+            assert!(residual <= bound, "trial {trial}: residual {residual:e} > {bound:e}");
+            let reference = mm.llt(faer::Side::Lower).unwrap().solve(Mat::from_fn(4, 1, |i, _| rhs[i]));
+            let s = mm.singular_values().unwrap();
+            let cond = s[0] / s[3];
+            let error = (&zc - &reference).norm_l2() / reference.norm_l2();
+            assert!(error <= 2.0 * cond * 64.0 * f64::EPSILON, "trial {trial}: {error:e} at cond {cond:e}");
+        }
     }
 
     #[test]

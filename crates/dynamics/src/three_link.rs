@@ -86,6 +86,8 @@ impl ThreeLinkCartPole {
         self.mass_matrix_from(&self.h(), &Trig::new(&q[1..4]))
     }
 
+    #[allow(clippy::inline_always)] // inlined into each RK4 stage of the derivative
+    #[inline(always)]
     fn mass_matrix_from<T: Real>(&self, h: &[f64; 3], t: &Trig<T>) -> [[T; 4]; 4] {
         let p = T::splat;
         let mut mm = [[p(0.0); 4]; 4];
