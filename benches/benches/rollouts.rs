@@ -2,7 +2,7 @@
 //!
 //! * `rollouts/single/<system>` and `rollouts/parallel/<system>`: 50 trajectories of 150 steps
 //!   of a linear-Gaussian policy (features, Gaussian noise, RK4 step, reward and score
-//!   accumulation included) into a reused batch, on one thread and on all cores, four
+//!   accumulation included) into a reused batch, on one thread and on all cores, eight
 //!   trajectories in lockstep; the throughput is environment steps per second, and their
 //!   ratio is the parallel speedup.
 //! * `rollouts/portable/<system>`: the same on one thread, one trajectory at a time (the

@@ -4,7 +4,7 @@ use faer::Mat;
 use serde::Serialize;
 
 use crate::cart_pole::{CartPole, CartPoleRanges};
-use crate::lanes::{F64x4, LANES};
+use crate::lanes::{F64x8, LANES};
 use crate::linear::{LinearSystem, OscillatorRanges};
 use crate::mass_spring::{MassSpringDamper, MassSpringRanges};
 use crate::quadrotor::{Quadrotor, QuadrotorRanges};
@@ -361,8 +361,8 @@ impl Environment for AnyTask {
     #[inline]
     fn step_lanes(
         &self,
-        x: &mut [F64x4],
-        a: &[F64x4],
+        x: &mut [F64x8],
+        a: &[F64x8],
         active: [bool; LANES],
         scratch: &mut TaskScratch,
     ) -> [StepOutcome; LANES] {

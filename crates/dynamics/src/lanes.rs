@@ -1,5 +1,5 @@
 //! Lockstep arithmetic: the same elementwise code for one trajectory (`f64`) and for
-//! [`LANES`] trajectories side by side ([`F64x4`], structure of arrays).
+//! [`LANES`] trajectories side by side ([`F64x8`], structure of arrays).
 //!
 //! The systems write their derivatives once, generically over [`Real`]. [`Real`] offers only
 //! IEEE-754 basic operations (`+ − × ÷ √`, which are correctly rounded, and Rust never fuses
@@ -14,10 +14,10 @@
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
-/// Trajectories stepped together in one [`F64x4`].
-pub const LANES: usize = 4;
+/// Trajectories stepped together in one [`F64x8`].
+pub const LANES: usize = 8;
 
-/// The numbers a system's derivative is written in: `f64` for one trajectory, [`F64x4`] for
+/// The numbers a system's derivative is written in: `f64` for one trajectory, [`F64x8`] for
 /// [`LANES`] of them in lockstep.
 pub trait Real:
     Copy
@@ -63,8 +63,8 @@ impl Real for f64 {
 
 /// [`LANES`] `f64`s operated on elementwise; the compiler keeps them in vector registers.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-#[repr(align(32))]
-pub struct F64x4(pub [f64; LANES]);
+#[repr(align(64))]
+pub struct F64x8(pub [f64; LANES]);
 
 /// `[e(0), …, e(LANES − 1)]` (of `f64`s, lane masks or integers) by a plain loop over the
 /// lanes, which the compiler turns into one vector instruction per operation.
@@ -78,10 +78,10 @@ macro_rules! each {
     }};
 }
 
-/// `F64x4` of `e(l)` for every lane `l`.
+/// `F64x8` of `e(l)` for every lane `l`.
 macro_rules! lanewise {
     (|$l:ident| $e:expr) => {
-        F64x4(each!(0.0, |$l| $e))
+        F64x8(each!(0.0, |$l| $e))
     };
 }
 
@@ -115,7 +115,7 @@ impl Mask {
     }
 }
 
-impl F64x4 {
+impl F64x8 {
     /// Lane `l` of `if_true` where `mask` is set, of `if_false` elsewhere.
     #[inline(always)]
     #[must_use]
@@ -149,7 +149,7 @@ impl F64x4 {
 
 macro_rules! binary {
     ($trait:ident, $method:ident, $op:tt) => {
-        impl $trait for F64x4 {
+        impl $trait for F64x8 {
             type Output = Self;
             #[inline(always)]
             fn $method(self, rhs: Self) -> Self {
@@ -163,7 +163,7 @@ binary!(Sub, sub, -);
 binary!(Mul, mul, *);
 binary!(Div, div, /);
 
-impl Neg for F64x4 {
+impl Neg for F64x8 {
     type Output = Self;
     #[inline(always)]
     fn neg(self) -> Self {
@@ -171,7 +171,7 @@ impl Neg for F64x4 {
     }
 }
 
-impl Real for F64x4 {
+impl Real for F64x8 {
     #[inline(always)]
     fn splat(v: f64) -> Self {
         Self([v; LANES])
@@ -182,7 +182,7 @@ impl Real for F64x4 {
     }
     #[inline(always)]
     fn sincos(self) -> (Self, Self) {
-        sincos4(self)
+        sincos8(self)
     }
     #[inline(always)]
     fn nan_unless_positive(self, pivot: Self) -> Self {
@@ -227,20 +227,20 @@ const fn above(high: u64) -> f64 {
 
 /// Lanewise `a < t`.
 #[inline(always)]
-fn below(a: F64x4, t: f64) -> Mask {
+fn below(a: F64x8, t: f64) -> Mask {
     Mask::from_lanes(|l| a.0[l] < t)
 }
 
 /// Whether `|x|`'s high word equals `high`, lanewise.
 #[inline(always)]
-fn high_is(ax: F64x4, high: u64) -> Mask {
+fn high_is(ax: F64x8, high: u64) -> Mask {
     below(ax, f64::from_bits(high << 32)).not().and(below(ax, above(high)))
 }
 
 /// fdlibm's test `ex − ey > gap` on the biased exponents of `|x|` and of a reduced argument,
 /// lanewise (the sign of `gap − (ex − ey)` spread over the lane).
 #[inline(always)]
-fn exponent_gap_exceeds(ax: F64x4, y: F64x4, gap: i64) -> Mask {
+fn exponent_gap_exceeds(ax: F64x8, y: F64x8, gap: i64) -> Mask {
     Mask(each!(0, |l| {
         let ex = (ax.0[l].to_bits() >> 52).cast_signed();
         let ey = ((y.0[l].to_bits() >> 52) & 0x7ff).cast_signed();
@@ -251,13 +251,13 @@ fn exponent_gap_exceeds(ax: F64x4, y: F64x4, gap: i64) -> Mask {
 /// fdlibm's kernels on the reduced argument `y0 + y1`: `k_sin` (with `iy = 0` where the
 /// argument was not reduced, 1 elsewhere) and `k_cos`; `x` itself where it is tiny.
 #[inline(always)]
-fn kernels(x: F64x4, y0: F64x4, y1: F64x4, small: Mask, tiny: Mask) -> (F64x4, F64x4) {
-    let splat = F64x4::splat;
+fn kernels(x: F64x8, y0: F64x8, y1: F64x8, small: Mask, tiny: Mask) -> (F64x8, F64x8) {
+    let splat = F64x8::splat;
     let z = y0 * y0;
     let zz = z * z;
     let rs = splat(S2) + z * (splat(S3) + z * splat(S4)) + z * zz * (splat(S5) + z * splat(S6));
     let vv = z * y0;
-    let s = F64x4::select(
+    let s = F64x8::select(
         small,
         y0 + vv * (splat(S1) + z * rs),
         y0 - ((z * (splat(0.5) * y1 - vv * rs) - y1) - vv * splat(S1)),
@@ -267,8 +267,8 @@ fn kernels(x: F64x4, y0: F64x4, y1: F64x4, small: Mask, tiny: Mask) -> (F64x4, F
     let hz = splat(0.5) * z;
     let wc = splat(1.0) - hz;
     let c = wc + (((splat(1.0) - wc) - hz) + (z * rc - y0 * y1));
-    let s = F64x4::select(tiny, x, s);
-    let c = F64x4::select(tiny, splat(1.0), c);
+    let s = F64x8::select(tiny, x, s);
+    let c = F64x8::select(tiny, splat(1.0), c);
     (s, c)
 }
 
@@ -281,8 +281,8 @@ fn kernels(x: F64x4, y0: F64x4, y1: F64x4, small: Mask, tiny: Mask) -> (F64x4, F
 /// path, one lane at a time.
 #[inline(always)]
 #[allow(clippy::similar_names)]
-pub fn sincos4(x: F64x4) -> (F64x4, F64x4) {
-    let splat = F64x4::splat;
+pub fn sincos8(x: F64x8) -> (F64x8, F64x8) {
+    let splat = F64x8::splat;
     let ax = x.abs();
     let small = below(ax, above(0x3fe9_21fb)); // |x| ≲ π/4: no reduction
     let tiny = below(ax, f64::from_bits(0x3e46_a09e << 32));
@@ -294,18 +294,18 @@ pub fn sincos4(x: F64x4) -> (F64x4, F64x4) {
     // multiple of π/2, where its medium case (up to three rounds) is taken.
     let near_multiple = (high_is(ax, 0x3ff9_21fb).or(high_is(ax, 0x4009_21fb)))
         .or(high_is(ax, 0x4012_d97c).or(high_is(ax, 0x4019_21fb)));
-    let quadrants = F64x4::select(
+    let quadrants = F64x8::select(
         below(ax, above(0x4002_d97c)),
         splat(1.0),
-        F64x4::select(
+        F64x8::select(
             below(ax, above(0x400f_6a7a)),
             splat(2.0),
-            F64x4::select(below(ax, above(0x4015_fdbc)), splat(3.0), splat(4.0)),
+            F64x8::select(below(ax, above(0x4015_fdbc)), splat(3.0), splat(4.0)),
         ),
     );
     let direct = near_multiple.not().and(below(ax, above(0x401c_463b)));
     let rounded = (x * splat(INV_PIO2) + splat(TO_INT)) - splat(TO_INT);
-    let f_n = F64x4::select(direct, quadrants.copysign(x), rounded);
+    let f_n = F64x8::select(direct, quadrants.copysign(x), rounded);
     // The first round (the direct cases are exactly this round with f_n = ±1…±4), then the
     // second and the third, each kept only where fdlibm takes it.
     let r1 = x - f_n * splat(PIO2_1);
@@ -323,18 +323,18 @@ pub fn sincos4(x: F64x4) -> (F64x4, F64x4) {
         let y03 = r3 - w3;
         let second = direct.not().and(exponent_gap_exceeds(ax, y01, 16));
         let third = second.and(exponent_gap_exceeds(ax, y02, 49));
-        let pick = |a: F64x4, b: F64x4, c: F64x4| F64x4::select(third, c, F64x4::select(second, b, a));
+        let pick = |a: F64x8, b: F64x8, c: F64x8| F64x8::select(third, c, F64x8::select(second, b, a));
         (pick(r1, r2, r3), pick(w1, w2, w3), pick(y01, y02, y03))
     };
-    let y1 = F64x4::select(small, splat(0.0), (r - y0) - w);
-    let y0 = F64x4::select(small, x, y0);
+    let y1 = F64x8::select(small, splat(0.0), (r - y0) - w);
+    let y0 = F64x8::select(small, x, y0);
     let quadrant: [u64; LANES] = each!(0, |l| (f_n.0[l] + TO_INT).to_bits() & 3 & !small.0[l]);
     let (s, c) = kernels(x, y0, y1, small, tiny);
     // Quadrants 0…3: (s, c), (c, −s), (−s, −c), (−c, s).
     let swap = Mask(each!(0, |l| (quadrant[l] & 1).wrapping_neg()));
     let sin =
-        F64x4::select(swap, c, s).negate_where(Mask(each!(0, |l| ((quadrant[l] >> 1) & 1).wrapping_neg())));
-    let cos = F64x4::select(swap, s, c)
+        F64x8::select(swap, c, s).negate_where(Mask(each!(0, |l| ((quadrant[l] >> 1) & 1).wrapping_neg())));
+    let cos = F64x8::select(swap, s, c)
         .negate_where(Mask(each!(0, |l| (((quadrant[l] + 1) >> 1) & 1).wrapping_neg())));
     let medium = below(ax, above(0x4139_21fa)); // unset for NaN
     if medium.all() { (sin, cos) } else { large(x, medium, sin, cos) }
@@ -343,7 +343,7 @@ pub fn sincos4(x: F64x4) -> (F64x4, F64x4) {
 /// libm's own `sincos` in the lanes outside `medium` (beyond `2²⁰ π/2`, or not finite).
 #[cold]
 #[inline(never)]
-fn large(x: F64x4, medium: Mask, mut sin: F64x4, mut cos: F64x4) -> (F64x4, F64x4) {
+fn large(x: F64x8, medium: Mask, mut sin: F64x8, mut cos: F64x8) -> (F64x8, F64x8) {
     for l in (0..LANES).filter(|&l| medium.0[l] == 0) {
         (sin.0[l], cos.0[l]) = libm::sincos(x.0[l]);
     }
@@ -360,7 +360,7 @@ mod tests {
         for chunk in values.chunks(LANES) {
             let mut x = [0.0; LANES];
             x[..chunk.len()].copy_from_slice(chunk);
-            let (s, c) = sincos4(F64x4(x));
+            let (s, c) = sincos8(F64x8(x));
             for l in 0..chunk.len() {
                 let (es, ec) = libm::sincos(x[l]);
                 assert!(

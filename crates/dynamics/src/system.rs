@@ -1,7 +1,7 @@
 //! Continuous-time systems and the classical Runge–Kutta step, for one state or for
 //! [`LANES`](crate::LANES) states in lockstep.
 
-use crate::lanes::{F64x4, LANES, Real};
+use crate::lanes::{F64x8, LANES, Real};
 
 /// A continuous-time system `ẋ = f(x, u)`.
 ///
@@ -20,7 +20,7 @@ pub trait System: Send + Sync {
     /// The default calls [`System::derivative`] once per lane (and allocates). The systems of
     /// this crate write their derivative once, generically over [`Real`], and evaluate all
     /// lanes with vector instructions; they say so through [`System::vectorized`].
-    fn derivative_lanes(&self, x: &[F64x4], u: &[F64x4], dx: &mut [F64x4]) {
+    fn derivative_lanes(&self, x: &[F64x8], u: &[F64x8], dx: &mut [F64x8]) {
         let (mut xs, mut us, mut dxs) = (vec![0.0; x.len()], vec![0.0; u.len()], vec![0.0; dx.len()]);
         for l in 0..LANES {
             gather(x, l, &mut xs);
@@ -48,7 +48,7 @@ pub trait System: Send + Sync {
 
 /// Lane `l` of every component of `x`, into `out`.
 #[inline]
-pub fn gather(x: &[F64x4], l: usize, out: &mut [f64]) {
+pub fn gather(x: &[F64x8], l: usize, out: &mut [f64]) {
     for (o, v) in out.iter_mut().zip(x) {
         *o = v.0[l];
     }
@@ -66,9 +66,9 @@ macro_rules! derivative_from_eval {
         #[inline]
         fn derivative_lanes(
             &self,
-            x: &[crate::lanes::F64x4],
-            u: &[crate::lanes::F64x4],
-            dx: &mut [crate::lanes::F64x4],
+            x: &[crate::lanes::F64x8],
+            u: &[crate::lanes::F64x8],
+            dx: &mut [crate::lanes::F64x8],
         ) {
             self.eval(x, u, dx);
         }
@@ -84,7 +84,7 @@ pub(crate) fn names(names: &[&str]) -> Vec<String> {
 }
 
 /// Scratch for [`Rk4::step`]: the four stages and the intermediate state, allocated once;
-/// `Rk4<f64>` for one state, `Rk4<F64x4>` for [`LANES`] in lockstep.
+/// `Rk4<f64>` for one state, `Rk4<F64x8>` for [`LANES`] in lockstep.
 #[derive(Debug, Clone)]
 pub struct Rk4<T = f64> {
     k1: Vec<T>,
@@ -104,7 +104,7 @@ impl<T: Real> Rk4<T> {
     /// Advances `x` by one classical fourth-order Runge–Kutta step of length `dt`, holding `u`
     /// constant over the step (zero-order hold). Allocates nothing (unless the system's
     /// [`System::derivative_lanes`] is the default). The same operations in the same order
-    /// for `f64` and for each lane of `F64x4`.
+    /// for `f64` and for each lane of `F64x8`.
     ///
     /// # Panics
     /// If `x` does not have the dimension this scratch was made for.
@@ -135,7 +135,7 @@ impl<T: Real> Rk4<T> {
 
 /// How [`Rk4`] evaluates a system's derivative for each kind of number.
 pub trait Derivative: Sized {
-    /// [`System::derivative`] for `f64`, [`System::derivative_lanes`] for `F64x4`.
+    /// [`System::derivative`] for `f64`, [`System::derivative_lanes`] for `F64x8`.
     fn derivative<S: System + ?Sized>(system: &S, x: &[Self], u: &[Self], dx: &mut [Self]);
 }
 
@@ -146,9 +146,9 @@ impl Derivative for f64 {
     }
 }
 
-impl Derivative for F64x4 {
+impl Derivative for F64x8 {
     #[inline]
-    fn derivative<S: System + ?Sized>(system: &S, x: &[F64x4], u: &[F64x4], dx: &mut [F64x4]) {
+    fn derivative<S: System + ?Sized>(system: &S, x: &[F64x8], u: &[F64x8], dx: &mut [F64x8]) {
         system.derivative_lanes(x, u, dx);
     }
 }

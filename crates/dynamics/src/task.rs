@@ -2,7 +2,7 @@
 
 use serde::Serialize;
 
-use crate::lanes::{F64x4, LANES, Real};
+use crate::lanes::{F64x8, LANES, Real};
 use crate::system::{Rk4, System, gather};
 
 /// Why a trajectory ended before its horizon.
@@ -64,8 +64,8 @@ pub trait Environment: Send + Sync {
     /// allocates; rollouts call it only where [`Environment::lockstep`] is true).
     fn step_lanes(
         &self,
-        x: &mut [F64x4],
-        a: &[F64x4],
+        x: &mut [F64x8],
+        a: &[F64x8],
         active: [bool; LANES],
         scratch: &mut Self::Scratch,
     ) -> [StepOutcome; LANES] {
@@ -88,9 +88,9 @@ pub trait Environment: Send + Sync {
 #[derive(Debug, Clone)]
 pub struct TaskScratch {
     rk4: Rk4<f64>,
-    lanes: Rk4<F64x4>,
+    lanes: Rk4<F64x8>,
     saved: Vec<f64>,
-    saved_lanes: Vec<F64x4>,
+    saved_lanes: Vec<F64x8>,
 }
 
 impl TaskScratch {
@@ -100,7 +100,7 @@ impl TaskScratch {
             rk4: Rk4::new(state_dim),
             lanes: Rk4::new(state_dim),
             saved: vec![0.0; state_dim],
-            saved_lanes: vec![F64x4::default(); state_dim],
+            saved_lanes: vec![F64x8::default(); state_dim],
         }
     }
 }
@@ -416,8 +416,8 @@ impl<S: System, R: Reward> Environment for Task<S, R> {
     #[inline]
     fn step_lanes(
         &self,
-        x: &mut [F64x4],
-        a: &[F64x4],
+        x: &mut [F64x8],
+        a: &[F64x8],
         active: [bool; LANES],
         scratch: &mut TaskScratch,
     ) -> [StepOutcome; LANES] {

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 
 /// A feature map `φ(x)` of the state `x` and the goal `g`: what a linear-Gaussian policy is
-/// linear in. Written once over [`Real`], so that the lockstep rollouts compute it on four
+/// linear in. Written once over [`Real`], so that the lockstep rollouts compute it on eight
 /// states at once with the same bits as on one (each lane must be the one-state value of that
 /// lane; write it with the operations of [`Real`] and it is).
 ///

@@ -16,7 +16,7 @@
 //! it on every system.
 
 use dynamics::lanes::dot as lane_dot;
-use dynamics::{Environment, F64x4, LANES, Real};
+use dynamics::{Environment, F64x8, LANES, Real};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -182,7 +182,7 @@ impl Batch {
     /// The share of lane-steps that simulated a trajectory still in its domain when the
     /// batch runs in lockstep: actions taken over [`LANES`] × the steps of each group's
     /// longest trajectory. Lanes idle after their trajectory has left the domain, and in a
-    /// last group of fewer than four trajectories.
+    /// last group of fewer than [`LANES`] trajectories.
     pub fn lane_utilization(&self) -> f64 {
         let taken: usize = self.trajectories.iter().map(|t| t.steps).sum();
         let slots: usize = self
@@ -301,9 +301,9 @@ struct Scratch<S> {
     phi: Vec<f64>,
     a: Vec<f64>,
     noise: Vec<f64>,
-    lx: Vec<F64x4>,
-    lphi: Vec<F64x4>,
-    la: Vec<F64x4>,
+    lx: Vec<F64x8>,
+    lphi: Vec<F64x8>,
+    la: Vec<F64x8>,
     records: [Record; LANES],
 }
 
@@ -319,9 +319,9 @@ impl<S> Scratch<S> {
             phi: vec![0.0; n],
             a: vec![0.0; m],
             noise: vec![0.0; p.max(m)],
-            lx: vec![F64x4::default(); width * p],
-            lphi: vec![F64x4::default(); width * n],
-            la: vec![F64x4::default(); width * m],
+            lx: vec![F64x8::default(); width * p],
+            lphi: vec![F64x8::default(); width * n],
+            la: vec![F64x8::default(); width * m],
             records: std::array::from_fn(|_| Record {
                 features: vec![0.0; n * horizon],
                 weights: vec![0.0; m * horizon],
@@ -536,13 +536,13 @@ fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
             for l in (0..LANES).filter(|&l| active[l]) {
                 eps[l] = StandardNormal.sample(&mut rngs[l]);
             }
-            let eps = F64x4(eps);
-            let sigma = F64x4::splat(policy.sigma[j]);
-            let mean: F64x4 = lane_dot(&policy.theta[j * n..(j + 1) * n], &s.lphi);
+            let eps = F64x8(eps);
+            let sigma = F64x8::splat(policy.sigma[j]);
+            let mean: F64x8 = lane_dot(&policy.theta[j * n..(j + 1) * n], &s.lphi);
             s.la[j] = mean + sigma * eps;
             // ε/σ, as in the scalar rollout: the score weight of `score_weights`, from the noise.
             let w = eps / sigma;
-            let dw = F64x4::splat(discount) * w;
+            let dw = F64x8::splat(discount) * w;
             for (l, record) in s.records.iter_mut().enumerate() {
                 record.weights[j * horizon + h] = w.0[l];
                 record.discounted_weights[j * horizon + h] = dw.0[l];

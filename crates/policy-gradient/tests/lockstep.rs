@@ -1,8 +1,8 @@
-//! Lockstep rollouts (four trajectories per vector of lanes) are bit-identical to the portable
+//! Lockstep rollouts (eight trajectories per vector of lanes) are bit-identical to the portable
 //! path that simulates one trajectory at a time, on every system, on one thread or many.
 
 use dynamics::Real;
-use dynamics::{Domain, Environment};
+use dynamics::{Domain, Environment, LANES};
 use policy_gradient::{
     Batch, FeatureMap, Features, LinearGaussianPolicy, Stream, TrajectorySummary, rollout,
 };
@@ -41,7 +41,7 @@ fn run<F: FeatureMap>(
 
 /// For each system: the zero policy, and random policies from gentle to ones that leave the
 /// domain within a few steps, so that lanes end at different steps and are masked; batch sizes
-/// that fill the last group of four and ones that do not.
+/// that fill the last group of eight and ones that do not.
 #[test]
 fn lockstep_is_bit_identical_to_one_trajectory_at_a_time() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
@@ -58,7 +58,7 @@ fn lockstep_is_bit_identical_to_one_trajectory_at_a_time() {
             for t in &mut policy.theta {
                 *t = scale * rng.random_range(-1.0..=1.0);
             }
-            for count in [1, 4, 13] {
+            for count in [1, LANES, LANES + 5, 2 * LANES] {
                 let reference = run(&task, &policy, count, false, 1);
                 for threads in [1, 2] {
                     let lanes = run(&task, &policy, count, true, threads);
@@ -124,11 +124,15 @@ fn an_environment_without_lanes_runs_one_trajectory_at_a_time() {
     assert_eq!(a.trajectories, b.trajectories);
     // The default lane step is the one-state step per active lane; inactive lanes keep their
     // state.
-    let mut x = [dynamics::F64x4([1.0, -2.0, 3.0, 0.5])];
-    let u = [dynamics::F64x4([0.5, 0.5, -1.0, 2.0])];
-    let out = Drift.step_lanes(&mut x, &u, [true, false, true, true], &mut ());
-    assert_eq!(x[0].0, [1.05, -2.0, 2.9, 0.7]);
-    assert_eq!([out[0].reward, out[2].reward, out[3].reward], [-1.0, -3.0, -0.5]);
+    let lanes = |v: [f64; 4]| dynamics::F64x8(std::array::from_fn(|l| v[l % 4]));
+    let mut x = [lanes([1.0, -2.0, 3.0, 0.5])];
+    let u = [lanes([0.5, 0.5, -1.0, 2.0])];
+    let active = std::array::from_fn(|l| l % 4 != 1);
+    let out = Drift.step_lanes(&mut x, &u, active, &mut ());
+    assert_eq!(x[0], lanes([1.05, -2.0, 2.9, 0.7]));
+    for l in (0..LANES).filter(|l| l % 4 != 1) {
+        assert_eq!(out[l].reward, [-1.0, -2.0, -3.0, -0.5][l % 4]);
+    }
 }
 
 /// Recorded trajectories: the same batch as a plain rollout, bit for bit; and the batch built
