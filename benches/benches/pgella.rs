@@ -14,8 +14,8 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use dynamics::{AnyTask, Domain, Environment};
 use pgella::{Config, Learner};
 use policy_gradient::{
-    Enac, Estimator, Features, HessianForm, LinearGaussianPolicy, PolicyGradient, StepRule, Stream, hessian,
-    rollout,
+    Batch, Enac, Estimator, Features, HessianForm, LinearGaussianPolicy, PolicyGradient, StepRule, Stream,
+    Summaries, hessian, rollout,
 };
 use rand::RngExt;
 
@@ -76,8 +76,9 @@ fn bench_domain_sessions(c: &mut Criterion) {
                 )
             });
         });
-        // The same session's (α, Γ), for the update alone.
-        let mut batch = base.batch();
+        // The same session's (α, Γ), for the update alone (Γ needs the batch's Σφφᵀ, which the
+        // base learner's own batch leaves out).
+        let mut batch = Batch { summaries: Summaries::Full, ..base.batch() };
         let mut policy = template.clone();
         policy.theta = learner.policy("t0").expect("t0 was observed");
         rollout(&tasks[0], &policy, Stream { seed: 9, task: 0, iteration: 0 }, trajectories, &mut batch)
