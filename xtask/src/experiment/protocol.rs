@@ -1079,7 +1079,7 @@ mod tests {
     fn state_without_a_required_field_is_refused_by_name() {
         let experiment = quick_sm();
         let progress = Progress::new();
-        let dir = scratch("untimed");
+        let dir = scratch("missing-field");
         run(&experiment, &dir, false, &progress).unwrap();
         let path = dir.join("state").join("seed0-pg.json");
         let fp = fingerprint(&experiment);
@@ -1187,8 +1187,9 @@ mod tests {
         save(&dir.join("seed0-learning-progress.json"), phase.fingerprint, &right).unwrap();
         let resumed = learning_phase(&phase).unwrap();
         let fresh = learning_phase(&Phase { resume: false, ..phase }).unwrap();
-        let untimed = UnitTime { seconds: 0.0, threads: 0 };
-        assert_eq!(Snapshots { time: untimed, ..resumed }, Snapshots { time: untimed, ..fresh });
+        // Equal but for their wall times.
+        let time = UnitTime { seconds: 0.0, threads: 0 };
+        assert_eq!(Snapshots { time, ..resumed }, Snapshots { time, ..fresh });
         let _ = std::fs::remove_dir_all(dir);
     }
 }
