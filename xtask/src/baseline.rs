@@ -13,7 +13,7 @@ use crate::experiment::stats::Interval;
 use anyhow::Context;
 
 use crate::experiment::{
-    Experiment, Start, StepKind, ValidExperiment, evaluate_tasks, experiment_path, seed_tasks,
+    CurveInputs, Experiment, Start, StepKind, ValidExperiment, evaluate_tasks, experiment_path, seed_tasks,
 };
 
 /// Arguments of `baseline`.
@@ -74,8 +74,8 @@ pub fn run(args: &BaselineArgs) -> anyhow::Result<()> {
     for seed_index in 0..experiment.seeds {
         let (seed, tasks, starts) = seed_tasks(&experiment, seed_index)?;
         progress.phase(&format!("seed {} of {}", seed_index + 1, experiment.seeds), tasks.len() as u64);
-        let (_, evaluations) =
-            evaluate_tasks(&experiment, &tasks, &Start::Parameters(starts), seed, &progress)?;
+        let starts = Start::Parameters(starts);
+        let (_, evaluations) = evaluate_tasks(&CurveInputs::new(&experiment, &tasks, &starts, seed), &progress)?;
         let per_task: Vec<Vec<f64>> =
             evaluations.iter().map(|v| v.iter().map(|e| e.average_reward).collect()).collect();
         let share = |i: &dyn Fn(usize) -> usize| {

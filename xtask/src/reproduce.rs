@@ -68,8 +68,8 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             &experiment,
             &out,
             (&name, args.run.quick),
-            args.run.resume,
-            args.run.shard,
+            (args.run.resume, args.run.shard),
+            None,
             &progress,
         )? {
             Some((summary, timing)) => {

@@ -77,6 +77,29 @@ pub struct BaseSection {
     pub step_size: f64,
 }
 
+impl BaseSection {
+    /// The estimator, with its settings.
+    pub fn estimator(&self) -> AnyEstimator {
+        match self.estimator {
+            EstimatorKind::Enac => AnyEstimator::Enac(Enac { ridge: self.ridge }),
+            EstimatorKind::Reinforce => AnyEstimator::Reinforce(Reinforce),
+        }
+    }
+
+    /// The base learner with `trajectories` rollouts of `horizon` steps per iteration.
+    pub fn learner(&self, trajectories: usize, horizon: usize) -> PolicyGradient<AnyEstimator> {
+        PolicyGradient { estimator: self.estimator(), step: self.step_rule(), trajectories, horizon, gamma: self.gamma }
+    }
+
+    /// The step rule.
+    pub fn step_rule(&self) -> StepRule {
+        match self.step {
+            StepKind::Kl => StepRule::KlBounded { epsilon: self.step_size },
+            StepKind::Fixed => StepRule::Fixed { size: self.step_size },
+        }
+    }
+}
+
 /// The base learner's estimator.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -321,29 +344,12 @@ impl ValidExperiment {
 
     /// The base learner's estimator, with its settings.
     pub fn estimator(&self) -> AnyEstimator {
-        match self.base.estimator {
-            EstimatorKind::Enac => AnyEstimator::Enac(Enac { ridge: self.base.ridge }),
-            EstimatorKind::Reinforce => AnyEstimator::Reinforce(Reinforce),
-        }
+        self.base.estimator()
     }
 
     /// The base learner with `trajectories` rollouts of `horizon` steps per iteration.
     pub fn base_learner(&self, trajectories: usize, horizon: usize) -> PolicyGradient<AnyEstimator> {
-        PolicyGradient {
-            estimator: self.estimator(),
-            step: self.step_rule(),
-            trajectories,
-            horizon,
-            gamma: self.base.gamma,
-        }
-    }
-
-    /// The step rule.
-    pub fn step_rule(&self) -> StepRule {
-        match self.base.step {
-            StepKind::Kl => StepRule::KlBounded { epsilon: self.base.step_size },
-            StepKind::Fixed => StepRule::Fixed { size: self.base.step_size },
-        }
+        self.base.learner(trajectories, horizon)
     }
 
     /// PG-ELLA's options of the learning phase, for a learner seeded with `seed`.

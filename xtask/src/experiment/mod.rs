@@ -20,7 +20,7 @@ pub use config::StepKind;
 pub use config::{Experiment, ValidExperiment};
 pub use outputs::{CurveSummary, Summary, decimals, reading_text};
 pub use protocol::Timing;
-pub use protocol::{Start, evaluate_tasks, experiment_path, initial_policy, mix, seed_tasks};
+pub use protocol::{CurveInputs, Start, evaluate_tasks, experiment_path, initial_policy, mix, seed_tasks};
 
 /// Sizes the global thread pool (`None`: all cores). The results do not depend on it.
 pub fn configure_threads(threads: Option<usize>) -> anyhow::Result<()> {
@@ -35,18 +35,19 @@ pub fn configure_threads(threads: Option<usize>) -> anyhow::Result<()> {
 
 /// Runs one validated experiment into `out` (resumable) and writes its `curves.csv`,
 /// `curves_by_task.csv`, `learned.json`, `summary.json`, `figure.svg` and `report.md`; `name`
-/// titles the figure (the paper's protocol, a config, a study's variant).
+/// titles the figure (the paper's protocol, a config, a study's variant); `shared` is a
+/// study's folder of curves shared by its variants (see [`protocol::run_shard`]).
 pub fn run_experiment(
     experiment: &ValidExperiment,
     out: &Path,
     (name, quick): (&str, bool),
-    resume: bool,
-    shard: Option<Shard>,
+    (resume, shard): (bool, Option<Shard>),
+    shared: Option<&Path>,
     progress: &progress::Progress,
 ) -> anyhow::Result<Option<(Summary, Timing)>> {
     let _lock = lock(out, shard.is_some())?;
     let Some(protocol::Outcome { curves, timing, learning, learned }) =
-        protocol::run_shard(experiment, out, resume, shard, progress)?
+        protocol::run_shard(experiment, out, resume, shard, shared, progress)?
     else {
         progress.finish();
         return Ok(None);

@@ -21,7 +21,8 @@ use serde::{Deserialize, Serialize};
 
 use super::claim::{self, Shard};
 use super::config::{
-    AlphaKind, Experiment, FirstVisitKind, InitialPolicy, SpaceKind, ValidExperiment, fraction_names,
+    AlphaKind, BaseSection, Experiment, FirstVisitKind, InitialPolicy, SpaceKind, ValidExperiment,
+    fraction_names,
 };
 use super::progress::Progress;
 use super::state::{self, load, save};
@@ -75,12 +76,9 @@ pub fn curve_names(experiment: &Experiment) -> Vec<String> {
 }
 
 /// The policy template of a domain: features `[x − g, 1]` and the configured `σ`.
-fn template(experiment: &Experiment, task: &AnyTask) -> anyhow::Result<LinearGaussianPolicy> {
-    Ok(LinearGaussianPolicy::zeros(
-        Features::GoalRelativeWithBias,
-        task.state_dim(),
-        experiment.policy.sigma.clone(),
-    )?)
+/// The zero policy of a task with exploration `sigma`.
+fn template(sigma: &[f64], task: &AnyTask) -> anyhow::Result<LinearGaussianPolicy> {
+    Ok(LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, task.state_dim(), sigma.to_vec())?)
 }
 
 /// The default initial policy of a task: zero, or the LQR `a = −K(x − g)` on the exact
@@ -110,7 +108,7 @@ pub fn initial_policy(experiment: &Experiment, task: &AnyTask) -> anyhow::Result
 }
 
 /// Where a curve's eNAC starts, and in which space it runs.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub enum Start {
     /// eNAC on `θ` from these parameters, one vector per task.
     Parameters(Vec<Vec<f64>>),
@@ -298,7 +296,7 @@ pub fn run(
     resume: bool,
     progress: &Progress,
 ) -> anyhow::Result<Outcome> {
-    let outcome = run_shard(experiment, out, resume, None, progress)?;
+    let outcome = run_shard(experiment, out, resume, None, None, progress)?;
     Ok(outcome.expect("a run without shards computes every unit"))
 }
 
@@ -317,11 +315,18 @@ struct SeedRun {
 /// first shard that needs it while the others wait for it. A shard implies `resume` and
 /// returns `None`; without a shard, the units other processes hold are waited for, and every
 /// curve is returned.
+///
+/// With `shared` (a study's folder of shared curves), a curve whose [`CurveInputs`] equal those
+/// of a curve already there is taken from it instead of computed (with that curve's recorded
+/// time, so the run still reports what it costs alone), and a curve computed is added to it:
+/// standard eNAC's curve, for one, is the same in every variant that changes only the learning
+/// phase.
 pub fn run_shard(
     experiment: &ValidExperiment,
     out: &Path,
     resume: bool,
     shard: Option<Shard>,
+    shared: Option<&Path>,
     progress: &Progress,
 ) -> anyhow::Result<Option<Outcome>> {
     let state = out.join("state");
@@ -344,6 +349,13 @@ pub fn run_shard(
     }
     std::fs::create_dir_all(&state).with_context(|| format!("creating {}", state.display()))?;
     let locks = claim::lock_dir(&state)?;
+    let shared = match shared {
+        Some(dir) => {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            Some((dir.to_path_buf(), claim::lock_dir(dir)?))
+        }
+        None => None,
+    };
     let fingerprint = fingerprint(experiment);
     let names = curve_names(experiment);
     let mut seeds: Vec<Option<SeedRun>> = Vec::with_capacity(experiment.seeds);
@@ -365,23 +377,54 @@ pub fn run_shard(
                     RANDOM_BASIS_CURVE => run.snapshots.random.start(space, &run.initial),
                     _ => run.snapshots.bases[index - 1].start(space, &run.initial),
                 };
-                progress.phase(
-                    &format!("seed {} of {}: evaluating {name}", seed_index + 1, experiment.seeds),
-                    experiment.tasks as u64,
-                );
-                let clock = Instant::now();
-                let CurvePoints { points, in_bounds, by_task, by_task_in_bounds } =
-                    evaluate_curve(experiment, &run.tasks, &starts, run.seed, progress)?;
-                let saved = SavedCurve {
-                    curve: Curve {
-                        name: name.clone(),
-                        seed: seed_index,
-                        points,
-                        in_bounds,
-                        by_task,
-                        by_task_in_bounds,
-                    },
-                    time: unit_time(clock.elapsed().as_secs_f64()),
+                let inputs = CurveInputs::new(experiment, &run.tasks, &starts, run.seed);
+                let what = format!("seed {} of {}: evaluating {name}", seed_index + 1, experiment.seeds);
+                let compute = || -> anyhow::Result<SavedCurve> {
+                    progress.phase(&what, experiment.tasks as u64);
+                    let clock = Instant::now();
+                    let CurvePoints { points, in_bounds, by_task, by_task_in_bounds } =
+                        evaluate_curve(&inputs, progress)?;
+                    Ok(SavedCurve {
+                        curve: Curve {
+                            name: name.clone(),
+                            seed: seed_index,
+                            points,
+                            in_bounds,
+                            by_task,
+                            by_task_in_bounds,
+                        },
+                        time: unit_time(clock.elapsed().as_secs_f64()),
+                    })
+                };
+                let saved = match &shared {
+                    None => compute()?,
+                    Some((dir, shared_locks)) => {
+                        // Under the inputs' own claim, so that no two variants compute it.
+                        let key = inputs.key();
+                        let file = dir.join(format!("{key:016x}.json"));
+                        let mut computed = false;
+                        let found = claim::exclusive(
+                            &shared_locks.join(format!("{key:016x}.lock")),
+                            true,
+                            || load::<SavedCurve>(&file, true, key),
+                            || {
+                                let saved = compute()?;
+                                save(&file, key, &saved)?;
+                                computed = true;
+                                Ok(saved)
+                            },
+                        )?
+                        .expect("waited for");
+                        if !computed {
+                            progress.log(&format!(
+                                "{what}: its inputs equal a curve already computed for another variant ({}), reused",
+                                file.display()
+                            ));
+                        }
+                        // The name and seed index are this unit's; the values and the time the
+                        // curve took are the shared one's.
+                        SavedCurve { curve: Curve { name: name.clone(), seed: seed_index, ..found.curve }, time: found.time }
+                    }
                 };
                 save(&path, fingerprint, &saved)?;
                 Ok(saved)
@@ -525,7 +568,7 @@ fn pretrain(phase: &Phase<'_>) -> anyhow::Result<Pretraining> {
     let experiment = phase.experiment;
     let learning = &experiment.learning;
     let clock = Instant::now();
-    let template = template(experiment, &phase.tasks[0])?;
+    let template = template(&experiment.policy.sigma, &phase.tasks[0])?;
     phase.progress.phase("training every task's policy (alpha = trained)", phase.tasks.len() as u64);
     let trained: Vec<(Vec<f64>, f64)> = phase
         .tasks
@@ -612,7 +655,7 @@ fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
             .collect(),
     };
     let first_policies: &[Vec<f64>] = pretraining.as_ref().map_or(phase.initial, |p| &p.policies);
-    let template = template(experiment, &tasks[0])?;
+    let template = template(&experiment.policy.sigma, &tasks[0])?;
     let order = session_order(tasks.len(), seed, learning.passes);
     // A fraction of all tasks is taken at the end of the phase (after every pass); the others
     // when their share of tasks has first been observed.
@@ -749,6 +792,59 @@ pub fn seed_tasks(
     Ok((seed, tasks, initial))
 }
 
+/// Everything the evaluation of one curve reads, and nothing else: [`evaluate_tasks`] sees the
+/// experiment only through it, so two curves with equal inputs are the same curve, bit for bit,
+/// and [`CurveInputs::key`] names it. A study computes such a curve once for all its variants
+/// (see [`run_shard`]'s `shared`).
+#[derive(Debug, Clone, Serialize)]
+pub struct CurveInputs<'a> {
+    /// eNAC iterations per task.
+    iterations: usize,
+    /// Trajectories per iteration.
+    trajectories: usize,
+    /// Horizon of the iterations' trajectories and of the evaluation episodes.
+    horizon: usize,
+    /// Episodes per measurement.
+    episodes: usize,
+    /// Measure every this many iterations.
+    every: usize,
+    /// The base learner's settings.
+    base: &'a BaseSection,
+    /// The policy's exploration.
+    sigma: &'a [f64],
+    /// The tasks.
+    tasks: &'a [AnyTask],
+    /// Where eNAC starts on each task, and in which space it runs.
+    starts: &'a Start,
+    /// The seed whose training and evaluation streams the curve uses.
+    seed: u64,
+}
+
+impl<'a> CurveInputs<'a> {
+    /// The inputs of the curve of `experiment` from `starts` on `tasks`, with the streams of `seed`.
+    pub fn new(experiment: &'a Experiment, tasks: &'a [AnyTask], starts: &'a Start, seed: u64) -> Self {
+        let ev = &experiment.evaluation;
+        Self {
+            iterations: ev.iterations,
+            trajectories: ev.trajectories,
+            horizon: ev.horizon,
+            episodes: ev.episodes,
+            every: ev.every,
+            base: &experiment.base,
+            sigma: &experiment.policy.sigma,
+            tasks,
+            starts,
+            seed,
+        }
+    }
+
+    /// FNV-1a of the inputs as JSON (every float by its shortest round-trip text, so distinct
+    /// values give distinct text).
+    pub fn key(&self) -> u64 {
+        pgella::fnv1a(serde_json::to_string(self).expect("the inputs serialize").as_bytes())
+    }
+}
+
 /// A curve's `(iteration, performance)` points and the share of episodes in bounds at each,
 /// as means over tasks and per task.
 struct CurvePoints {
@@ -758,17 +854,12 @@ struct CurvePoints {
     by_task_in_bounds: Vec<Vec<f64>>,
 }
 
-/// eNAC on every task from `starts`, measuring the mean over tasks of the average reward and
+/// eNAC on every task from its start, measuring the mean over tasks of the average reward and
 /// of the fraction of episodes in bounds every `every` iterations. All curves of a seed share
 /// the same random streams, so they differ only by their starts (and the space eNAC runs in).
-fn evaluate_curve(
-    experiment: &ValidExperiment,
-    tasks: &[AnyTask],
-    starts: &Start,
-    seed: u64,
-    progress: &Progress,
-) -> anyhow::Result<CurvePoints> {
-    let (checkpoints, per_task) = evaluate_tasks(experiment, tasks, starts, seed, progress)?;
+fn evaluate_curve(inputs: &CurveInputs<'_>, progress: &Progress) -> anyhow::Result<CurvePoints> {
+    let tasks = inputs.tasks;
+    let (checkpoints, per_task) = evaluate_tasks(inputs, progress)?;
     let mean = |f: &dyn Fn(&policy_gradient::Evaluation) -> f64, i: usize| {
         per_task.iter().map(|v| f(&v[i])).sum::<f64>() / tasks.len() as f64
     };
@@ -783,17 +874,14 @@ fn evaluate_curve(
 /// The per-task values behind [`evaluate_curve`]: the checkpoint iterations and, for each
 /// task, its evaluation at each of them.
 pub fn evaluate_tasks(
-    experiment: &ValidExperiment,
-    tasks: &[AnyTask],
-    starts: &Start,
-    seed: u64,
+    inputs: &CurveInputs<'_>,
     progress: &Progress,
 ) -> anyhow::Result<(Vec<usize>, Vec<Vec<policy_gradient::Evaluation>>)> {
-    let ev = &experiment.evaluation;
-    let base = experiment.base_learner(ev.trajectories, ev.horizon);
-    let template = template(experiment, &tasks[0])?;
-    let checkpoints: Vec<usize> =
-        (0..=ev.iterations).filter(|i| i % ev.every == 0 || *i == ev.iterations).collect();
+    let &CurveInputs { iterations, trajectories, horizon, episodes, every, base, sigma, tasks, starts, seed } =
+        inputs;
+    let base = base.learner(trajectories, horizon);
+    let template = template(sigma, &tasks[0])?;
+    let checkpoints: Vec<usize> = (0..=iterations).filter(|i| i % every == 0 || *i == iterations).collect();
     let per_task: Vec<Vec<policy_gradient::Evaluation>> = tasks
         .par_iter()
         .enumerate()
@@ -814,16 +902,16 @@ pub fn evaluate_tasks(
             let mut batch = base.batch();
             let mut buffers = base.coefficient_batch();
             let mut values = Vec::with_capacity(checkpoints.len());
-            for it in 0..=ev.iterations {
+            for it in 0..=iterations {
                 if checkpoints.contains(&it) {
                     let stream =
                         Stream { seed: mix(seed, EVALUATION, it as u64), task: t as u64, iteration: 0 };
                     values.push(
-                        evaluate_detailed(task, &policy, stream, ev.episodes, ev.horizon)
+                        evaluate_detailed(task, &policy, stream, episodes, horizon)
                             .with_context(|| format!("evaluating task {t}"))?,
                     );
                 }
-                if it < ev.iterations {
+                if it < iterations {
                     let stream =
                         Stream { seed: mix(seed, TRAINING, 0), task: t as u64, iteration: it as u64 };
                     match &mut coefficients {
@@ -886,7 +974,7 @@ mod tests {
             let entry = &full["tasks"][t];
             assert_eq!(entry["observed"].as_bool(), Some(true));
             let theta: Vec<f64> = serde_json::from_value(entry["theta"].clone()).unwrap();
-            let mut policy = template(&experiment, task).unwrap();
+            let mut policy = template(&experiment.policy.sigma, task).unwrap();
             policy.theta = theta;
             let stream = Stream { seed: mix(seed, EVALUATION, 0), task: t as u64, iteration: 0 };
             let ev = &experiment.evaluation;

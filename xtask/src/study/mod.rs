@@ -88,6 +88,11 @@ pub struct Variant {
 const STUDY_KEYS: [&str; 4] = ["domain", "seed", "seeds", "tasks"];
 
 /// The workspace root, against which a study's relative paths resolve.
+/// The folder of a study's output that holds the curves its variants share: a curve whose
+/// inputs (`CurveInputs`) are those of a curve one variant computed is not computed again for
+/// another.
+const SHARED: &str = "shared";
+
 fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("xtask lives in the workspace").to_path_buf()
 }
@@ -155,6 +160,9 @@ impl Study {
             check_name(&name).with_context(|| format!("{what}: key `name`"))?;
             if variants.iter().any(|v| v.name == name) {
                 bail!("study {file}: two variants are named `{name}`");
+            }
+            if name == SHARED {
+                bail!("study {file}: variants[{index}]: `{SHARED}` is the folder of the curves the variants share; choose another name");
             }
             let what = format!("study {file}: variant `{name}`");
             let why = string_key(entry, "why", &what)?;
@@ -319,8 +327,8 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
             &variant.experiment,
             &dir,
             (&name, args.run.quick),
-            args.run.resume,
-            args.run.shard,
+            (args.run.resume, args.run.shard),
+            Some(&out.join(SHARED)),
             &progress,
         )? {
             rows.push(outputs::Row::new(variant, &summary, &timing));
@@ -413,6 +421,73 @@ mod tests {
         assert!(refused("").contains("at least one [[variants]]"));
         assert!(refused(&format!("seeds = 0\n{base}")).contains("key `seeds` = 0"));
         assert!(refused(&format!("colour = 1\n{base}")).contains("unknown key `colour`"));
+        assert!(refused("[[variants]]\nname = \"shared\"\nwhy = \"w\"\n").contains("choose another name"));
+    }
+
+    /// The state file of `unit` in `dir`: its body as JSON.
+    fn unit(dir: &Path, unit: &str) -> serde_json::Value {
+        let text = std::fs::read_to_string(dir.join(format!("state/{unit}.json"))).unwrap();
+        serde_json::from_str(text.split_once('\n').unwrap().1).unwrap()
+    }
+
+    #[test]
+    fn curves_with_equal_inputs_are_computed_once_per_study_and_match_a_run_alone() {
+        let dir = std::env::temp_dir().join(format!("pgella-study-shared-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("study.toml");
+        let variants = "seed = 77\n\
+            [[variants]]\nname = \"paper\"\nwhy = \"w\"\n\
+            [[variants]]\nname = \"passes-2\"\nwhy = \"w\"\n\"learning.passes\" = 2\n\
+            [[variants]]\nname = \"step\"\nwhy = \"w\"\n\"base.step_size\" = 0.05\n";
+        std::fs::write(&file, format!("{HEAD}{variants}")).unwrap();
+        let run_args = crate::cli::RunArgs {
+            quick: true,
+            seeds: None,
+            seed: None,
+            threads: None,
+            resume: false,
+            shard: None,
+        };
+        let out = dir.join("out");
+        run(&StudyArgs { file: file.clone(), run: run_args, out: Some(out.clone()) }).unwrap();
+        let time = |variant: &str, name: &str| unit(&out.join(variant), name)["time"]["seconds"].as_f64().unwrap();
+        let curve = |variant: &str, name: &str| unit(&out.join(variant), name)["curve"].clone();
+        for seed in ["seed0", "seed1"] {
+            // Standard eNAC does not see the learning phase, and the bases of 10, 30 and 50%
+            // are taken in its first round, which is the paper's: computed once, for `paper`,
+            // and taken with their recorded times by `passes-2` (a recomputation would have
+            // taken another time).
+            for name in ["pg", "pgella_10", "pgella_30", "pgella_50"] {
+                let name = format!("{seed}-{name}");
+                assert_eq!(time("paper", &name), time("passes-2", &name), "{name}");
+                assert_eq!(curve("paper", &name), curve("passes-2", &name), "{name}");
+            }
+            // The second round changes the final basis and each α(t).
+            for name in ["pgella_100", "own_alpha", "random_basis"] {
+                let name = format!("{seed}-{name}");
+                assert_ne!(curve("paper", &name), curve("passes-2", &name), "{name}");
+            }
+            // Another step size is another curve, even standard eNAC's.
+            let pg = format!("{seed}-pg");
+            assert_ne!(curve("paper", &pg), curve("step", &pg), "{pg}");
+        }
+        // Each of the 7 curves of `paper` and of `step` is computed, and 3 of `passes-2`'s.
+        let shared = std::fs::read_dir(out.join(SHARED))
+            .unwrap()
+            .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "json"))
+            .count();
+        assert_eq!(shared, 2 * (7 + 7 + 3));
+        // What a variant reports is what it gives alone, byte for byte (but the wall times).
+        let study = Study::load(&file).unwrap();
+        let alone = dir.join("alone");
+        let experiment = study.variants[1].experiment.quick().unwrap();
+        run_experiment(&experiment, &alone, ("alone", true), (false, None), None, &Progress::new()).unwrap();
+        for output in ["curves.csv", "curves_by_task.csv", "learned.json"] {
+            let read = |d: &Path| std::fs::read(d.join(output)).unwrap();
+            assert!(read(&out.join("passes-2")) == read(&alone), "{output}");
+        }
+        let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]

@@ -174,7 +174,9 @@ pub fn markdown(study: &Study, rows: &[Row], quick: bool) -> String {
          (`pg`), minus `own_alpha` (eNAC from each task's own α(t): what the task learned alone) or minus \
          `random_basis` (eNAC from a random basis of the same k), on the same tasks and random streams; then mean \
          and 95% interval over seeds. Higher is better. Transfer is claimed only where the differences from both \
-         controls lie above zero.\n"
+         controls lie above zero. A curve whose inputs are those of another variant's is computed once and shared \
+         (SPEC.md §6); each row's wall time counts every curve the variant uses, so it is what the variant costs \
+         alone.\n"
     )
     .unwrap();
     writeln!(
