@@ -88,7 +88,13 @@ impl BaseSection {
 
     /// The base learner with `trajectories` rollouts of `horizon` steps per iteration.
     pub fn learner(&self, trajectories: usize, horizon: usize) -> PolicyGradient<AnyEstimator> {
-        PolicyGradient { estimator: self.estimator(), step: self.step_rule(), trajectories, horizon, gamma: self.gamma }
+        PolicyGradient {
+            estimator: self.estimator(),
+            step: self.step_rule(),
+            trajectories,
+            horizon,
+            gamma: self.gamma,
+        }
     }
 
     /// The step rule.

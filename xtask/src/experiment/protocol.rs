@@ -380,10 +380,42 @@ pub fn run_shard(
                 let inputs = CurveInputs::new(experiment, &run.tasks, &starts, run.seed);
                 let what = format!("seed {} of {}: evaluating {name}", seed_index + 1, experiment.seeds);
                 let compute = || -> anyhow::Result<SavedCurve> {
+                    // The tasks that start where standard eNAC does (in θ, from the same
+                    // parameters: a task not yet observed when a basis was taken) have eNAC's
+                    // values, if its unit is done.
+                    let pg = match &starts {
+                        Start::Parameters(theta) if name != "pg" => {
+                            load::<SavedCurve>(&unit_path(seed_index, "pg"), true, fingerprint)?
+                                .map(|pg| (theta, pg.curve))
+                        }
+                        _ => None,
+                    };
+                    let known: Vec<Known> = match pg {
+                        Some((theta, pg)) => (0..run.tasks.len())
+                            .map(|t| {
+                                same_bits(&theta[t], &run.initial[t]).then(|| {
+                                    (pg.by_task[t].iter().zip(&pg.by_task_in_bounds[t]))
+                                        .map(|(&average_reward, &in_bounds)| policy_gradient::Evaluation {
+                                            average_reward,
+                                            in_bounds,
+                                        })
+                                        .collect()
+                                })
+                            })
+                            .collect(),
+                        None => vec![None; run.tasks.len()],
+                    };
+                    let reused = known.iter().flatten().count();
+                    if reused > 0 {
+                        progress.log(&format!(
+                            "{what}: {reused} of {} tasks start where standard eNAC does, and take its values",
+                            run.tasks.len()
+                        ));
+                    }
                     progress.phase(&what, experiment.tasks as u64);
                     let clock = Instant::now();
                     let CurvePoints { points, in_bounds, by_task, by_task_in_bounds } =
-                        evaluate_curve(&inputs, progress)?;
+                        evaluate_curve(&inputs, &known, progress)?;
                     Ok(SavedCurve {
                         curve: Curve {
                             name: name.clone(),
@@ -423,7 +455,10 @@ pub fn run_shard(
                         }
                         // The name and seed index are this unit's; the values and the time the
                         // curve took are the shared one's.
-                        SavedCurve { curve: Curve { name: name.clone(), seed: seed_index, ..found.curve }, time: found.time }
+                        SavedCurve {
+                            curve: Curve { name: name.clone(), seed: seed_index, ..found.curve },
+                            time: found.time,
+                        }
                     }
                 };
                 save(&path, fingerprint, &saved)?;
@@ -501,6 +536,11 @@ pub fn run_shard(
         }
     }
     Ok(Some(Outcome { curves, timing, learning, learned }))
+}
+
+/// Whether two parameter vectors are equal bit for bit (so `-0.0` and `0.0` differ).
+fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 fn fingerprint(experiment: &Experiment) -> u64 {
@@ -857,9 +897,13 @@ struct CurvePoints {
 /// eNAC on every task from its start, measuring the mean over tasks of the average reward and
 /// of the fraction of episodes in bounds every `every` iterations. All curves of a seed share
 /// the same random streams, so they differ only by their starts (and the space eNAC runs in).
-fn evaluate_curve(inputs: &CurveInputs<'_>, progress: &Progress) -> anyhow::Result<CurvePoints> {
+fn evaluate_curve(
+    inputs: &CurveInputs<'_>,
+    known: &[Known],
+    progress: &Progress,
+) -> anyhow::Result<CurvePoints> {
     let tasks = inputs.tasks;
-    let (checkpoints, per_task) = evaluate_tasks(inputs, progress)?;
+    let (checkpoints, per_task) = evaluate_tasks_knowing(inputs, known, progress)?;
     let mean = |f: &dyn Fn(&policy_gradient::Evaluation) -> f64, i: usize| {
         per_task.iter().map(|v| f(&v[i])).sum::<f64>() / tasks.len() as f64
     };
@@ -871,14 +915,29 @@ fn evaluate_curve(inputs: &CurveInputs<'_>, progress: &Progress) -> anyhow::Resu
     Ok(CurvePoints { points, in_bounds, by_task, by_task_in_bounds })
 }
 
+/// One task's evaluations at every checkpoint, when they are already known.
+type Known = Option<Vec<policy_gradient::Evaluation>>;
+
 /// The per-task values behind [`evaluate_curve`]: the checkpoint iterations and, for each
 /// task, its evaluation at each of them.
 pub fn evaluate_tasks(
     inputs: &CurveInputs<'_>,
     progress: &Progress,
 ) -> anyhow::Result<(Vec<usize>, Vec<Vec<policy_gradient::Evaluation>>)> {
+    evaluate_tasks_knowing(inputs, &vec![None; inputs.tasks.len()], progress)
+}
+
+/// [`evaluate_tasks`], taking task `t`'s values from `known[t]` where they are given (eNAC on
+/// a task depends only on its start and its own streams, so a task that starts where it does
+/// in another curve of the seed has that curve's values, bit for bit).
+fn evaluate_tasks_knowing(
+    inputs: &CurveInputs<'_>,
+    known: &[Known],
+    progress: &Progress,
+) -> anyhow::Result<(Vec<usize>, Vec<Vec<policy_gradient::Evaluation>>)> {
     let &CurveInputs { iterations, trajectories, horizon, episodes, every, base, sigma, tasks, starts, seed } =
         inputs;
+    assert_eq!(known.len(), tasks.len(), "one entry of `known` per task");
     let base = base.learner(trajectories, horizon);
     let template = template(sigma, &tasks[0])?;
     let checkpoints: Vec<usize> = (0..=iterations).filter(|i| i % every == 0 || *i == iterations).collect();
@@ -886,6 +945,10 @@ pub fn evaluate_tasks(
         .par_iter()
         .enumerate()
         .map(|(t, task)| -> anyhow::Result<Vec<policy_gradient::Evaluation>> {
+            if let Some(values) = &known[t] {
+                progress.advance(1);
+                return Ok(values.clone());
+            }
             let mut policy = template.clone();
             // In coefficient space: the basis and this task's coefficients.
             let mut coefficients = match starts {
@@ -991,6 +1054,50 @@ mod tests {
         let csv = std::fs::read_to_string(dir.join("curves_by_task.csv")).unwrap();
         let points: usize = outcome.curves.iter().map(|c| c.points.len()).sum();
         assert_eq!(csv.lines().count(), 1 + points * experiment.tasks);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// The tasks of a curve that start where standard eNAC does take eNAC's values instead of
+    /// being run again, and every curve is still what running each task from its start gives:
+    /// each curve of a seed, recomputed here from the learned starts with nothing taken over,
+    /// equals the run's bit for bit.
+    #[test]
+    fn tasks_that_start_where_enac_does_take_its_values_and_change_nothing() {
+        let experiment = quick_sm();
+        let dir = scratch("reused-tasks");
+        let outcome = run(&experiment, &dir, false, &Progress::new()).unwrap();
+        let learned = &outcome.learned[0];
+        let (seed, tasks) = (learned.seed, &learned.tasks);
+        let space = experiment.evaluation.space;
+        let mut reused = 0;
+        for curve in outcome.curves.iter().filter(|c| c.seed == 0) {
+            let starts = match curve.name.as_str() {
+                "pg" => Start::Parameters(learned.initial.clone()),
+                OWN_ALPHA => Start::Parameters(learned.snapshots.own_alpha.clone()),
+                RANDOM_BASIS_CURVE => learned.snapshots.random.start(space, &learned.initial),
+                name => {
+                    let names = fraction_names(&experiment.evaluation.fractions);
+                    let snapshot = &learned.snapshots.bases[names.iter().position(|n| n == name).unwrap()];
+                    if let Start::Parameters(theta) = snapshot.start(space, &learned.initial) {
+                        reused +=
+                            (0..tasks.len()).filter(|&t| same_bits(&theta[t], &learned.initial[t])).count();
+                    }
+                    snapshot.start(space, &learned.initial)
+                }
+            };
+            let (_, values) =
+                evaluate_tasks(&CurveInputs::new(&experiment, tasks, &starts, seed), &Progress::new())
+                    .unwrap();
+            for (t, v) in values.iter().enumerate() {
+                let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                let fresh: Vec<f64> = v.iter().map(|e| e.average_reward).collect();
+                assert_eq!(bits(&fresh), bits(&curve.by_task[t]), "{} task {t}", curve.name);
+                let fresh: Vec<f64> = v.iter().map(|e| e.in_bounds).collect();
+                assert_eq!(bits(&fresh), bits(&curve.by_task_in_bounds[t]), "{} task {t}", curve.name);
+            }
+        }
+        // The bases of 10, 30 and 50% of 6 tasks leave 5, 4 and 3 of them unobserved.
+        assert!(reused >= 5, "{reused} tasks took eNAC's values");
         let _ = std::fs::remove_dir_all(&dir);
     }
 

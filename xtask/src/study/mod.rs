@@ -162,7 +162,9 @@ impl Study {
                 bail!("study {file}: two variants are named `{name}`");
             }
             if name == SHARED {
-                bail!("study {file}: variants[{index}]: `{SHARED}` is the folder of the curves the variants share; choose another name");
+                bail!(
+                    "study {file}: variants[{index}]: `{SHARED}` is the folder of the curves the variants share; choose another name"
+                );
             }
             let what = format!("study {file}: variant `{name}`");
             let why = string_key(entry, "why", &what)?;
@@ -451,7 +453,8 @@ mod tests {
         };
         let out = dir.join("out");
         run(&StudyArgs { file: file.clone(), run: run_args, out: Some(out.clone()) }).unwrap();
-        let time = |variant: &str, name: &str| unit(&out.join(variant), name)["time"]["seconds"].as_f64().unwrap();
+        let time =
+            |variant: &str, name: &str| unit(&out.join(variant), name)["time"]["seconds"].as_f64().unwrap();
         let curve = |variant: &str, name: &str| unit(&out.join(variant), name)["curve"].clone();
         for seed in ["seed0", "seed1"] {
             // Standard eNAC does not see the learning phase, and the bases of 10, 30 and 50%
