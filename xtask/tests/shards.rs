@@ -157,3 +157,55 @@ fn two_runs_without_shards_on_one_folder_never_mix() {
         let _ = std::fs::remove_dir_all(dir);
     }
 }
+
+/// A study whose variants share curves (`passes-2` shares standard eNAC's curve and the bases of
+/// its first round with `paper`), run as concurrent shards and then `--resume`d, writes each
+/// variant's curves as one process does, and computes each shared curve once.
+#[test]
+fn concurrent_shards_of_a_study_share_its_curves_and_write_one_process_outputs() {
+    let dir = scratch("study");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("study.toml");
+    std::fs::write(
+        &file,
+        "name = \"s\"\nwhy = \"a test\"\nconfig = \"experiments/sm.toml\"\nseed = 5\n\
+         [[variants]]\nname = \"paper\"\nwhy = \"w\"\n\
+         [[variants]]\nname = \"passes-2\"\nwhy = \"w\"\n\"learning.passes\" = 2\n",
+    )
+    .unwrap();
+    let study = |out: &Path, extra: &[&str]| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_xtask"));
+        cmd.current_dir(workspace())
+            .arg("study")
+            .arg(&file)
+            .args(["--quick", "--threads", "1", "--out"])
+            .arg(out)
+            .args(extra)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        cmd
+    };
+    let single = dir.join("single");
+    finish(study(&single, &[]).spawn().unwrap());
+    let sharded = dir.join("sharded");
+    let shards: Vec<Child> =
+        (0..2).map(|i| study(&sharded, &["--shard", &format!("{i}/2")]).spawn().unwrap()).collect();
+    for shard in shards {
+        finish(shard);
+    }
+    finish(study(&sharded, &["--resume"]).spawn().unwrap());
+    for variant in ["paper", "passes-2"] {
+        assert_eq!(curves(&sharded.join(variant)), curves(&single.join(variant)), "{variant}");
+    }
+    let count = |d: &Path| {
+        std::fs::read_dir(d.join("shared"))
+            .unwrap()
+            .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "json"))
+            .count()
+    };
+    // 2 seeds × (7 curves of `paper` + 3 of `passes-2` of its own).
+    assert_eq!(count(&single), 20);
+    assert_eq!(count(&sharded), 20);
+    assert_eq!(std::fs::read_dir(sharded.join("shared/locks")).unwrap().count(), 0, "no lock is left");
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -31,6 +31,10 @@
 //! value. The domain, seed, seeds and tasks belong to the study, so that every variant runs on
 //! the same tasks (unless it changes the `ranges` they are drawn from); a variant may not
 //! override them, and a variant's own `config` must agree with the base on them.
+//!
+//! Each variant writes its folder as `reproduce` would. A curve whose inputs equal one that
+//! another variant computed (standard eNAC's, in every variant that changes only the learning
+//! phase) is taken from `DIR/shared/` instead of computed again (SPEC.md §6).
 
 mod outputs;
 
