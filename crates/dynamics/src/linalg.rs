@@ -25,27 +25,37 @@ pub(crate) fn solve_spd<T: Real, const N: usize>(m: &[[T; N]; N], rhs: &mut [T; 
     let mut ld = [[zero; N]; N];
     let mut inv = [zero; N];
     let mut positive = T::splat(1.0);
+    // Every loop runs over `0..N` with its bound as a condition, so that the compiler unrolls
+    // them completely and keeps the factors in registers.
     for j in 0..N {
         let mut d = m[j][j];
-        for k in 0..j {
-            d = d - l[j][k] * ld[j][k];
+        for k in 0..N {
+            if k < j {
+                d = d - l[j][k] * ld[j][k];
+            }
         }
         positive = positive.nan_unless_positive(d);
         inv[j] = T::splat(1.0) / d;
-        for i in j + 1..N {
-            let mut v = m[i][j];
-            for k in 0..j {
-                v = v - l[i][k] * ld[j][k];
+        for i in 0..N {
+            if i > j {
+                let mut v = m[i][j];
+                for k in 0..N {
+                    if k < j {
+                        v = v - l[i][k] * ld[j][k];
+                    }
+                }
+                ld[i][j] = v;
+                l[i][j] = v * inv[j];
             }
-            ld[i][j] = v;
-            l[i][j] = v * inv[j];
         }
     }
     // L y = rhs, then D w = y, then Lᵀ z = w.
     for i in 0..N {
         let mut v = rhs[i];
-        for k in 0..i {
-            v = v - l[i][k] * rhs[k];
+        for k in 0..N {
+            if k < i {
+                v = v - l[i][k] * rhs[k];
+            }
         }
         rhs[i] = v;
     }
@@ -54,8 +64,10 @@ pub(crate) fn solve_spd<T: Real, const N: usize>(m: &[[T; N]; N], rhs: &mut [T; 
     }
     for i in (0..N).rev() {
         let mut v = rhs[i];
-        for k in i + 1..N {
-            v = v - l[k][i] * rhs[k];
+        for k in 0..N {
+            if k > i {
+                v = v - l[k][i] * rhs[k];
+            }
         }
         rhs[i] = v;
     }

@@ -93,15 +93,24 @@ impl ThreeLinkCartPole {
         let mut mm = [[p(0.0); 4]; 4];
         mm[0][0] = p(self.mc + self.m.iter().sum::<f64>());
         for i in 0..3 {
-            let beyond: f64 = self.m[i + 1..].iter().sum();
+            // `Σ_{j>i} m_j` from `−0.0`, as `f64`'s `Sum` adds, over a fixed range (so that the
+            // loop unrolls).
+            let mut beyond = -0.0;
+            for j in 0..3 {
+                if j > i {
+                    beyond += self.m[j];
+                }
+            }
             mm[0][i + 1] = p(h[i]) * t.cos[i];
             mm[i + 1][0] = mm[0][i + 1];
             mm[i + 1][i + 1] =
                 p(self.i[i] + self.m[i] * self.a[i] * self.a[i] + self.l[i] * self.l[i] * beyond);
-            for j in i + 1..3 {
-                let v = p(self.l[i] * h[j]) * t.cos_diff(i, j);
-                mm[i + 1][j + 1] = v;
-                mm[j + 1][i + 1] = v;
+            for j in 0..3 {
+                if j > i {
+                    let v = p(self.l[i] * h[j]) * t.cos_diff(i, j);
+                    mm[i + 1][j + 1] = v;
+                    mm[j + 1][i + 1] = v;
+                }
             }
         }
         mm
@@ -178,9 +187,11 @@ impl ThreeLinkCartPole {
         rhs[0] = u[0] - p(self.dc) * qd[0] + centripetal;
         for i in 0..3 {
             let mut v = torque[i] + p(GRAVITY * h[i]) * t.sin[i];
-            for j in (0..3).filter(|&j| j != i) {
-                let (lo, hi) = (i.min(j), i.max(j));
-                v = v - p(self.l[lo] * h[hi]) * t.sin_diff(i, j) * rate[j] * rate[j];
+            for j in 0..3 {
+                if j != i {
+                    let (lo, hi) = (i.min(j), i.max(j));
+                    v = v - p(self.l[lo] * h[hi]) * t.sin_diff(i, j) * rate[j] * rate[j];
+                }
             }
             rhs[i + 1] = v;
         }
