@@ -13,27 +13,13 @@
 //! * `estimator/enac/<system>` and `estimator/reinforce/<system>`: one estimate from such a
 //!   batch (eNAC: the column-scaled QR least squares).
 
-use benches::criterion_config;
+use benches::{criterion_config, rollout_workload};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use dynamics::{Domain, Environment};
-use policy_gradient::{Batch, Enac, Estimator, Features, LinearGaussianPolicy, Reinforce, Stream, rollout};
+use dynamics::Domain;
+use policy_gradient::{Batch, Enac, Estimator, Reinforce, Stream, rollout};
 
 const TRAJECTORIES: usize = 50;
 const HORIZON: usize = 150;
-
-/// A task whose bounds are lifted, so that every trajectory simulates all `H` steps (a
-/// trajectory that leaves the domain would stop simulating and inflate the step count).
-fn setup(domain: Domain) -> (dynamics::AnyTask, LinearGaussianPolicy) {
-    let mut task = domain.sample(1);
-    task.bounds_mut().fill(f64::INFINITY);
-    let policy = LinearGaussianPolicy::zeros(
-        Features::GoalRelativeWithBias,
-        task.state_dim(),
-        vec![0.5; task.action_dim()],
-    )
-    .unwrap();
-    (task, policy)
-}
 
 fn bench_rollouts(c: &mut Criterion) {
     let single = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
@@ -43,7 +29,7 @@ fn bench_rollouts(c: &mut Criterion) {
         let mut group = c.benchmark_group(format!("rollouts/{name}"));
         group.throughput(Throughput::Elements((TRAJECTORIES * HORIZON) as u64));
         for domain in Domain::ALL {
-            let (task, policy) = setup(domain);
+            let (task, policy) = rollout_workload(domain);
             let mut batch = Batch::new(TRAJECTORIES, HORIZON, 0.99);
             batch.lockstep = lockstep;
             let mut iteration = 0u64;
@@ -109,7 +95,7 @@ fn bench_reference(c: &mut Criterion) {
 fn bench_estimators(c: &mut Criterion) {
     let mut group = c.benchmark_group("estimator");
     for domain in Domain::ALL {
-        let (task, policy) = setup(domain);
+        let (task, policy) = rollout_workload(domain);
         let mut batch = Batch::new(TRAJECTORIES, HORIZON, 0.99);
         rollout(&task, &policy, Stream { seed: 1, task: 0, iteration: 0 }, TRAJECTORIES, &mut batch).unwrap();
         group.bench_function(BenchmarkId::new("enac", domain.name()), |b| {

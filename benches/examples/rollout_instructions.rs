@@ -11,8 +11,8 @@
 //! mean average reward (the same digits before and after a change that keeps the bits) and the
 //! throughput.
 
-use dynamics::{Domain, Environment};
-use policy_gradient::{Batch, Features, LinearGaussianPolicy, Stream, rollout};
+use dynamics::Domain;
+use policy_gradient::{Batch, Stream, rollout};
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -20,14 +20,7 @@ fn main() {
     let domain = args.next().map_or(Domain::ThreeLink, |s| {
         Domain::ALL.into_iter().find(|d| d.name() == s).expect("SYSTEM is sm, cp, 3cp, quad or linear")
     });
-    let mut task = domain.sample(1);
-    task.bounds_mut().fill(f64::INFINITY);
-    let policy = LinearGaussianPolicy::zeros(
-        Features::GoalRelativeWithBias,
-        task.state_dim(),
-        vec![0.5; task.action_dim()],
-    )
-    .expect("a valid policy");
+    let (task, policy) = benches::rollout_workload(domain);
     let mut batch = Batch::new(48, 150, 0.99);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("one thread");
     let mut sum = 0.0;

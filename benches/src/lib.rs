@@ -9,6 +9,27 @@ use linalg_kron::Contribution;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+/// Task 1 of `domain` with its bounds lifted, so that every trajectory simulates all its steps
+/// (a trajectory that leaves the domain would stop simulating and inflate the step count), and
+/// the zero policy with `σ = 0.5`: the rollout benchmarks' workload.
+///
+/// # Panics
+/// Never for the crate's domains (the policy's sizes come from the task).
+pub fn rollout_workload(
+    domain: dynamics::Domain,
+) -> (dynamics::AnyTask, policy_gradient::LinearGaussianPolicy) {
+    use dynamics::Environment;
+    let mut task = domain.sample(1);
+    task.bounds_mut().fill(f64::INFINITY);
+    let policy = policy_gradient::LinearGaussianPolicy::zeros(
+        policy_gradient::Features::GoalRelativeWithBias,
+        task.state_dim(),
+        vec![0.5; task.action_dim()],
+    )
+    .expect("the task's sizes make a valid policy");
+    (task, policy)
+}
+
 /// The settings of `experiments/<domain>.toml` that a benchmark of one learning session uses.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Settings {
