@@ -75,8 +75,7 @@ pub fn curve_names(experiment: &Experiment) -> Vec<String> {
     names
 }
 
-/// The policy template of a domain: features `[x − g, 1]` and the configured `σ`.
-/// The zero policy of a task with exploration `sigma`.
+/// The policy template of a task: features `[x − g, 1]`, the exploration `sigma`, `θ = 0`.
 fn template(sigma: &[f64], task: &AnyTask) -> anyhow::Result<LinearGaussianPolicy> {
     Ok(LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, task.state_dim(), sigma.to_vec())?)
 }
