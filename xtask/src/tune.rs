@@ -54,11 +54,11 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     let candidates: Vec<StepRule> =
         [0.01, 0.03, 0.1, 0.3, 1.0, 3.0].iter().map(|&epsilon| StepRule::KlBounded { epsilon }).collect();
     // With at least eNAC's default ridge: 10 trajectories may not determine d + 1 unknowns.
-    let estimator = match experiment.estimator() {
+    let estimator = match experiment.base.estimator() {
         AnyEstimator::Enac(Enac { ridge }) => AnyEstimator::Enac(Enac { ridge: ridge.max(1e-6) }),
         reinforce @ AnyEstimator::Reinforce(_) => reinforce,
     };
-    let learner = PolicyGradient { estimator, step: candidates[0], ..experiment.base_learner(10, 150) };
+    let learner = PolicyGradient { estimator, step: candidates[0], ..experiment.base.learner(10, 150) };
     let searches: Vec<_> = (0..3)
         .into_par_iter()
         .map(|t| {
@@ -93,7 +93,7 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     // each), give each held-out task one session, and score its θ = L s.
     let base = PolicyGradient {
         step: StepRule::KlBounded { epsilon: best.1 },
-        ..experiment.base_learner(experiment.learning.trajectories, experiment.learning.horizon)
+        ..experiment.base.learner(experiment.learning.trajectories, experiment.learning.horizon)
     };
     println!("k, mean held-out performance of θ = L s over 5 folds:");
     let mut best_k = (f64::NEG_INFINITY, 1);

@@ -348,16 +348,6 @@ impl ValidExperiment {
         q.check().context("the --quick protocol")
     }
 
-    /// The base learner's estimator, with its settings.
-    pub fn estimator(&self) -> AnyEstimator {
-        self.base.estimator()
-    }
-
-    /// The base learner with `trajectories` rollouts of `horizon` steps per iteration.
-    pub fn base_learner(&self, trajectories: usize, horizon: usize) -> PolicyGradient<AnyEstimator> {
-        self.base.learner(trajectories, horizon)
-    }
-
     /// PG-ELLA's options of the learning phase, for a learner seeded with `seed`.
     ///
     /// # Errors

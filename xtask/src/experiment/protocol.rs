@@ -618,7 +618,7 @@ fn pretrain(phase: &Phase<'_>) -> anyhow::Result<Pretraining> {
             for &rate in &learning.training_rates {
                 let pg = PolicyGradient {
                     step: StepRule::Fixed { size: rate },
-                    ..experiment.base_learner(learning.training_trajectories, learning.training_horizon)
+                    ..experiment.base.learner(learning.training_trajectories, learning.training_horizon)
                 };
                 let mut policy = template.clone();
                 policy.theta.clone_from(&phase.initial[t]);
@@ -680,7 +680,7 @@ fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
         AlphaKind::Trained => Some(pretrain(phase)?),
     };
     let config = experiment.pgella_config(mix(seed, LEARNING, 0))?;
-    let base = experiment.base_learner(learning.trajectories, learning.horizon);
+    let base = experiment.base.learner(learning.trajectories, learning.horizon);
     // Per task: the base learner of its sessions and its first visit's sampling policy.
     let visit_base: Vec<PolicyGradient<AnyEstimator>> = match &pretraining {
         None => vec![base.clone(); tasks.len()],
@@ -1077,11 +1077,12 @@ mod tests {
                 name => {
                     let names = fraction_names(&experiment.evaluation.fractions);
                     let snapshot = &learned.snapshots.bases[names.iter().position(|n| n == name).unwrap()];
-                    if let Start::Parameters(theta) = snapshot.start(space, &learned.initial) {
+                    let start = snapshot.start(space, &learned.initial);
+                    if let Start::Parameters(theta) = &start {
                         reused +=
                             (0..tasks.len()).filter(|&t| same_bits(&theta[t], &learned.initial[t])).count();
                     }
-                    snapshot.start(space, &learned.initial)
+                    start
                 }
             };
             let (_, values) =
@@ -1116,7 +1117,7 @@ mod tests {
         assert_eq!(*without, *enac);
         assert_eq!(fingerprint(&without), fingerprint(&enac));
         let reinforce = with("estimator = \"reinforce\"\n").unwrap();
-        assert_eq!(reinforce.estimator(), AnyEstimator::Reinforce(policy_gradient::Reinforce));
+        assert_eq!(reinforce.base.estimator(), AnyEstimator::Reinforce(policy_gradient::Reinforce));
         assert_ne!(fingerprint(&reinforce), fingerprint(&enac));
         let (dir_a, dir_b) = (scratch("enac"), scratch("reinforce"));
         let a = run(&enac, &dir_a, false, &Progress::new()).unwrap();
@@ -1198,7 +1199,7 @@ mod tests {
             let mut results = Vec::new();
             for &rate in &experiment.learning.training_rates {
                 let pg = PolicyGradient {
-                    estimator: experiment.estimator(),
+                    estimator: experiment.base.estimator(),
                     step: StepRule::Fixed { size: rate },
                     trajectories: 10,
                     horizon: experiment.learning.training_horizon,
