@@ -341,15 +341,30 @@ fn row(buffer: &[f64], i: usize, horizon: usize, steps: usize) -> &[f64] {
 /// machine, and one the compiler can keep in vector registers).
 #[inline]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let tail: f64 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
-    for (x, y) in ca.zip(cb) {
-        for l in 0..4 {
-            acc[l] += x[l] * y[l];
+    dots(a, [b])[0]
+}
+
+/// [`dot`] of `a` with each of `K` vectors of its length, in one pass: every product is
+/// [`dot`]'s, in [`dot`]'s order (so the same bits), and the `K` sums are independent chains of
+/// additions, which the processor overlaps where one [`dot`] at a time waits on each addition.
+#[inline]
+fn dots<const K: usize>(a: &[f64], b: [&[f64]; K]) -> [f64; K] {
+    let (xs, a_tail) = a.as_chunks::<4>();
+    let b = b.map(|b| b[..a.len()].as_chunks::<4>());
+    let mut acc = [[0.0; 4]; K];
+    for (c, x) in xs.iter().enumerate() {
+        for k in 0..K {
+            let y = &b[k].0[c];
+            for l in 0..4 {
+                acc[k][l] += x[l] * y[l];
+            }
         }
     }
-    (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
+    std::array::from_fn(|k| {
+        let tail: f64 = a_tail.iter().zip(b[k].1).map(|(x, y)| x * y).sum();
+        let acc = acc[k];
+        (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
+    })
 }
 
 /// Simulates `count` trajectories of `policy` on `env` into `batch` (reusing its buffers), in
@@ -633,18 +648,28 @@ fn summarize(
             let w = row(&record.weights, j, horizon, steps);
             let dw = row(&record.discounted_weights, j, horizon, steps);
             for i in 0..n {
-                let f = row(&record.features, i, horizon, steps);
-                out.score_sum[j * n + i] = dot(f, w);
-                out.discounted_score_sum[j * n + i] = dot(f, dw);
+                let [s, ds] = dots(row(&record.features, i, horizon, steps), [w, dw]);
+                out.score_sum[j * n + i] = s;
+                out.discounted_score_sum[j * n + i] = ds;
             }
         }
     }
     if summaries == Summaries::Full {
         out.feature_outer.resize(n * n, 0.0);
+        let feature = |i| row(&record.features, i, horizon, steps);
         for c in 0..n {
-            for r in 0..=c {
-                let v =
-                    dot(row(&record.features, r, horizon, steps), row(&record.features, c, horizon, steps));
+            // Four rows at a time against row `c`, then the rest one by one.
+            let mut r = 0;
+            while r + 4 <= c + 1 {
+                let v = dots(feature(c), [feature(r), feature(r + 1), feature(r + 2), feature(r + 3)]);
+                for (k, v) in v.into_iter().enumerate() {
+                    out.feature_outer[r + k + c * n] = v;
+                    out.feature_outer[c + (r + k) * n] = v;
+                }
+                r += 4;
+            }
+            for r in r..=c {
+                let v = dot(feature(r), feature(c));
                 out.feature_outer[r + c * n] = v;
                 out.feature_outer[c + r * n] = v;
             }
@@ -656,4 +681,45 @@ fn summarize(
     out.average_reward = sums.total / horizon as f64;
     out.steps = steps;
     out.terminated = sums.terminated;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    /// The order the summaries have always been summed in, written out: four partial sums over
+    /// the chunks of four, then `(s₀ + s₂) + (s₁ + s₃)` plus the remainder's sum. The curves
+    /// of every saved run depend on these bits.
+    fn reference(a: &[f64], b: &[f64]) -> f64 {
+        let full = a.len() / 4 * 4;
+        let mut s = [0.0; 4];
+        for h in 0..full {
+            s[h % 4] += a[h] * b[h];
+        }
+        let mut tail = -0.0;
+        for h in full..a.len() {
+            tail += a[h] * b[h];
+        }
+        (s[0] + s[2]) + (s[1] + s[3]) + tail
+    }
+
+    #[test]
+    fn dots_sum_each_product_in_the_order_of_one_dot() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for n in 0..41 {
+            let mut v = || (0..n).map(|_| rng.random_range(-1e3..1e3)).collect::<Vec<f64>>();
+            let (a, b): (Vec<f64>, Vec<[Vec<f64>; 4]>) = (v(), vec![[v(), v(), v(), v()]]);
+            let b = &b[0];
+            let four = dots(&a, [&b[0], &b[1], &b[2], &b[3]]);
+            let two = dots(&a, [&b[2], &b[3]]);
+            for k in 0..4 {
+                let want = reference(&a, &b[k]).to_bits();
+                assert_eq!(four[k].to_bits(), want, "n = {n}, k = {k}");
+                assert_eq!(dot(&a, &b[k]).to_bits(), want, "n = {n}, k = {k}");
+                assert_eq!(dot(&b[k], &a).to_bits(), want, "n = {n}, k = {k}: products commute");
+            }
+            assert_eq!([two[0].to_bits(), two[1].to_bits()], [four[2].to_bits(), four[3].to_bits()]);
+        }
+    }
 }
