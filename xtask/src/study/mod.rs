@@ -1,7 +1,8 @@
 //! `cargo xtask study`: one base experiment and a list of named variants, each a set of
 //! overrides, run as `reproduce` runs them and compared side by side (SPEC.md §6).
 //!
-//! A study file:
+//! A study file (`name` defaults to the file's stem; the `why`s are optional and go into the
+//! report):
 //!
 //! ```toml
 //! name = "readings-cp"
@@ -63,10 +64,10 @@ pub struct StudyArgs {
 /// A validated study: its variants' experiments, ready to run.
 #[derive(Debug, Clone)]
 pub struct Study {
-    /// The study's name (its default output folder).
+    /// The study's name (its default output folder): the file's `name`, or its stem.
     pub name: String,
-    /// What the study asks.
-    pub why: String,
+    /// What the study asks, if the file says.
+    pub why: Option<String>,
     /// The base experiment file.
     pub config: PathBuf,
     /// The variants, in the file's order.
@@ -78,8 +79,8 @@ pub struct Study {
 pub struct Variant {
     /// The variant's name (its output folder).
     pub name: String,
-    /// Why the variant is in the study.
-    pub why: String,
+    /// Why the variant is in the study, if the file says.
+    pub why: Option<String>,
     /// The experiment file the overrides apply to.
     pub config: PathBuf,
     /// The overrides, as `(dotted key, value)`, in the file's order.
@@ -107,10 +108,14 @@ fn resolve(path: &str) -> PathBuf {
 }
 
 fn string_key(table: &toml::Table, key: &str, what: &str) -> anyhow::Result<String> {
+    optional_string_key(table, key, what)?.ok_or_else(|| anyhow::anyhow!("{what}: key `{key}` is missing"))
+}
+
+fn optional_string_key(table: &toml::Table, key: &str, what: &str) -> anyhow::Result<Option<String>> {
     match table.get(key) {
-        Some(toml::Value::String(s)) if !s.trim().is_empty() => Ok(s.clone()),
+        Some(toml::Value::String(s)) if !s.trim().is_empty() => Ok(Some(s.clone())),
         Some(other) => bail!("{what}: key `{key}` = {other}: must be a non-empty string"),
-        None => bail!("{what}: key `{key}` is missing"),
+        None => Ok(None),
     }
 }
 
@@ -132,9 +137,21 @@ impl Study {
             }
         }
         let what = format!("study {file}");
-        let name = string_key(&table, "name", &what)?;
-        check_name(&name).with_context(|| format!("study {file}: key `name`"))?;
-        let why = string_key(&table, "why", &what)?;
+        let name = match optional_string_key(&table, "name", &what)? {
+            Some(name) => {
+                check_name(&name).with_context(|| format!("study {file}: key `name`"))?;
+                name
+            }
+            None => {
+                let stem =
+                    Path::new(file).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+                check_name(&stem).with_context(|| {
+                    format!("study {file}: without a key `name`, the file's stem names the study")
+                })?;
+                stem
+            }
+        };
+        let why = optional_string_key(&table, "why", &what)?;
         let config = string_key(&table, "config", &what)?;
         let seed = match table.get("seed") {
             None => None,
@@ -171,7 +188,7 @@ impl Study {
                 );
             }
             let what = format!("study {file}: variant `{name}`");
-            let why = string_key(entry, "why", &what)?;
+            let why = optional_string_key(entry, "why", &what)?;
             let (config_path, mut experiment_table) = match entry.get("config") {
                 None => (base_path.clone(), base.clone()),
                 Some(toml::Value::String(p)) => {
@@ -233,7 +250,7 @@ impl Study {
 /// Names become folder names: lower-case letters, digits, `-` and `_`.
 fn check_name(name: &str) -> anyhow::Result<()> {
     if name.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-' || c == '_')
-        && name.len() <= 64
+        && (1..=64).contains(&name.len())
     {
         Ok(())
     } else {
@@ -423,11 +440,29 @@ mod tests {
             refused(&format!("{base}[[variants]]\nname = \"v\"\nwhy = \"w\"\n")).contains("two variants")
         );
         assert!(refused("[[variants]]\nname = \"V W\"\nwhy = \"w\"\n").contains("a name is"));
-        assert!(refused("[[variants]]\nname = \"v\"\n").contains("key `why` is missing"));
+        assert!(
+            refused("[[variants]]\nname = \"v\"\nwhy = \" \"\n")
+                .contains("key `why` = \" \": must be a non-empty string")
+        );
+        assert!(refused("[[variants]]\nname = \"v\"\nwhy = 3\n").contains("key `why` = 3"));
+        assert!(refused("[[variants]]\nwhy = \"w\"\n").contains("key `name` is missing"));
         assert!(refused("").contains("at least one [[variants]]"));
         assert!(refused(&format!("seeds = 0\n{base}")).contains("key `seeds` = 0"));
         assert!(refused(&format!("colour = 1\n{base}")).contains("unknown key `colour`"));
         assert!(refused("[[variants]]\nname = \"shared\"\nwhy = \"w\"\n").contains("choose another name"));
+    }
+
+    /// A study file needs only `config` and named variants: without `name` its file's stem names
+    /// it, and without `why` its report leaves the reasons out.
+    #[test]
+    fn name_and_reasons_are_optional() {
+        let text = "config = \"experiments/sm.toml\"\n[[variants]]\nname = \"paper\"\n[[variants]]\nname = \"passes-3\"\n\"learning.passes\" = 3\n";
+        let s = Study::parse(text, "/somewhere/my-readings.toml").unwrap();
+        assert_eq!(s.name, "my-readings");
+        assert!(s.why.is_none() && s.variants.iter().all(|v| v.why.is_none()));
+        assert_eq!(s.variants[1].experiment.learning.passes, 3);
+        let refused = format!("{:#}", Study::parse(text, "My Readings.toml").unwrap_err());
+        assert!(refused.contains("the file's stem names the study"), "{refused}");
     }
 
     /// The state file of `unit` in `dir`: its body as JSON.
@@ -505,7 +540,11 @@ mod tests {
             let path = entry.unwrap().path();
             let s = Study::load(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
             assert!(s.variants.len() >= 2, "{}", path.display());
-            assert!(s.variants.iter().all(|v| v.why.len() > 20), "{}", path.display());
+            assert!(
+                s.variants.iter().all(|v| v.why.as_ref().is_some_and(|w| w.len() > 20)),
+                "{}",
+                path.display()
+            );
             count += 1;
         }
         assert!(count >= 4, "the four readings studies");

@@ -18,8 +18,8 @@ use crate::io::write_atomic;
 pub struct Row {
     /// The variant's name.
     pub variant: String,
-    /// Why it is in the study.
-    pub why: String,
+    /// Why it is in the study, if the study file says.
+    pub why: Option<String>,
     /// The experiment file the overrides apply to.
     pub config: String,
     /// The overrides, as written in the study file.
@@ -150,7 +150,10 @@ fn fmt_plain(d: &Interval, p: usize) -> String {
 /// `study.md`'s text.
 pub fn markdown(study: &Study, rows: &[Row], quick: bool) -> String {
     let mut s = String::new();
-    writeln!(s, "# Study `{}`\n\n{}\n", study.name, study.why).unwrap();
+    writeln!(s, "# Study `{}`\n", study.name).unwrap();
+    if let Some(why) = &study.why {
+        writeln!(s, "{why}\n").unwrap();
+    }
     if quick {
         writeln!(s, "**Quick mode**: every variant scaled down (smoke test); these numbers say nothing about the claims.\n").unwrap();
     }
@@ -223,7 +226,8 @@ pub fn markdown(study: &Study, rows: &[Row], quick: bool) -> String {
         } else {
             format!("`{}`", r.overrides.join("`, `"))
         };
-        writeln!(s, "- `{}` ({overrides}): {}\n  Reading: {}.", r.variant, r.why, r.reading).unwrap();
+        let why = r.why.as_ref().map_or(String::new(), |w| format!(": {w}"));
+        writeln!(s, "- `{}` ({overrides}){why}\n  Reading: {}.", r.variant, r.reading).unwrap();
     }
     s
 }
