@@ -27,7 +27,7 @@
 //! ```
 //!
 //! Relative paths are resolved against the workspace root (the directory that holds
-//! `experiments/`). Overrides are validated as configs are: an unknown key, a wrong type or an
+//! `experiments/`), or, where no such file is there, against the study file's folder. Overrides are validated as configs are: an unknown key, a wrong type or an
 //! out-of-range value is an error that names the study file, the variant, the key and the
 //! value. The domain, seed, seeds and tasks belong to the study, so that every variant runs on
 //! the same tasks (unless it changes the `ranges` they are drawn from); a variant may not
@@ -102,9 +102,18 @@ fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("xtask lives in the workspace").to_path_buf()
 }
 
-fn resolve(path: &str) -> PathBuf {
+/// `path` as written if absolute; else against the workspace root, or, where nothing is there,
+/// against the folder of the study file `file` (for a study kept beside its own configs).
+fn resolve(path: &str, file: &str) -> PathBuf {
     let p = PathBuf::from(path);
-    if p.is_absolute() { p } else { workspace_root().join(p) }
+    if p.is_absolute() {
+        return p;
+    }
+    let in_workspace = workspace_root().join(&p);
+    match Path::new(file).parent() {
+        Some(dir) if !in_workspace.exists() && dir.join(&p).exists() => dir.join(p),
+        _ => in_workspace,
+    }
 }
 
 fn string_key(table: &toml::Table, key: &str, what: &str) -> anyhow::Result<String> {
@@ -169,7 +178,7 @@ impl Study {
         if entries.is_empty() {
             bail!("study {file}: needs at least one [[variants]] table");
         }
-        let base_path = resolve(&config);
+        let base_path = resolve(&config, file);
         let base = read_table(&base_path).with_context(|| format!("study {file}: key `config`"))?;
         let mut variants: Vec<Variant> = Vec::with_capacity(entries.len());
         for (index, entry) in entries.iter().enumerate() {
@@ -192,7 +201,7 @@ impl Study {
             let (config_path, mut experiment_table) = match entry.get("config") {
                 None => (base_path.clone(), base.clone()),
                 Some(toml::Value::String(p)) => {
-                    let path = resolve(p);
+                    let path = resolve(p, file);
                     (
                         path.clone(),
                         read_table(&path).with_context(|| format!("{what}: key `config` = {p:?}"))?,
@@ -463,6 +472,16 @@ mod tests {
         assert_eq!(s.variants[1].experiment.learning.passes, 3);
         let refused = format!("{:#}", Study::parse(text, "My Readings.toml").unwrap_err());
         assert!(refused.contains("the file's stem names the study"), "{refused}");
+        // A config beside the study file, named relative to it.
+        let dir = std::env::temp_dir().join(format!("pgella-study-beside-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::copy(workspace_root().join("experiments/sm.toml"), dir.join("mine.toml")).unwrap();
+        let beside = "config = \"mine.toml\"\n[[variants]]\nname = \"paper\"\n";
+        let file = dir.join("beside.toml").display().to_string();
+        assert_eq!(Study::parse(beside, &file).unwrap().config, dir.join("mine.toml"));
+        let refused = format!("{:#}", Study::parse(beside, "elsewhere/beside.toml").unwrap_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(refused.contains("key `config`") && refused.contains("mine.toml"), "{refused}");
     }
 
     /// The state file of `unit` in `dir`: its body as JSON.
