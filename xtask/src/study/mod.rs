@@ -27,9 +27,9 @@
 //! ```
 //!
 //! Relative paths are resolved against the workspace root (the directory that holds
-//! `experiments/`), or, where no such file is there, against the study file's folder. Overrides are validated as configs are: an unknown key, a wrong type or an
-//! out-of-range value is an error that names the study file, the variant, the key and the
-//! value. The domain, seed, seeds and tasks belong to the study, so that every variant runs on
+//! `experiments/`), or, where no such file is there, against the study file's folder.
+//! Overrides are validated as configs are: an unknown key, a wrong type or an out-of-range
+//! value is an error that names the study file, the variant, the key and the value. The domain, seed, seeds and tasks belong to the study, so that every variant runs on
 //! the same tasks (unless it changes the `ranges` they are drawn from); a variant may not
 //! override them, and a variant's own `config` must agree with the base on them.
 //!
