@@ -145,6 +145,10 @@ pub struct Batch {
     /// What each trajectory's summary holds ([`Summaries::Full`] unless set); the sums left
     /// out are not computed, and the rest have the same bits either way.
     pub summaries: Summaries,
+    /// The lane-steps the last lockstep [`rollout`] into this batch simulated ([`LANES`] per
+    /// step of each lockstep loop, whether or not every lane held a trajectory); 0 if it ran
+    /// one trajectory at a time or none has run. Set by [`rollout`].
+    pub lane_steps: usize,
 }
 
 impl Batch {
@@ -156,6 +160,7 @@ impl Batch {
             gamma,
             lockstep: true,
             summaries: Summaries::Full,
+            lane_steps: 0,
         }
     }
 
@@ -179,18 +184,14 @@ impl Batch {
         self.trajectories.iter().filter(|t| !t.terminated).count() as f64 / self.len() as f64
     }
 
-    /// The share of lane-steps that simulated a trajectory still in its domain when the
-    /// batch runs in lockstep: actions taken over [`LANES`] × the steps of each group's
-    /// longest trajectory. Lanes idle after their trajectory has left the domain, and in a
-    /// last group of fewer than [`LANES`] trajectories.
+    /// The share of the lane-steps of the last lockstep [`rollout`] that simulated a
+    /// trajectory still in its domain: actions taken over [`Batch::lane_steps`]. A lane whose
+    /// trajectory ends takes the next one not yet started, so lanes idle only at the end of a
+    /// rollout, once no trajectory is left to start. NaN if the batch was not filled in
+    /// lockstep.
     pub fn lane_utilization(&self) -> f64 {
         let taken: usize = self.trajectories.iter().map(|t| t.steps).sum();
-        let slots: usize = self
-            .trajectories
-            .chunks(LANES)
-            .map(|g| LANES * g.iter().map(|t| t.steps).max().unwrap_or(0))
-            .sum();
-        taken as f64 / slots as f64
+        if self.lane_steps == 0 { f64::NAN } else { taken as f64 / self.lane_steps as f64 }
     }
 
     /// The estimators' input from logged trajectories of `policy` (states, actions, rewards,
@@ -388,10 +389,22 @@ pub fn rollout<E: Environment + ?Sized, F: FeatureMap>(
     let (horizon, gamma, summaries) = (batch.horizon, batch.gamma, batch.summaries);
     let lockstep = batch.lockstep && env.lockstep();
     let scratch = || Scratch::new(env, n, horizon, lockstep);
+    batch.lane_steps = 0;
     if lockstep {
-        batch.trajectories.par_chunks_mut(LANES).enumerate().for_each_init(scratch, |s, (group, out)| {
-            run_lanes(env, policy, stream, group * LANES, (horizon, gamma, summaries), s, out);
-        });
+        // Each chunk streams its trajectories through one vector of lanes; a chunk is split
+        // off for another thread only where both keep at least two trajectories per lane, and
+        // chunks are whole multiples of the lanes, so that the lanes stay busy (the bits of a
+        // trajectory do not depend on its chunk).
+        let chunks = rayon::current_num_threads().min(count / (2 * LANES)).max(1);
+        let size = count.div_ceil(chunks).next_multiple_of(LANES).max(LANES);
+        batch.lane_steps = batch
+            .trajectories
+            .par_chunks_mut(size)
+            .enumerate()
+            .map_init(scratch, |s, (chunk, out)| {
+                run_lanes(env, policy, stream, chunk * size, (horizon, gamma, summaries), s, out)
+            })
+            .sum();
     } else {
         batch.trajectories.par_iter_mut().enumerate().for_each_init(scratch, |s, (index, summary)| {
             let mut rng = stream.trajectory_rng(index as u64);
@@ -504,7 +517,12 @@ impl Sums {
     }
 }
 
-/// Trajectories `first …` (one per entry of `out`, at most [`LANES`]) in lockstep.
+/// Trajectories `first …` (one per entry of `out`) streamed through [`LANES`] lanes in
+/// lockstep: each lane runs one trajectory at a time, and when its trajectory ends (it leaves
+/// the domain or reaches the horizon) its sums are formed and it starts the next one not yet
+/// started. Each trajectory has its own random stream, step count and discount, so its numbers
+/// do not depend on the lane, the chunk or the step at which it started. Returns the
+/// lane-steps simulated.
 #[allow(clippy::too_many_arguments)]
 fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
     env: &E,
@@ -514,38 +532,55 @@ fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
     (horizon, gamma, summaries): (usize, f64, Summaries),
     s: &mut Scratch<E::Scratch>,
     out: &mut [TrajectorySummary],
-) {
+) -> usize {
     let (n, m, p) = (policy.n, policy.m, s.x.len());
     let count = out.len();
-    let mut rngs: [ChaCha8Rng; LANES] = std::array::from_fn(|l| stream.trajectory_rng((first + l) as u64));
-    let mut active = [false; LANES];
-    for l in 0..LANES {
-        if l < count {
+    let goal = env.goal();
+    // Per lane: the trajectory it runs (an index into `out`), its stream, step and discount.
+    let mut running: [Option<usize>; LANES] = [None; LANES];
+    let mut rngs: [ChaCha8Rng; LANES] = std::array::from_fn(|_| ChaCha8Rng::seed_from_u64(0));
+    let mut step = [0usize; LANES];
+    let mut discount = [1.0f64; LANES];
+    let mut sums = [Sums::ZERO; LANES];
+    let mut next = 0;
+    let mut start =
+        |l: usize, s: &mut Scratch<E::Scratch>, rngs: &mut [ChaCha8Rng; LANES]| -> Option<usize> {
+            if next == count {
+                return None;
+            }
+            let index = next;
+            next += 1;
+            rngs[l] = stream.trajectory_rng((first + index) as u64);
             for v in &mut s.noise[..p] {
                 *v = StandardNormal.sample(&mut rngs[l]);
             }
             env.reset(&s.noise[..p], &mut s.x);
-            active[l] = true;
-        }
-        // A lane without a trajectory idles at the last trajectory's initial state.
-        for i in 0..p {
-            s.lx[i].0[l] = s.x[i];
-        }
-    }
-    let goal = env.goal();
-    let mut sums = [Sums::ZERO; LANES];
-    let mut discount = 1.0;
-    for h in 0..horizon {
-        if !active.contains(&true) {
-            break;
-        }
-        policy.features.write(&s.lx, goal, &mut s.lphi);
-        // Every lane is recorded (a lane that has left is never read past its last step).
-        for (i, f) in s.lphi.iter().enumerate() {
-            for (l, record) in s.records.iter_mut().enumerate() {
-                record.features[i * horizon + h] = f.0[l];
+            for i in 0..p {
+                s.lx[i].0[l] = s.x[i];
+            }
+            Some(index)
+        };
+    for l in 0..LANES {
+        running[l] = start(l, s, &mut rngs);
+        if running[l].is_none() {
+            // A lane without a trajectory idles at the last trajectory's initial state.
+            for i in 0..p {
+                s.lx[i].0[l] = s.x[i];
             }
         }
+    }
+    let mut lane_steps = 0;
+    while running.iter().any(Option::is_some) {
+        let active: [bool; LANES] = std::array::from_fn(|l| running[l].is_some());
+        policy.features.write(&s.lx, goal, &mut s.lphi);
+        for (i, f) in s.lphi.iter().enumerate() {
+            for (l, record) in s.records.iter_mut().enumerate() {
+                if active[l] {
+                    record.features[i * horizon + step[l]] = f.0[l];
+                }
+            }
+        }
+        let lane_discount = F64x8(discount);
         for j in 0..m {
             let mut eps = [0.0; LANES];
             for l in (0..LANES).filter(|&l| active[l]) {
@@ -557,24 +592,29 @@ fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
             s.la[j] = mean + sigma * eps;
             // ε/σ, as in the scalar rollout: the score weight of `score_weights`, from the noise.
             let w = eps / sigma;
-            let dw = F64x8::splat(discount) * w;
+            let dw = lane_discount * w;
             for (l, record) in s.records.iter_mut().enumerate() {
-                record.weights[j * horizon + h] = w.0[l];
-                record.discounted_weights[j * horizon + h] = dw.0[l];
+                if active[l] {
+                    record.weights[j * horizon + step[l]] = w.0[l];
+                    record.discounted_weights[j * horizon + step[l]] = dw.0[l];
+                }
             }
         }
         let outcomes = env.step_lanes(&mut s.lx, &s.la, active, &mut s.env);
+        lane_steps += LANES;
         for l in 0..LANES {
-            if active[l] {
-                sums[l].add(env, h, horizon, gamma, discount, outcomes[l]);
-                active[l] = !sums[l].terminated;
+            let Some(index) = running[l] else { continue };
+            sums[l].add(env, step[l], horizon, gamma, discount[l], outcomes[l]);
+            step[l] += 1;
+            discount[l] *= gamma;
+            if sums[l].terminated || step[l] == horizon {
+                summarize(&s.records[l], sums[l], (n, m, horizon, summaries), &mut out[index]);
+                (step[l], discount[l], sums[l]) = (0, 1.0, Sums::ZERO);
+                running[l] = start(l, s, &mut rngs);
             }
         }
-        discount *= gamma;
     }
-    for (l, summary) in out.iter_mut().enumerate() {
-        summarize(&s.records[l], sums[l], (n, m, horizon, summaries), summary);
-    }
+    lane_steps
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -58,7 +58,7 @@ fn lockstep_is_bit_identical_to_one_trajectory_at_a_time() {
             for t in &mut policy.theta {
                 *t = scale * rng.random_range(-1.0..=1.0);
             }
-            for count in [1, LANES, LANES + 5, 2 * LANES] {
+            for count in [1, LANES, LANES + 5, 2 * LANES, 20, 50] {
                 let reference = run(&task, &policy, count, false, 1);
                 for threads in [1, 2] {
                     let lanes = run(&task, &policy, count, true, threads);
@@ -344,4 +344,36 @@ fn assert_same_enac<F: FeatureMap>(
     for (x, y) in a.direction.iter().zip(&b.direction) {
         assert!((x - y).abs() <= 1e-9 * scale, "{domain}: {x} against {y}");
     }
+}
+
+/// A lane whose trajectory ends starts the next one: the lockstep loop runs exactly as long as
+/// list scheduling of the trajectories' lengths, in index order, on [`LANES`] lanes (fixed
+/// groups of eight would take the sum of each group's longest). On one thread, with
+/// trajectories that leave at different steps; and an empty batch simulates nothing.
+#[test]
+fn lanes_take_the_next_trajectory_when_theirs_ends() {
+    let task = Domain::CartPole.sample(11);
+    let mut policy =
+        LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, task.state_dim(), vec![1.0]).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    for t in &mut policy.theta {
+        *t = 3.0 * rng.random_range(-1.0..=1.0);
+    }
+    let count = 37;
+    let batch = run(&task, &policy, count, true, 1);
+    let steps: Vec<usize> = batch.trajectories.iter().map(|t| t.steps).collect();
+    assert!(steps.iter().any(|&s| s != steps[0]), "lengths {steps:?} should differ");
+    let mut free = [0usize; LANES];
+    for &s in &steps {
+        let lane = (0..LANES).min_by_key(|&l| free[l]).unwrap();
+        free[lane] += s;
+    }
+    let makespan = *free.iter().max().unwrap();
+    assert_eq!(batch.lane_steps, LANES * makespan, "lengths {steps:?}");
+    let groups: usize = steps.chunks(LANES).map(|g| g.iter().max().unwrap()).sum();
+    assert!(makespan < groups, "{makespan} lockstep steps, fixed groups {groups}");
+    let taken: usize = steps.iter().sum();
+    assert_eq!(batch.lane_utilization(), taken as f64 / (LANES * makespan) as f64);
+    let empty = run(&task, &policy, 0, true, 2);
+    assert!(empty.trajectories.is_empty() && empty.lane_steps == 0 && empty.lane_utilization().is_nan());
 }
