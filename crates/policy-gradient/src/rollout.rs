@@ -534,6 +534,13 @@ fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
     out: &mut [TrajectorySummary],
 ) -> usize {
     let (n, m, p) = (policy.n, policy.m, s.x.len());
+    if horizon == 0 {
+        // No step to take: every summary is empty, as on the portable path.
+        for summary in out.iter_mut() {
+            summarize(&s.records[0], Sums::ZERO, (n, m, horizon, summaries), summary);
+        }
+        return 0;
+    }
     let count = out.len();
     let goal = env.goal();
     // Per lane: the trajectory it runs (an index into `out`), its stream, step and discount.

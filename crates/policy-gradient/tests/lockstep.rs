@@ -376,4 +376,13 @@ fn lanes_take_the_next_trajectory_when_theirs_ends() {
     assert_eq!(batch.lane_utilization(), taken as f64 / (LANES * makespan) as f64);
     let empty = run(&task, &policy, 0, true, 2);
     assert!(empty.trajectories.is_empty() && empty.lane_steps == 0 && empty.lane_utilization().is_nan());
+    // A horizon of no steps ends at once, as one trajectory at a time does.
+    let stream = Stream { seed: 42, task: 3, iteration: 7 };
+    let (mut lanes, mut one) = (Batch::new(count, 0, 0.99), Batch::new(count, 0, 0.99));
+    one.lockstep = false;
+    rollout(&task, &policy, stream, count, &mut lanes).unwrap();
+    rollout(&task, &policy, stream, count, &mut one).unwrap();
+    assert!(lanes.trajectories.iter().all(|t| t.steps == 0));
+    let bits_of = |b: &Batch| b.trajectories.iter().map(bits).collect::<Vec<_>>();
+    assert_eq!(bits_of(&lanes), bits_of(&one));
 }
