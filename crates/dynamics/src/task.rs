@@ -436,6 +436,10 @@ impl<S: System, R: Reward> Environment for Task<S, R> {
                 inside[l] &= v.0[l].is_finite() & ((v.0[l] - g).abs() <= b);
             }
         }
+        if active.iter().chain(&inside).all(|&b| b) && reward.0.iter().all(|r| r.is_finite()) {
+            // Every lane stepped and stayed inside (the common case): nothing to undo or name.
+            return std::array::from_fn(|l| StepOutcome { reward: reward.0[l], terminated: None });
+        }
         let mut out = [StepOutcome { reward: 0.0, terminated: None }; LANES];
         for l in 0..LANES {
             let outcome = if !active[l] {
