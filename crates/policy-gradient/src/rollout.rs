@@ -490,6 +490,14 @@ impl Sums {
         self.add_with(worst, h, horizon, gamma, discount, outcome);
     }
 
+    /// Adds the reward of a step that stayed in the domain, at its discount.
+    #[inline]
+    fn add_reward(&mut self, discount: f64, reward: f64) {
+        self.discounted_return += discount * reward;
+        self.total += reward;
+        self.steps += 1;
+    }
+
     /// [`Sums::add`] with the worst reward given.
     #[inline]
     fn add_with(
@@ -501,9 +509,7 @@ impl Sums {
         discount: f64,
         outcome: dynamics::StepOutcome,
     ) {
-        self.discounted_return += discount * outcome.reward;
-        self.total += outcome.reward;
-        self.steps += 1;
+        self.add_reward(discount, outcome.reward);
         if outcome.terminated.is_some() {
             // The remaining steps earn the worst reward inside the bounds.
             let mut discount = discount * gamma;
@@ -580,11 +586,10 @@ fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
     while running.iter().any(Option::is_some) {
         let active: [bool; LANES] = std::array::from_fn(|l| running[l].is_some());
         policy.features.write(&s.lx, goal, &mut s.lphi);
+        // Every lane is recorded: an idle lane's step is 0, and its record is never read again.
         for (i, f) in s.lphi.iter().enumerate() {
             for (l, record) in s.records.iter_mut().enumerate() {
-                if active[l] {
-                    record.features[i * horizon + step[l]] = f.0[l];
-                }
+                record.features[i * horizon + step[l]] = f.0[l];
             }
         }
         let lane_discount = F64x8(discount);
@@ -601,14 +606,24 @@ fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
             let w = eps / sigma;
             let dw = lane_discount * w;
             for (l, record) in s.records.iter_mut().enumerate() {
-                if active[l] {
-                    record.weights[j * horizon + step[l]] = w.0[l];
-                    record.discounted_weights[j * horizon + step[l]] = dw.0[l];
-                }
+                record.weights[j * horizon + step[l]] = w.0[l];
+                record.discounted_weights[j * horizon + step[l]] = dw.0[l];
             }
         }
         let outcomes = env.step_lanes(&mut s.lx, &s.la, active, &mut s.env);
         lane_steps += LANES;
+        if running.iter().all(Option::is_some)
+            && outcomes.iter().all(|o| o.terminated.is_none())
+            && step.iter().all(|&h| h + 1 < horizon)
+        {
+            // No trajectory ends at this step (almost every step): only the sums move on.
+            for l in 0..LANES {
+                sums[l].add_reward(discount[l], outcomes[l].reward);
+                step[l] += 1;
+                discount[l] *= gamma;
+            }
+            continue;
+        }
         for l in 0..LANES {
             let Some(index) = running[l] else { continue };
             sums[l].add(env, step[l], horizon, gamma, discount[l], outcomes[l]);
