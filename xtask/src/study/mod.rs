@@ -92,14 +92,20 @@ pub struct Variant {
 /// Keys of the study that every variant shares.
 const STUDY_KEYS: [&str; 4] = ["domain", "seed", "seeds", "tasks"];
 
-/// The workspace root, against which a study's relative paths resolve.
 /// The folder of a study's output that holds the curves its variants share: a curve whose
 /// inputs (`CurveInputs`) are those of a curve one variant computed is not computed again for
 /// another.
 const SHARED: &str = "shared";
 
+/// The workspace root, against which a study's relative paths resolve.
 fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("xtask lives in the workspace").to_path_buf()
+}
+
+/// `path` as a study's outputs record it: relative to the workspace root where it lies inside
+/// (so that `study.json` does not depend on where the workspace is checked out), else as is.
+fn shown(path: &Path) -> String {
+    path.strip_prefix(workspace_root()).unwrap_or(path).display().to_string()
 }
 
 /// `path` as written if absolute; else against the workspace root, or, where nothing is there,
@@ -470,6 +476,9 @@ mod tests {
         assert_eq!(s.name, "my-readings");
         assert!(s.why.is_none() && s.variants.iter().all(|v| v.why.is_none()));
         assert_eq!(s.variants[1].experiment.learning.passes, 3);
+        // The outputs name a workspace config relative to the workspace, another one as is.
+        assert_eq!(shown(&s.config), "experiments/sm.toml");
+        assert_eq!(shown(Path::new("/elsewhere/sm.toml")), "/elsewhere/sm.toml");
         let refused = format!("{:#}", Study::parse(text, "My Readings.toml").unwrap_err());
         assert!(refused.contains("the file's stem names the study"), "{refused}");
         // A config beside the study file, named relative to it.

@@ -67,7 +67,7 @@ impl Row {
         Self {
             variant: variant.name.clone(),
             why: variant.why.clone(),
-            config: variant.config.display().to_string(),
+            config: super::shown(&variant.config),
             overrides: variant.overrides.iter().map(|(k, v)| format!("{k} = {v}")).collect(),
             reading: reading_text(&variant.experiment),
             transfer_curve: summary.transfer_curve.clone(),
@@ -238,7 +238,7 @@ pub fn write(dir: &Path, study: &Study, rows: &[Row], quick: bool) -> anyhow::Re
         "study": study.name,
         "why": study.why,
         "quick": quick,
-        "config": study.config.display().to_string(),
+        "config": super::shown(&study.config),
         "rows": rows,
         "statistics": "per seed, the PG-ELLA curve of the largest fraction (transfer_curve) minus pg (jumpstart, final_vs_enac, area_vs_enac), minus own_alpha (beyond_own_alpha) and minus random_basis (beyond_random_basis), on the same tasks; then the mean and 95% confidence interval (Student's t) over seeds. Performance is the mean over tasks of the average reward over evaluation episodes; area is the trapezoidal mean over the evaluation iterations.",
         "verdict_rule": "a claim holds where its paired interval lies above zero; transfer is claimed where both beyond_own_alpha and beyond_random_basis lie above zero",
