@@ -146,8 +146,9 @@ pub struct Batch {
     /// out are not computed, and the rest have the same bits either way.
     pub summaries: Summaries,
     /// The lane-steps the last lockstep [`rollout`] into this batch simulated ([`LANES`] per
-    /// step of each lockstep loop, whether or not every lane held a trajectory); 0 if it ran
-    /// one trajectory at a time or none has run. Set by [`rollout`].
+    /// step of each lockstep loop, whether or not every lane held a trajectory, and one per
+    /// step of the last few trajectories, which finish one at a time); 0 if it ran one
+    /// trajectory at a time or none has run. Set by [`rollout`].
     pub lane_steps: usize,
 }
 
@@ -187,8 +188,8 @@ impl Batch {
     /// The share of the lane-steps of the last lockstep [`rollout`] that simulated a
     /// trajectory still in its domain: actions taken over [`Batch::lane_steps`]. A lane whose
     /// trajectory ends takes the next one not yet started, so lanes idle only at the end of a
-    /// rollout, once no trajectory is left to start. NaN if the batch was not filled in
-    /// lockstep.
+    /// rollout, once no trajectory is left to start (and the last two finish one at a time).
+    /// NaN if the batch was not filled in lockstep.
     pub fn lane_utilization(&self) -> f64 {
         let taken: usize = self.trajectories.iter().map(|t| t.steps).sum();
         if self.lane_steps == 0 { f64::NAN } else { taken as f64 / self.lane_steps as f64 }
@@ -523,6 +524,12 @@ impl Sums {
     }
 }
 
+/// At most this many trajectories still running, and none left to start: a rollout finishes
+/// them one at a time. A step of eight lanes costs about as much as two or three single
+/// trajectory steps (SM: 31 M lane-steps/s against 11 M steps/s one at a time; 3CP: 1.0 M
+/// against 0.33 M), so below three running lanes the vector no longer pays.
+const TAIL: usize = 2;
+
 /// Trajectories `first …` (one per entry of `out`) streamed through [`LANES`] lanes in
 /// lockstep: each lane runs one trajectory at a time, and when its trajectory ends (it leaves
 /// the domain or reaches the horizon) its sums are formed and it starts the next one not yet
@@ -556,6 +563,8 @@ fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
     let mut discount = [1.0f64; LANES];
     let mut sums = [Sums::ZERO; LANES];
     let mut next = 0;
+    // Whether every trajectory of the chunk has been started.
+    let next_done = std::cell::Cell::new(count == 0);
     let mut start =
         |l: usize, s: &mut Scratch<E::Scratch>, rngs: &mut [ChaCha8Rng; LANES]| -> Option<usize> {
             if next == count {
@@ -563,6 +572,7 @@ fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
             }
             let index = next;
             next += 1;
+            next_done.set(next == count);
             rngs[l] = stream.trajectory_rng((first + index) as u64);
             for v in &mut s.noise[..p] {
                 *v = StandardNormal.sample(&mut rngs[l]);
@@ -585,6 +595,20 @@ fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
     let mut lane_steps = 0;
     while running.iter().any(Option::is_some) {
         let active: [bool; LANES] = std::array::from_fn(|l| running[l].is_some());
+        if next_done.get() && active.iter().filter(|&&a| a).count() <= TAIL {
+            // The batch's last few trajectories: one at a time is cheaper than a vector of
+            // mostly idle lanes, and gives the same bits.
+            for l in 0..LANES {
+                let Some(index) = running[l] else { continue };
+                for i in 0..p {
+                    s.x[i] = s.lx[i].0[l];
+                }
+                let from = (step[l], discount[l], sums[l]);
+                let what = (horizon, gamma, summaries);
+                lane_steps += steps_from(env, policy, &mut rngs[l], what, from, s, l, &mut out[index], None);
+            }
+            break;
+        }
         policy.features.write(&s.lx, goal, &mut s.lphi);
         // Every lane is recorded: an idle lane's step is 0, and its record is never read again.
         for (i, f) in s.lphi.iter().enumerate() {
@@ -647,18 +671,35 @@ fn run_trajectory<E: Environment + ?Sized, F: FeatureMap>(
     (horizon, gamma, summaries): (usize, f64, Summaries),
     s: &mut Scratch<E::Scratch>,
     out: &mut TrajectorySummary,
-    mut recorded: Option<&mut Trajectory>,
+    recorded: Option<&mut Trajectory>,
 ) {
-    let (n, m) = (policy.n, policy.m);
     let p = s.x.len();
     for v in &mut s.noise[..p] {
         *v = StandardNormal.sample(rng);
     }
     env.reset(&s.noise[..p], &mut s.x);
-    let record = &mut s.records[0];
-    let mut sums = Sums::ZERO;
-    let mut discount = 1.0;
-    for h in 0..horizon {
+    let from = (0, 1.0, Sums::ZERO);
+    steps_from(env, policy, rng, (horizon, gamma, summaries), from, s, 0, out, recorded);
+}
+
+/// A trajectory from step `h` (its discount and sums so far, its state in `s.x`, its record
+/// `s.records[record]` filled up to `h`) to its end, one step at a time, and its summary into
+/// `out`; returns the steps taken. A trajectory that a lane began ends here with the same bits.
+#[allow(clippy::too_many_arguments)]
+fn steps_from<E: Environment + ?Sized, F: FeatureMap>(
+    env: &E,
+    policy: &LinearGaussianPolicy<F>,
+    rng: &mut ChaCha8Rng,
+    (horizon, gamma, summaries): (usize, f64, Summaries),
+    (first, mut discount, mut sums): (usize, f64, Sums),
+    s: &mut Scratch<E::Scratch>,
+    record: usize,
+    out: &mut TrajectorySummary,
+    mut recorded: Option<&mut Trajectory>,
+) -> usize {
+    let (n, m) = (policy.n, policy.m);
+    let record = &mut s.records[record];
+    for h in first..horizon {
         policy.features.write(&s.x, env.goal(), &mut s.phi);
         for (i, &f) in s.phi.iter().enumerate() {
             record.features[i * horizon + h] = f;
@@ -688,7 +729,9 @@ fn run_trajectory<E: Environment + ?Sized, F: FeatureMap>(
             break;
         }
     }
+    let taken = sums.steps - first;
     summarize(record, sums, (n, m, horizon, summaries), out);
+    taken
 }
 
 /// The sums over the steps taken that `summaries` asks for: `Σ_h φ_h w_hj`, `Σ_h φ_h γ^h w_hj`

@@ -348,7 +348,8 @@ fn assert_same_enac<F: FeatureMap>(
 
 /// A lane whose trajectory ends starts the next one: the lockstep loop runs exactly as long as
 /// list scheduling of the trajectories' lengths, in index order, on [`LANES`] lanes (fixed
-/// groups of eight would take the sum of each group's longest). On one thread, with
+/// groups of eight would take the sum of each group's longest), until every trajectory has
+/// started and at most two still run, which then finish one at a time. On one thread, with
 /// trajectories that leave at different steps; and an empty batch simulates nothing.
 #[test]
 fn lanes_take_the_next_trajectory_when_theirs_ends() {
@@ -363,17 +364,25 @@ fn lanes_take_the_next_trajectory_when_theirs_ends() {
     let batch = run(&task, &policy, count, true, 1);
     let steps: Vec<usize> = batch.trajectories.iter().map(|t| t.steps).collect();
     assert!(steps.iter().any(|&s| s != steps[0]), "lengths {steps:?} should differ");
-    let mut free = [0usize; LANES];
+    // List scheduling: each trajectory starts on the lane that is free first (the lowest
+    // such lane), at the step it is free.
+    let (mut free, mut last_start) = ([0usize; LANES], 0);
     for &s in &steps {
         let lane = (0..LANES).min_by_key(|&l| free[l]).unwrap();
+        last_start = free[lane];
         free[lane] += s;
     }
+    // Once every trajectory has started and at most two lanes still run, the rest finish one
+    // at a time: one lane-step per step they take.
     let makespan = *free.iter().max().unwrap();
-    assert_eq!(batch.lane_steps, LANES * makespan, "lengths {steps:?}");
+    let tail = (last_start..=makespan).find(|&t| free.iter().filter(|&&f| f > t).count() <= 2).unwrap();
+    let after: usize = free.iter().map(|&f| f.saturating_sub(tail)).sum();
+    assert!(tail < makespan && after > 0, "the batch should end with a tail: {steps:?}");
+    assert_eq!(batch.lane_steps, LANES * tail + after, "lengths {steps:?}");
     let groups: usize = steps.chunks(LANES).map(|g| g.iter().max().unwrap()).sum();
     assert!(makespan < groups, "{makespan} lockstep steps, fixed groups {groups}");
     let taken: usize = steps.iter().sum();
-    assert_eq!(batch.lane_utilization(), taken as f64 / (LANES * makespan) as f64);
+    assert_eq!(batch.lane_utilization(), taken as f64 / (LANES * tail + after) as f64);
     let empty = run(&task, &policy, 0, true, 2);
     assert!(empty.trajectories.is_empty() && empty.lane_steps == 0 && empty.lane_utilization().is_nan());
     // A horizon of no steps ends at once, as one trajectory at a time does.
