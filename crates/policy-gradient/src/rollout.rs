@@ -682,9 +682,10 @@ fn run_trajectory<E: Environment + ?Sized, F: FeatureMap>(
     steps_from(env, policy, rng, (horizon, gamma, summaries), from, s, 0, out, recorded);
 }
 
-/// A trajectory from step `h` (its discount and sums so far, its state in `s.x`, its record
-/// `s.records[record]` filled up to `h`) to its end, one step at a time, and its summary into
-/// `out`; returns the steps taken. A trajectory that a lane began ends here with the same bits.
+/// A trajectory from step `first` (its discount and sums so far, its state in `s.x`, its record
+/// `s.records[record]` filled up to `first`) to its end, one step at a time, and its summary
+/// into `out`; returns the steps taken here. A trajectory that a lane began ends here with the
+/// same bits.
 #[allow(clippy::too_many_arguments)]
 fn steps_from<E: Environment + ?Sized, F: FeatureMap>(
     env: &E,
