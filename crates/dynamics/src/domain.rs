@@ -4,7 +4,7 @@ use faer::Mat;
 use serde::Serialize;
 
 use crate::cart_pole::{CartPole, CartPoleRanges};
-use crate::lanes::{F64x8, LANES};
+use crate::lanes::Lanes;
 use crate::linear::{LinearSystem, OscillatorRanges};
 use crate::mass_spring::{MassSpringDamper, MassSpringRanges};
 use crate::quadrotor::{Quadrotor, QuadrotorRanges};
@@ -359,13 +359,17 @@ impl Environment for AnyTask {
         dispatch!(self, t => t.lockstep())
     }
     #[inline]
-    fn step_lanes(
+    fn lanes(&self) -> usize {
+        dispatch!(self, t => t.lanes())
+    }
+    #[inline]
+    fn step_lanes<const N: usize>(
         &self,
-        x: &mut [F64x8],
-        a: &[F64x8],
-        active: [bool; LANES],
+        x: &mut [Lanes<N>],
+        a: &[Lanes<N>],
+        active: [bool; N],
         scratch: &mut TaskScratch,
-    ) -> [StepOutcome; LANES] {
+    ) -> [StepOutcome; N] {
         dispatch!(self, t => t.step_lanes(x, a, active, scratch))
     }
     #[inline]

@@ -1,5 +1,6 @@
-//! Lockstep arithmetic: the same elementwise code for one trajectory (`f64`) and for
-//! [`LANES`] trajectories side by side ([`F64x8`], structure of arrays).
+//! Lockstep arithmetic: the same elementwise code for one trajectory (`f64`) and for `N`
+//! trajectories side by side ([`Lanes<N>`](Lanes), structure of arrays: [`F64x8`] fills one
+//! AVX-512 register, [`F64x16`] two).
 //!
 //! The systems write their derivatives once, generically over [`Real`]. [`Real`] offers only
 //! IEEE-754 basic operations (`+ − × ÷ √`, which are correctly rounded, and Rust never fuses
@@ -14,11 +15,12 @@
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
-/// Trajectories stepped together in one [`F64x8`].
+/// Trajectories stepped together by default: one [`F64x8`] (a system may ask for another
+/// width, [`System::lanes`](crate::System::lanes)).
 pub const LANES: usize = 8;
 
-/// The numbers a system's derivative is written in: `f64` for one trajectory, [`F64x8`] for
-/// [`LANES`] of them in lockstep.
+/// The numbers a system's derivative is written in: `f64` for one trajectory, [`Lanes<N>`](Lanes)
+/// for `N` of them in lockstep.
 pub trait Real:
     Copy
     + Send
@@ -61,36 +63,51 @@ impl Real for f64 {
     }
 }
 
-/// [`LANES`] `f64`s operated on elementwise; the compiler keeps them in vector registers.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+/// `N` `f64`s operated on elementwise; the compiler keeps them in vector registers.
+#[derive(Debug, Clone, Copy, PartialEq)]
 #[repr(align(64))]
-pub struct F64x8(pub [f64; LANES]);
+pub struct Lanes<const N: usize>(pub [f64; N]);
 
-/// `[e(0), …, e(LANES − 1)]` (of `f64`s, lane masks or integers) by a plain loop over the
-/// lanes, which the compiler turns into one vector instruction per operation.
+/// Eight lanes, one AVX-512 register: the default width.
+pub type F64x8 = Lanes<8>;
+
+/// Sixteen lanes, two AVX-512 registers: for a derivative whose long chains of dependent
+/// operations (the three-link cart-pole's solve) leave one vector's units idle while it waits,
+/// two independent vectors keep them busy.
+pub type F64x16 = Lanes<16>;
+
+impl<const N: usize> Default for Lanes<N> {
+    fn default() -> Self {
+        Self([0.0; N])
+    }
+}
+
+/// `[e(0), …, e(N − 1)]` (of `f64`s, lane masks or integers) by a plain loop over the lanes
+/// (`N` is the width of the function it expands in), which the compiler turns into one vector
+/// instruction per operation.
 macro_rules! each {
     ($zero:expr, |$l:ident| $e:expr) => {{
-        let mut out = [$zero; LANES];
-        for $l in 0..LANES {
+        let mut out = [$zero; N];
+        for $l in 0..N {
             out[$l] = $e;
         }
         out
     }};
 }
 
-/// `F64x8` of `e(l)` for every lane `l`.
+/// `Lanes` of `e(l)` for every lane `l`.
 macro_rules! lanewise {
     (|$l:ident| $e:expr) => {
-        F64x8(each!(0.0, |$l| $e))
+        Lanes(each!(0.0, |$l| $e))
     };
 }
 
 /// A lane mask: all ones where a condition holds, zero elsewhere, so that selecting is
 /// bitwise arithmetic and never a branch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Mask(pub [u64; LANES]);
+pub struct Mask<const N: usize>(pub [u64; N]);
 
-impl Mask {
+impl<const N: usize> Mask<N> {
     /// The mask of `condition(l)` for each lane.
     #[inline(always)]
     fn from_lanes(condition: impl Fn(usize) -> bool) -> Self {
@@ -115,11 +132,18 @@ impl Mask {
     }
 }
 
-impl F64x8 {
+impl<const N: usize> Lanes<N> {
+    /// `f(l)` in each lane `l`.
+    #[inline(always)]
+    #[must_use]
+    pub fn from_fn(f: impl Fn(usize) -> f64) -> Self {
+        lanewise!(|l| f(l))
+    }
+
     /// Lane `l` of `if_true` where `mask` is set, of `if_false` elsewhere.
     #[inline(always)]
     #[must_use]
-    pub fn select(mask: Mask, if_true: Self, if_false: Self) -> Self {
+    pub fn select(mask: Mask<N>, if_true: Self, if_false: Self) -> Self {
         lanewise!(|l| f64::from_bits(
             (mask.0[l] & if_true.0[l].to_bits()) | (!mask.0[l] & if_false.0[l].to_bits())
         ))
@@ -128,7 +152,7 @@ impl F64x8 {
     /// `-self` where `mask` is set (the sign bit flipped, as negation does), `self` elsewhere.
     #[inline(always)]
     #[must_use]
-    fn negate_where(self, mask: Mask) -> Self {
+    fn negate_where(self, mask: Mask<N>) -> Self {
         lanewise!(|l| f64::from_bits(self.0[l].to_bits() ^ (mask.0[l] & (1 << 63))))
     }
 
@@ -149,7 +173,7 @@ impl F64x8 {
 
 macro_rules! binary {
     ($trait:ident, $method:ident, $op:tt) => {
-        impl $trait for F64x8 {
+        impl<const N: usize> $trait for Lanes<N> {
             type Output = Self;
             #[inline(always)]
             fn $method(self, rhs: Self) -> Self {
@@ -163,7 +187,7 @@ binary!(Sub, sub, -);
 binary!(Mul, mul, *);
 binary!(Div, div, /);
 
-impl Neg for F64x8 {
+impl<const N: usize> Neg for Lanes<N> {
     type Output = Self;
     #[inline(always)]
     fn neg(self) -> Self {
@@ -171,10 +195,10 @@ impl Neg for F64x8 {
     }
 }
 
-impl Real for F64x8 {
+impl<const N: usize> Real for Lanes<N> {
     #[inline(always)]
     fn splat(v: f64) -> Self {
-        Self([v; LANES])
+        Self([v; N])
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
@@ -182,7 +206,7 @@ impl Real for F64x8 {
     }
     #[inline(always)]
     fn sincos(self) -> (Self, Self) {
-        sincos8(self)
+        sincos_lanes(self)
     }
     #[inline(always)]
     fn nan_unless_positive(self, pivot: Self) -> Self {
@@ -227,20 +251,20 @@ const fn above(high: u64) -> f64 {
 
 /// Lanewise `a < t`.
 #[inline(always)]
-fn below(a: F64x8, t: f64) -> Mask {
+fn below<const N: usize>(a: Lanes<N>, t: f64) -> Mask<N> {
     Mask::from_lanes(|l| a.0[l] < t)
 }
 
 /// Whether `|x|`'s high word equals `high`, lanewise.
 #[inline(always)]
-fn high_is(ax: F64x8, high: u64) -> Mask {
+fn high_is<const N: usize>(ax: Lanes<N>, high: u64) -> Mask<N> {
     below(ax, f64::from_bits(high << 32)).not().and(below(ax, above(high)))
 }
 
 /// fdlibm's test `ex − ey > gap` on the biased exponents of `|x|` and of a reduced argument,
 /// lanewise (the sign of `gap − (ex − ey)` spread over the lane).
 #[inline(always)]
-fn exponent_gap_exceeds(ax: F64x8, y: F64x8, gap: i64) -> Mask {
+fn exponent_gap_exceeds<const N: usize>(ax: Lanes<N>, y: Lanes<N>, gap: i64) -> Mask<N> {
     Mask(each!(0, |l| {
         let ex = (ax.0[l].to_bits() >> 52).cast_signed();
         let ey = ((y.0[l].to_bits() >> 52) & 0x7ff).cast_signed();
@@ -251,13 +275,19 @@ fn exponent_gap_exceeds(ax: F64x8, y: F64x8, gap: i64) -> Mask {
 /// fdlibm's kernels on the reduced argument `y0 + y1`: `k_sin` (with `iy = 0` where the
 /// argument was not reduced, 1 elsewhere) and `k_cos`; `x` itself where it is tiny.
 #[inline(always)]
-fn kernels(x: F64x8, y0: F64x8, y1: F64x8, small: Mask, tiny: Mask) -> (F64x8, F64x8) {
-    let splat = F64x8::splat;
+fn kernels<const N: usize>(
+    x: Lanes<N>,
+    y0: Lanes<N>,
+    y1: Lanes<N>,
+    small: Mask<N>,
+    tiny: Mask<N>,
+) -> (Lanes<N>, Lanes<N>) {
+    let splat = Lanes::<N>::splat;
     let z = y0 * y0;
     let zz = z * z;
     let rs = splat(S2) + z * (splat(S3) + z * splat(S4)) + z * zz * (splat(S5) + z * splat(S6));
     let vv = z * y0;
-    let s = F64x8::select(
+    let s = Lanes::select(
         small,
         y0 + vv * (splat(S1) + z * rs),
         y0 - ((z * (splat(0.5) * y1 - vv * rs) - y1) - vv * splat(S1)),
@@ -267,8 +297,8 @@ fn kernels(x: F64x8, y0: F64x8, y1: F64x8, small: Mask, tiny: Mask) -> (F64x8, F
     let hz = splat(0.5) * z;
     let wc = splat(1.0) - hz;
     let c = wc + (((splat(1.0) - wc) - hz) + (z * rc - y0 * y1));
-    let s = F64x8::select(tiny, x, s);
-    let c = F64x8::select(tiny, splat(1.0), c);
+    let s = Lanes::select(tiny, x, s);
+    let c = Lanes::select(tiny, splat(1.0), c);
     (s, c)
 }
 
@@ -281,8 +311,8 @@ fn kernels(x: F64x8, y0: F64x8, y1: F64x8, small: Mask, tiny: Mask) -> (F64x8, F
 /// path, one lane at a time.
 #[inline(always)]
 #[allow(clippy::similar_names)]
-pub fn sincos8(x: F64x8) -> (F64x8, F64x8) {
-    let splat = F64x8::splat;
+pub fn sincos_lanes<const N: usize>(x: Lanes<N>) -> (Lanes<N>, Lanes<N>) {
+    let splat = Lanes::<N>::splat;
     let ax = x.abs();
     let small = below(ax, above(0x3fe9_21fb)); // |x| ≲ π/4: no reduction
     let tiny = below(ax, f64::from_bits(0x3e46_a09e << 32));
@@ -294,18 +324,18 @@ pub fn sincos8(x: F64x8) -> (F64x8, F64x8) {
     // multiple of π/2, where its medium case (up to three rounds) is taken.
     let near_multiple = (high_is(ax, 0x3ff9_21fb).or(high_is(ax, 0x4009_21fb)))
         .or(high_is(ax, 0x4012_d97c).or(high_is(ax, 0x4019_21fb)));
-    let quadrants = F64x8::select(
+    let quadrants = Lanes::select(
         below(ax, above(0x4002_d97c)),
         splat(1.0),
-        F64x8::select(
+        Lanes::select(
             below(ax, above(0x400f_6a7a)),
             splat(2.0),
-            F64x8::select(below(ax, above(0x4015_fdbc)), splat(3.0), splat(4.0)),
+            Lanes::select(below(ax, above(0x4015_fdbc)), splat(3.0), splat(4.0)),
         ),
     );
     let direct = near_multiple.not().and(below(ax, above(0x401c_463b)));
     let rounded = (x * splat(INV_PIO2) + splat(TO_INT)) - splat(TO_INT);
-    let f_n = F64x8::select(direct, quadrants.copysign(x), rounded);
+    let f_n = Lanes::select(direct, quadrants.copysign(x), rounded);
     // The first round (the direct cases are exactly this round with f_n = ±1…±4), then the
     // second and the third, each kept only where fdlibm takes it.
     let r1 = x - f_n * splat(PIO2_1);
@@ -323,18 +353,19 @@ pub fn sincos8(x: F64x8) -> (F64x8, F64x8) {
         let y03 = r3 - w3;
         let second = direct.not().and(exponent_gap_exceeds(ax, y01, 16));
         let third = second.and(exponent_gap_exceeds(ax, y02, 49));
-        let pick = |a: F64x8, b: F64x8, c: F64x8| F64x8::select(third, c, F64x8::select(second, b, a));
+        let pick =
+            |a: Lanes<N>, b: Lanes<N>, c: Lanes<N>| Lanes::select(third, c, Lanes::select(second, b, a));
         (pick(r1, r2, r3), pick(w1, w2, w3), pick(y01, y02, y03))
     };
-    let y1 = F64x8::select(small, splat(0.0), (r - y0) - w);
-    let y0 = F64x8::select(small, x, y0);
-    let quadrant: [u64; LANES] = each!(0, |l| (f_n.0[l] + TO_INT).to_bits() & 3 & !small.0[l]);
+    let y1 = Lanes::select(small, splat(0.0), (r - y0) - w);
+    let y0 = Lanes::select(small, x, y0);
+    let quadrant: [u64; N] = each!(0, |l| (f_n.0[l] + TO_INT).to_bits() & 3 & !small.0[l]);
     let (s, c) = kernels(x, y0, y1, small, tiny);
     // Quadrants 0…3: (s, c), (c, −s), (−s, −c), (−c, s).
     let swap = Mask(each!(0, |l| (quadrant[l] & 1).wrapping_neg()));
     let sin =
-        F64x8::select(swap, c, s).negate_where(Mask(each!(0, |l| ((quadrant[l] >> 1) & 1).wrapping_neg())));
-    let cos = F64x8::select(swap, s, c)
+        Lanes::select(swap, c, s).negate_where(Mask(each!(0, |l| ((quadrant[l] >> 1) & 1).wrapping_neg())));
+    let cos = Lanes::select(swap, s, c)
         .negate_where(Mask(each!(0, |l| (((quadrant[l] + 1) >> 1) & 1).wrapping_neg())));
     let medium = below(ax, above(0x4139_21fa)); // unset for NaN
     if medium.all() { (sin, cos) } else { large(x, medium, sin, cos) }
@@ -343,8 +374,13 @@ pub fn sincos8(x: F64x8) -> (F64x8, F64x8) {
 /// libm's own `sincos` in the lanes outside `medium` (beyond `2²⁰ π/2`, or not finite).
 #[cold]
 #[inline(never)]
-fn large(x: F64x8, medium: Mask, mut sin: F64x8, mut cos: F64x8) -> (F64x8, F64x8) {
-    for l in (0..LANES).filter(|&l| medium.0[l] == 0) {
+fn large<const N: usize>(
+    x: Lanes<N>,
+    medium: Mask<N>,
+    mut sin: Lanes<N>,
+    mut cos: Lanes<N>,
+) -> (Lanes<N>, Lanes<N>) {
+    for l in (0..N).filter(|&l| medium.0[l] == 0) {
         (sin.0[l], cos.0[l]) = libm::sincos(x.0[l]);
     }
     (sin, cos)
@@ -356,11 +392,11 @@ mod tests {
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    fn check(values: &[f64]) {
-        for chunk in values.chunks(LANES) {
-            let mut x = [0.0; LANES];
+    fn check<const N: usize>(values: &[f64]) {
+        for chunk in values.chunks(N) {
+            let mut x = [0.0; N];
             x[..chunk.len()].copy_from_slice(chunk);
-            let (s, c) = sincos8(F64x8(x));
+            let (s, c) = sincos_lanes(Lanes(x));
             for l in 0..chunk.len() {
                 let (es, ec) = libm::sincos(x[l]);
                 assert!(
@@ -438,6 +474,10 @@ mod tests {
             f64::NEG_INFINITY,
             f64::NAN,
         ]);
-        check(&values);
+        check::<8>(&values);
+        // Sixteen lanes: the same code at another width; rotated by five so that each argument
+        // meets other neighbours in its vector.
+        values.rotate_left(5);
+        check::<16>(&values);
     }
 }

@@ -19,7 +19,7 @@ pub use episode::{Episode, Transition};
 pub use error::{Error, MAX_DT, Result};
 /// The faer version whose matrix types appear in this crate's API.
 pub use faer;
-pub use lanes::{F64x8, LANES, Real};
+pub use lanes::{F64x8, F64x16, LANES, Lanes, Real};
 pub use linalg::{discretize, expm};
 pub use system::{Rk4, System};
 pub use task::{

@@ -1,7 +1,7 @@
-//! Continuous-time systems and the classical Runge–Kutta step, for one state or for
-//! [`LANES`](crate::LANES) states in lockstep.
+//! Continuous-time systems and the classical Runge–Kutta step, for one state or for several
+//! states in lockstep ([`Lanes`]).
 
-use crate::lanes::{F64x8, LANES, Real};
+use crate::lanes::{LANES, Lanes, Real};
 
 /// A continuous-time system `ẋ = f(x, u)`.
 ///
@@ -14,15 +14,15 @@ pub trait System: Send + Sync {
     fn action_dim(&self) -> usize;
     /// Writes `f(x, u)` into `dx`.
     fn derivative(&self, x: &[f64], u: &[f64], dx: &mut [f64]);
-    /// Writes `f(x, u)` into `dx` for [`LANES`] states at once: lane `l` of every component is
-    /// one state. Lane `l` must equal [`System::derivative`] of lane `l` bit for bit.
+    /// Writes `f(x, u)` into `dx` for `N` states at once: lane `l` of every component is one
+    /// state. Lane `l` must equal [`System::derivative`] of lane `l` bit for bit.
     ///
     /// The default calls [`System::derivative`] once per lane (and allocates). The systems of
     /// this crate write their derivative once, generically over [`Real`], and evaluate all
     /// lanes with vector instructions; they say so through [`System::vectorized`].
-    fn derivative_lanes(&self, x: &[F64x8], u: &[F64x8], dx: &mut [F64x8]) {
+    fn derivative_lanes<const N: usize>(&self, x: &[Lanes<N>], u: &[Lanes<N>], dx: &mut [Lanes<N>]) {
         let (mut xs, mut us, mut dxs) = (vec![0.0; x.len()], vec![0.0; u.len()], vec![0.0; dx.len()]);
-        for l in 0..LANES {
+        for l in 0..N {
             gather(x, l, &mut xs);
             gather(u, l, &mut us);
             self.derivative(&xs, &us, &mut dxs);
@@ -36,6 +36,14 @@ pub trait System: Send + Sync {
     fn vectorized(&self) -> bool {
         false
     }
+    /// How many trajectories a lockstep rollout steps together, 8 or 16 ([`LANES`] unless
+    /// overridden). Eight fill one AVX-512 register. Sixteen pay where one vector's derivative
+    /// is a long chain of dependent operations, so that a second, independent vector keeps
+    /// the units busy while the first waits; they cost more lanes idling at a batch's end.
+    /// The numbers do not depend on it.
+    fn lanes(&self) -> usize {
+        LANES
+    }
     /// Names of the state components (SPEC.md §4); `x0, x1, …` unless overridden.
     fn state_names(&self) -> Vec<String> {
         (0..self.state_dim()).map(|i| format!("x{i}")).collect()
@@ -48,7 +56,7 @@ pub trait System: Send + Sync {
 
 /// Lane `l` of every component of `x`, into `out`.
 #[inline]
-pub fn gather(x: &[F64x8], l: usize, out: &mut [f64]) {
+pub fn gather<const N: usize>(x: &[Lanes<N>], l: usize, out: &mut [f64]) {
     for (o, v) in out.iter_mut().zip(x) {
         *o = v.0[l];
     }
@@ -64,11 +72,11 @@ macro_rules! derivative_from_eval {
             self.eval(x, u, dx);
         }
         #[inline]
-        fn derivative_lanes(
+        fn derivative_lanes<const N: usize>(
             &self,
-            x: &[crate::lanes::F64x8],
-            u: &[crate::lanes::F64x8],
-            dx: &mut [crate::lanes::F64x8],
+            x: &[crate::lanes::Lanes<N>],
+            u: &[crate::lanes::Lanes<N>],
+            dx: &mut [crate::lanes::Lanes<N>],
         ) {
             self.eval(x, u, dx);
         }
@@ -84,7 +92,7 @@ pub(crate) fn names(names: &[&str]) -> Vec<String> {
 }
 
 /// Scratch for [`Rk4::step`]: the four stages and the intermediate state, allocated once;
-/// `Rk4<f64>` for one state, `Rk4<F64x8>` for [`LANES`] in lockstep.
+/// `Rk4<f64>` for one state, `Rk4<Lanes<N>>` for `N` in lockstep.
 #[derive(Debug, Clone)]
 pub struct Rk4<T = f64> {
     k1: Vec<T>,
@@ -104,7 +112,7 @@ impl<T: Real> Rk4<T> {
     /// Advances `x` by one classical fourth-order Runge–Kutta step of length `dt`, holding `u`
     /// constant over the step (zero-order hold). Allocates nothing (unless the system's
     /// [`System::derivative_lanes`] is the default). The same operations in the same order
-    /// for `f64` and for each lane of `F64x8`.
+    /// for `f64` and for each lane of `Lanes<N>`.
     ///
     /// # Panics
     /// If `x` does not have the dimension this scratch was made for.
@@ -135,7 +143,7 @@ impl<T: Real> Rk4<T> {
 
 /// How [`Rk4`] evaluates a system's derivative for each kind of number.
 pub trait Derivative: Sized {
-    /// [`System::derivative`] for `f64`, [`System::derivative_lanes`] for `F64x8`.
+    /// [`System::derivative`] for `f64`, [`System::derivative_lanes`] for `Lanes<N>`.
     fn derivative<S: System + ?Sized>(system: &S, x: &[Self], u: &[Self], dx: &mut [Self]);
 }
 
@@ -146,9 +154,9 @@ impl Derivative for f64 {
     }
 }
 
-impl Derivative for F64x8 {
+impl<const N: usize> Derivative for Lanes<N> {
     #[inline]
-    fn derivative<S: System + ?Sized>(system: &S, x: &[F64x8], u: &[F64x8], dx: &mut [F64x8]) {
+    fn derivative<S: System + ?Sized>(system: &S, x: &[Self], u: &[Self], dx: &mut [Self]) {
         system.derivative_lanes(x, u, dx);
     }
 }

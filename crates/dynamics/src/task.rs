@@ -2,7 +2,9 @@
 
 use serde::Serialize;
 
-use crate::lanes::{F64x8, LANES, Real};
+use std::any::Any;
+
+use crate::lanes::{LANES, Lanes, Real};
 use crate::system::{Rk4, System, gather};
 
 /// Why a trajectory ended before its horizon.
@@ -53,25 +55,31 @@ pub trait Environment: Send + Sync {
     /// (SPEC.md §4). Must be finite.
     fn worst_reward(&self) -> f64;
     /// Whether [`Environment::step_lanes`] steps its lanes with vector instructions, so that
-    /// rollouts pay to run [`LANES`] trajectories in lockstep; `false` unless overridden.
+    /// rollouts pay to run [`Environment::lanes`] trajectories in lockstep; `false` unless
+    /// overridden.
     fn lockstep(&self) -> bool {
         false
     }
-    /// [`Environment::step`] for [`LANES`] states at once (lane `l` of every component is one
+    /// How many trajectories a lockstep rollout steps together, 8 or 16 ([`LANES`] unless
+    /// overridden; see [`System::lanes`]). The numbers do not depend on it.
+    fn lanes(&self) -> usize {
+        LANES
+    }
+    /// [`Environment::step`] for `N` states at once (lane `l` of every component is one
     /// state), for the lanes where `active` is set; the other lanes' states are left as they
     /// were and their outcomes are meaningless. Lane `l` must equal [`Environment::step`] of
     /// lane `l` bit for bit. The default calls [`Environment::step`] once per active lane (and
     /// allocates; rollouts call it only where [`Environment::lockstep`] is true).
-    fn step_lanes(
+    fn step_lanes<const N: usize>(
         &self,
-        x: &mut [F64x8],
-        a: &[F64x8],
-        active: [bool; LANES],
+        x: &mut [Lanes<N>],
+        a: &[Lanes<N>],
+        active: [bool; N],
         scratch: &mut Self::Scratch,
-    ) -> [StepOutcome; LANES] {
-        let mut out = [StepOutcome { reward: 0.0, terminated: None }; LANES];
+    ) -> [StepOutcome; N] {
+        let mut out = [StepOutcome { reward: 0.0, terminated: None }; N];
         let (mut xs, mut us) = (vec![0.0; x.len()], vec![0.0; a.len()]);
-        for l in (0..LANES).filter(|&l| active[l]) {
+        for l in (0..N).filter(|&l| active[l]) {
             gather(x, l, &mut xs);
             gather(a, l, &mut us);
             out[l] = self.step(&mut xs, &us, scratch);
@@ -83,30 +91,59 @@ pub trait Environment: Send + Sync {
     }
 }
 
-/// What a [`Task`] keeps between steps: the integrator's stages for one state and for
-/// [`LANES`], and the states before the last step (to undo one that left the domain).
-#[derive(Debug, Clone)]
+/// What a [`Task`] keeps between steps: the integrator's stages for one state and for the
+/// lanes of a lockstep step, and the states before the last step (to undo one that left the
+/// domain).
 pub struct TaskScratch {
     rk4: Rk4<f64>,
-    lanes: Rk4<F64x8>,
     saved: Vec<f64>,
-    saved_lanes: Vec<F64x8>,
+    /// A [`LaneScratch`] of the width last stepped, made at the first lockstep step (a width's
+    /// stages are a different type for each width).
+    lanes: Option<Box<dyn Any + Send>>,
+}
+
+/// The integrator's stages and the saved states of `N` lanes.
+struct LaneScratch<const N: usize> {
+    rk4: Rk4<Lanes<N>>,
+    saved: Vec<Lanes<N>>,
 }
 
 impl TaskScratch {
     /// Scratch for states of dimension `state_dim`.
     pub fn new(state_dim: usize) -> Self {
-        Self {
-            rk4: Rk4::new(state_dim),
-            lanes: Rk4::new(state_dim),
-            saved: vec![0.0; state_dim],
-            saved_lanes: vec![F64x8::default(); state_dim],
+        Self { rk4: Rk4::new(state_dim), saved: vec![0.0; state_dim], lanes: None }
+    }
+
+    /// The scratch of `N` lanes, made (once per width) where it is not there yet.
+    fn lanes<const N: usize>(&mut self) -> &mut LaneScratch<N> {
+        if !self.lanes.as_ref().is_some_and(|l| l.is::<LaneScratch<N>>()) {
+            let dim = self.saved.len();
+            self.lanes =
+                Some(Box::new(LaneScratch::<N> { rk4: Rk4::new(dim), saved: vec![Lanes::default(); dim] }));
         }
+        self.lanes
+            .as_mut()
+            .and_then(|l| l.downcast_mut())
+            .unwrap_or_else(|| unreachable!("the scratch was just made for {N} lanes"))
+    }
+}
+
+impl Clone for TaskScratch {
+    /// A scratch for the same dimension: its contents are never read before they are written,
+    /// so the lanes' part is made afresh where it is needed.
+    fn clone(&self) -> Self {
+        Self::new(self.saved.len())
+    }
+}
+
+impl std::fmt::Debug for TaskScratch {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TaskScratch").field("state_dim", &self.saved.len()).finish_non_exhaustive()
     }
 }
 
 /// A task's reward `R(x)` of the state a step is taken in, written once for one state and for
-/// [`LANES`] in lockstep (generically over [`Real`]), with the lowest value it takes inside the
+/// several in lockstep (generically over [`Real`]), with the lowest value it takes inside the
 /// bounds: that value is what every step after leaving the domain earns, so leaving is never
 /// better than staying (SPEC.md §4). [`NegativeDistance`], the paper's, is the default.
 pub trait Reward: Send + Sync {
@@ -410,29 +447,34 @@ impl<S: System, R: Reward> Environment for Task<S, R> {
         self.system.vectorized()
     }
 
+    fn lanes(&self) -> usize {
+        self.system.lanes()
+    }
+
     /// All lanes are integrated together; a lane that is inactive, starts from a state that
     /// is not finite, or leaves the domain gets its state back, exactly as
     /// [`Environment::step`] does for one.
     #[inline]
-    fn step_lanes(
+    fn step_lanes<const N: usize>(
         &self,
-        x: &mut [F64x8],
-        a: &[F64x8],
-        active: [bool; LANES],
+        x: &mut [Lanes<N>],
+        a: &[Lanes<N>],
+        active: [bool; N],
         scratch: &mut TaskScratch,
-    ) -> [StepOutcome; LANES] {
+    ) -> [StepOutcome; N] {
         let reward = self.reward.reward(x, &self.goal);
-        scratch.saved_lanes.copy_from_slice(x);
+        let scratch = scratch.lanes::<N>();
+        scratch.saved.copy_from_slice(x);
         let h = self.dt / self.substeps as f64;
         for _ in 0..self.substeps {
-            scratch.lanes.step(&self.system, x, a, h);
+            scratch.rk4.step(&self.system, x, a, h);
         }
         // One vector test of every bound and of finiteness finds the lanes to look at; only
         // those take the one-state test, which names why.
-        let mut inside = [true; LANES];
+        let mut inside = [true; N];
         for (i, v) in x.iter().enumerate() {
             let (g, b) = (self.goal[i], self.bounds[i]);
-            for l in 0..LANES {
+            for l in 0..N {
                 inside[l] &= v.0[l].is_finite() & ((v.0[l] - g).abs() <= b);
             }
         }
@@ -440,8 +482,8 @@ impl<S: System, R: Reward> Environment for Task<S, R> {
             // Every lane stepped and stayed inside (the common case): nothing to undo or name.
             return std::array::from_fn(|l| StepOutcome { reward: reward.0[l], terminated: None });
         }
-        let mut out = [StepOutcome { reward: 0.0, terminated: None }; LANES];
-        for l in 0..LANES {
+        let mut out = [StepOutcome { reward: 0.0, terminated: None }; N];
+        for l in 0..N {
             let outcome = if !active[l] {
                 None
             } else if !reward.0[l].is_finite() {
@@ -453,7 +495,7 @@ impl<S: System, R: Reward> Environment for Task<S, R> {
                 Some(StepOutcome { reward: reward.0[l], terminated })
             };
             if outcome.is_none_or(|o| o.terminated.is_some()) {
-                for (v, saved) in x.iter_mut().zip(&scratch.saved_lanes) {
+                for (v, saved) in x.iter_mut().zip(&scratch.saved) {
                     v.0[l] = saved.0[l];
                 }
             }

@@ -213,6 +213,13 @@ impl System for ThreeLinkCartPole {
         1
     }
     derivative_from_eval!();
+    /// Sixteen: one vector's derivative is a long chain (three `sincos`, the mass matrix, its
+    /// solve with a division per pivot), and a second vector beside it runs while the first
+    /// waits. On the rollout benchmark's task, 1.9× the steps per second of eight lanes, with
+    /// the same bits.
+    fn lanes(&self) -> usize {
+        16
+    }
     fn state_names(&self) -> Vec<String> {
         names(&["x", "phi1", "phi2", "phi3", "x_dot", "phi1_dot", "phi2_dot", "phi3_dot"])
     }

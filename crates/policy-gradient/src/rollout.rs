@@ -6,17 +6,18 @@
 //! its own summary, and every sum over trajectories runs in index order afterwards, so a batch
 //! is bit-identical on one thread or many.
 //!
-//! On an environment that steps [`LANES`] states with vector instructions
-//! ([`Environment::lockstep`]), trajectories `4g … 4g + 3` run in lockstep, one per lane:
-//! policy, noise, integration, reward, bounds and records are the one-trajectory operations
-//! applied lanewise, a lane that has left the domain is masked (it stops drawing noise and
+//! On an environment that steps its states with vector instructions
+//! ([`Environment::lockstep`]), [`Environment::lanes`] trajectories (8, or 16 on the three-link
+//! cart-pole) run in lockstep, one per lane, and a lane whose trajectory ends takes the batch's
+//! next one: policy, noise, integration, reward, bounds and records are the one-trajectory
+//! operations applied lanewise, a lane without a trajectory is masked (it draws no noise and
 //! its state is held), and each lane keeps its own random stream. Lane `l`'s summary is
 //! therefore bit-identical to the same trajectory simulated alone ([`Batch::lockstep`] `=
 //! false` forces that path); `lockstep_is_bit_identical_to_one_trajectory_at_a_time` checks
 //! it on every system.
 
 use dynamics::lanes::dot as lane_dot;
-use dynamics::{Environment, F64x8, LANES, Real};
+use dynamics::{Environment, Lanes, Real};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -139,13 +140,13 @@ pub struct Batch {
     pub horizon: usize,
     /// The discount `γ` of the returns and discounted scores.
     pub gamma: f64,
-    /// Whether to step [`LANES`] trajectories in lockstep where the environment supports it
+    /// Whether to step [`Environment::lanes`] trajectories in lockstep where the environment supports it
     /// (the default); `false` simulates one trajectory at a time, with the same bits.
     pub lockstep: bool,
     /// What each trajectory's summary holds ([`Summaries::Full`] unless set); the sums left
     /// out are not computed, and the rest have the same bits either way.
     pub summaries: Summaries,
-    /// The lane-steps the last lockstep [`rollout`] into this batch simulated ([`LANES`] per
+    /// The lane-steps the last lockstep [`rollout`] into this batch simulated (the lanes per
     /// step of each lockstep loop, whether or not every lane held a trajectory, and one per
     /// step of the last few trajectories, which finish one at a time); 0 if it ran one
     /// trajectory at a time or none has run. Set by [`rollout`].
@@ -296,20 +297,21 @@ struct Record {
 }
 
 /// Per-thread scratch of a rollout: the environment's scratch, the state, features, action
-/// and noise buffers for one trajectory and for [`LANES`], and one record per lane.
-struct Scratch<S> {
+/// and noise buffers for one trajectory and for `N` lanes, and one record per lane (`N = 1`,
+/// without lane buffers, for one trajectory at a time).
+struct Scratch<S, const N: usize> {
     env: S,
     x: Vec<f64>,
     phi: Vec<f64>,
     a: Vec<f64>,
     noise: Vec<f64>,
-    lx: Vec<F64x8>,
-    lphi: Vec<F64x8>,
-    la: Vec<F64x8>,
-    records: [Record; LANES],
+    lx: Vec<Lanes<N>>,
+    lphi: Vec<Lanes<N>>,
+    la: Vec<Lanes<N>>,
+    records: [Record; N],
 }
 
-impl<S> Scratch<S> {
+impl<S, const N: usize> Scratch<S, N> {
     /// Scratch for `n` features and horizon `horizon` on `env` (the lane buffers only if
     /// `lanes`).
     fn new<E: Environment<Scratch = S> + ?Sized>(env: &E, n: usize, horizon: usize, lanes: bool) -> Self {
@@ -321,9 +323,9 @@ impl<S> Scratch<S> {
             phi: vec![0.0; n],
             a: vec![0.0; m],
             noise: vec![0.0; p.max(m)],
-            lx: vec![F64x8::default(); width * p],
-            lphi: vec![F64x8::default(); width * n],
-            la: vec![F64x8::default(); width * m],
+            lx: vec![Lanes::default(); width * p],
+            lphi: vec![Lanes::default(); width * n],
+            la: vec![Lanes::default(); width * m],
             records: std::array::from_fn(|_| Record {
                 features: vec![0.0; n * horizon],
                 weights: vec![0.0; m * horizon],
@@ -388,31 +390,44 @@ pub fn rollout<E: Environment + ?Sized, F: FeatureMap>(
     let (n, d) = (policy.n, policy.dim());
     batch.trajectories.resize_with(count, || TrajectorySummary::new(d, n));
     let (horizon, gamma, summaries) = (batch.horizon, batch.gamma, batch.summaries);
-    let lockstep = batch.lockstep && env.lockstep();
-    let scratch = || Scratch::new(env, n, horizon, lockstep);
+    let what = (horizon, gamma, summaries);
     batch.lane_steps = 0;
-    if lockstep {
-        // Each chunk streams its trajectories through one vector of lanes; a chunk is split
-        // off for another thread only where both keep at least two trajectories per lane, and
-        // chunks are whole multiples of the lanes, so that the lanes stay busy (the bits of a
-        // trajectory do not depend on its chunk).
-        let chunks = rayon::current_num_threads().min(count / (2 * LANES)).max(1);
-        let size = count.div_ceil(chunks).next_multiple_of(LANES).max(LANES);
-        batch.lane_steps = batch
-            .trajectories
-            .par_chunks_mut(size)
-            .enumerate()
-            .map_init(scratch, |s, (chunk, out)| {
-                run_lanes(env, policy, stream, chunk * size, (horizon, gamma, summaries), s, out)
-            })
-            .sum();
+    if batch.lockstep && env.lockstep() {
+        batch.lane_steps = match env.lanes() {
+            16 => lockstep::<16, _, _>(env, policy, stream, what, &mut batch.trajectories),
+            _ => lockstep::<8, _, _>(env, policy, stream, what, &mut batch.trajectories),
+        };
     } else {
+        let scratch = || Scratch::<_, 1>::new(env, n, horizon, false);
         batch.trajectories.par_iter_mut().enumerate().for_each_init(scratch, |s, (index, summary)| {
             let mut rng = stream.trajectory_rng(index as u64);
             run_trajectory(env, policy, &mut rng, (horizon, gamma, summaries), s, summary, None);
         });
     }
     Ok(())
+}
+
+/// The lockstep part of [`rollout`] on `N` lanes; returns the lane-steps simulated.
+fn lockstep<const N: usize, E: Environment + ?Sized, F: FeatureMap>(
+    env: &E,
+    policy: &LinearGaussianPolicy<F>,
+    stream: Stream,
+    what: (usize, f64, Summaries),
+    trajectories: &mut [TrajectorySummary],
+) -> usize {
+    // Each chunk streams its trajectories through one vector of lanes; a chunk is split off
+    // for another thread only where both keep at least two trajectories per lane, and chunks
+    // are whole multiples of the lanes, so that the lanes stay busy (the bits of a trajectory
+    // do not depend on its chunk).
+    let count = trajectories.len();
+    let chunks = rayon::current_num_threads().min(count / (2 * N)).max(1);
+    let size = count.div_ceil(chunks).next_multiple_of(N).max(N);
+    let scratch = || Scratch::<_, N>::new(env, policy.n, what.0, true);
+    trajectories
+        .par_chunks_mut(size)
+        .enumerate()
+        .map_init(scratch, |s, (chunk, out)| run_lanes(env, policy, stream, chunk * size, what, s, out))
+        .sum()
 }
 
 /// [`rollout`], recording every trajectory (its states, actions, rewards and termination) as
@@ -433,7 +448,7 @@ pub fn rollout_recorded<E: Environment + ?Sized, F: FeatureMap>(
     let (horizon, gamma, summaries) = (batch.horizon, batch.gamma, batch.summaries);
     batch.trajectories.resize_with(count, || TrajectorySummary::new(d, n));
     let mut recorded = vec![Trajectory::default(); count];
-    let scratch = || Scratch::new(env, n, horizon, false);
+    let scratch = || Scratch::<_, 1>::new(env, n, horizon, false);
     batch.trajectories.par_iter_mut().zip(recorded.par_iter_mut()).enumerate().for_each_init(
         scratch,
         |s, (index, (summary, trajectory))| {
@@ -530,20 +545,20 @@ impl Sums {
 /// against 0.33 M), so below three running lanes the vector no longer pays.
 const TAIL: usize = 2;
 
-/// Trajectories `first …` (one per entry of `out`) streamed through [`LANES`] lanes in
+/// Trajectories `first …` (one per entry of `out`) streamed through `N` lanes in
 /// lockstep: each lane runs one trajectory at a time, and when its trajectory ends (it leaves
 /// the domain or reaches the horizon) its sums are formed and it starts the next one not yet
 /// started. Each trajectory has its own random stream, step count and discount, so its numbers
 /// do not depend on the lane, the chunk or the step at which it started. Returns the
 /// lane-steps simulated.
 #[allow(clippy::too_many_arguments)]
-fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
+fn run_lanes<const N: usize, E: Environment + ?Sized, F: FeatureMap>(
     env: &E,
     policy: &LinearGaussianPolicy<F>,
     stream: Stream,
     first: usize,
     (horizon, gamma, summaries): (usize, f64, Summaries),
-    s: &mut Scratch<E::Scratch>,
+    s: &mut Scratch<E::Scratch, N>,
     out: &mut [TrajectorySummary],
 ) -> usize {
     let (n, m, p) = (policy.n, policy.m, s.x.len());
@@ -557,33 +572,32 @@ fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
     let count = out.len();
     let goal = env.goal();
     // Per lane: the trajectory it runs (an index into `out`), its stream, step and discount.
-    let mut running: [Option<usize>; LANES] = [None; LANES];
-    let mut rngs: [ChaCha8Rng; LANES] = std::array::from_fn(|_| ChaCha8Rng::seed_from_u64(0));
-    let mut step = [0usize; LANES];
-    let mut discount = [1.0f64; LANES];
-    let mut sums = [Sums::ZERO; LANES];
+    let mut running: [Option<usize>; N] = [None; N];
+    let mut rngs: [ChaCha8Rng; N] = std::array::from_fn(|_| ChaCha8Rng::seed_from_u64(0));
+    let mut step = [0usize; N];
+    let mut discount = [1.0f64; N];
+    let mut sums = [Sums::ZERO; N];
     let mut next = 0;
     // Whether every trajectory of the chunk has been started.
     let next_done = std::cell::Cell::new(count == 0);
-    let mut start =
-        |l: usize, s: &mut Scratch<E::Scratch>, rngs: &mut [ChaCha8Rng; LANES]| -> Option<usize> {
-            if next == count {
-                return None;
-            }
-            let index = next;
-            next += 1;
-            next_done.set(next == count);
-            rngs[l] = stream.trajectory_rng((first + index) as u64);
-            for v in &mut s.noise[..p] {
-                *v = StandardNormal.sample(&mut rngs[l]);
-            }
-            env.reset(&s.noise[..p], &mut s.x);
-            for i in 0..p {
-                s.lx[i].0[l] = s.x[i];
-            }
-            Some(index)
-        };
-    for l in 0..LANES {
+    let mut start = |l: usize, s: &mut Scratch<E::Scratch, N>, rngs: &mut [ChaCha8Rng; N]| -> Option<usize> {
+        if next == count {
+            return None;
+        }
+        let index = next;
+        next += 1;
+        next_done.set(next == count);
+        rngs[l] = stream.trajectory_rng((first + index) as u64);
+        for v in &mut s.noise[..p] {
+            *v = StandardNormal.sample(&mut rngs[l]);
+        }
+        env.reset(&s.noise[..p], &mut s.x);
+        for i in 0..p {
+            s.lx[i].0[l] = s.x[i];
+        }
+        Some(index)
+    };
+    for l in 0..N {
         running[l] = start(l, s, &mut rngs);
         if running[l].is_none() {
             // A lane without a trajectory idles at the last trajectory's initial state.
@@ -594,11 +608,11 @@ fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
     }
     let mut lane_steps = 0;
     while running.iter().any(Option::is_some) {
-        let active: [bool; LANES] = std::array::from_fn(|l| running[l].is_some());
+        let active: [bool; N] = std::array::from_fn(|l| running[l].is_some());
         if next_done.get() && active.iter().filter(|&&a| a).count() <= TAIL {
             // The batch's last few trajectories: one at a time is cheaper than a vector of
             // mostly idle lanes, and gives the same bits.
-            for l in 0..LANES {
+            for l in 0..N {
                 let Some(index) = running[l] else { continue };
                 for i in 0..p {
                     s.x[i] = s.lx[i].0[l];
@@ -616,15 +630,15 @@ fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
                 record.features[i * horizon + step[l]] = f.0[l];
             }
         }
-        let lane_discount = F64x8(discount);
+        let lane_discount = Lanes(discount);
         for j in 0..m {
-            let mut eps = [0.0; LANES];
-            for l in (0..LANES).filter(|&l| active[l]) {
+            let mut eps = [0.0; N];
+            for l in (0..N).filter(|&l| active[l]) {
                 eps[l] = StandardNormal.sample(&mut rngs[l]);
             }
-            let eps = F64x8(eps);
-            let sigma = F64x8::splat(policy.sigma[j]);
-            let mean: F64x8 = lane_dot(&policy.theta[j * n..(j + 1) * n], &s.lphi);
+            let eps = Lanes(eps);
+            let sigma = Lanes::splat(policy.sigma[j]);
+            let mean: Lanes<N> = lane_dot(&policy.theta[j * n..(j + 1) * n], &s.lphi);
             s.la[j] = mean + sigma * eps;
             // ε/σ, as in the scalar rollout: the score weight of `score_weights`, from the noise.
             let w = eps / sigma;
@@ -635,20 +649,20 @@ fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
             }
         }
         let outcomes = env.step_lanes(&mut s.lx, &s.la, active, &mut s.env);
-        lane_steps += LANES;
+        lane_steps += N;
         if running.iter().all(Option::is_some)
             && outcomes.iter().all(|o| o.terminated.is_none())
             && step.iter().all(|&h| h + 1 < horizon)
         {
             // No trajectory ends at this step (almost every step): only the sums move on.
-            for l in 0..LANES {
+            for l in 0..N {
                 sums[l].add_reward(discount[l], outcomes[l].reward);
                 step[l] += 1;
                 discount[l] *= gamma;
             }
             continue;
         }
-        for l in 0..LANES {
+        for l in 0..N {
             let Some(index) = running[l] else { continue };
             sums[l].add(env, step[l], horizon, gamma, discount[l], outcomes[l]);
             step[l] += 1;
@@ -664,12 +678,12 @@ fn run_lanes<E: Environment + ?Sized, F: FeatureMap>(
 }
 
 #[allow(clippy::too_many_arguments)]
-fn run_trajectory<E: Environment + ?Sized, F: FeatureMap>(
+fn run_trajectory<const N: usize, E: Environment + ?Sized, F: FeatureMap>(
     env: &E,
     policy: &LinearGaussianPolicy<F>,
     rng: &mut ChaCha8Rng,
     (horizon, gamma, summaries): (usize, f64, Summaries),
-    s: &mut Scratch<E::Scratch>,
+    s: &mut Scratch<E::Scratch, N>,
     out: &mut TrajectorySummary,
     recorded: Option<&mut Trajectory>,
 ) {
@@ -687,13 +701,13 @@ fn run_trajectory<E: Environment + ?Sized, F: FeatureMap>(
 /// into `out`; returns the steps taken here. A trajectory that a lane began ends here with the
 /// same bits.
 #[allow(clippy::too_many_arguments)]
-fn steps_from<E: Environment + ?Sized, F: FeatureMap>(
+fn steps_from<const N: usize, E: Environment + ?Sized, F: FeatureMap>(
     env: &E,
     policy: &LinearGaussianPolicy<F>,
     rng: &mut ChaCha8Rng,
     (horizon, gamma, summaries): (usize, f64, Summaries),
     (first, mut discount, mut sums): (usize, f64, Sums),
-    s: &mut Scratch<E::Scratch>,
+    s: &mut Scratch<E::Scratch, N>,
     record: usize,
     out: &mut TrajectorySummary,
     mut recorded: Option<&mut Trajectory>,

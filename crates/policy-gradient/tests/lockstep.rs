@@ -41,13 +41,15 @@ fn run<F: FeatureMap>(
 
 /// For each system: the zero policy, and random policies from gentle to ones that leave the
 /// domain within a few steps, so that lanes end at different steps and are masked; batch sizes
-/// that fill the last group of eight and ones that do not.
+/// that fill the last group of lanes (8, or 16 on 3CP) and ones that do not.
 #[test]
 fn lockstep_is_bit_identical_to_one_trajectory_at_a_time() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     for domain in Domain::ALL {
         let task = domain.sample(11);
         assert!(task.lockstep(), "{domain}: this crate's systems step in lockstep");
+        let width = task.lanes();
+        assert_eq!(width, if domain == Domain::ThreeLink { 16 } else { LANES }, "{domain}");
         let p = task.state_dim();
         let mut terminated = 0;
         let mut mixed = 0;
@@ -58,7 +60,7 @@ fn lockstep_is_bit_identical_to_one_trajectory_at_a_time() {
             for t in &mut policy.theta {
                 *t = scale * rng.random_range(-1.0..=1.0);
             }
-            for count in [1, LANES, LANES + 5, 2 * LANES, 20, 50] {
+            for count in [1, width, width + 5, 2 * width, 20, 50] {
                 let reference = run(&task, &policy, count, false, 1);
                 for threads in [1, 2] {
                     let lanes = run(&task, &policy, count, true, threads);
@@ -124,7 +126,7 @@ fn an_environment_without_lanes_runs_one_trajectory_at_a_time() {
     assert_eq!(a.trajectories, b.trajectories);
     // The default lane step is the one-state step per active lane; inactive lanes keep their
     // state.
-    let lanes = |v: [f64; 4]| dynamics::F64x8(std::array::from_fn(|l| v[l % 4]));
+    let lanes = |v: [f64; 4]| dynamics::F64x8::from_fn(|l| v[l % 4]);
     let mut x = [lanes([1.0, -2.0, 3.0, 0.5])];
     let u = [lanes([0.5, 0.5, -1.0, 2.0])];
     let active = std::array::from_fn(|l| l % 4 != 1);
@@ -347,42 +349,50 @@ fn assert_same_enac<F: FeatureMap>(
 }
 
 /// A lane whose trajectory ends starts the next one: the lockstep loop runs exactly as long as
-/// list scheduling of the trajectories' lengths, in index order, on [`LANES`] lanes (fixed
-/// groups of eight would take the sum of each group's longest), until every trajectory has
-/// started and at most two still run, which then finish one at a time. On one thread, with
-/// trajectories that leave at different steps; and an empty batch simulates nothing.
+/// list scheduling of the trajectories' lengths, in index order, on the task's lanes (8 on the
+/// cart-pole, 16 on 3CP; fixed groups would take the sum of each group's longest), until every
+/// trajectory has started and at most two still run, which then finish one at a time. On one
+/// thread, with trajectories that leave at different steps; and an empty batch simulates
+/// nothing.
 #[test]
 fn lanes_take_the_next_trajectory_when_theirs_ends() {
+    for (domain, width) in [(Domain::CartPole, 8), (Domain::ThreeLink, 16)] {
+        let task = domain.sample(11);
+        assert_eq!(task.lanes(), width);
+        let mut policy =
+            LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, task.state_dim(), vec![1.0]).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for t in &mut policy.theta {
+            *t = 3.0 * rng.random_range(-1.0..=1.0);
+        }
+        let count = 37;
+        let batch = run(&task, &policy, count, true, 1);
+        let steps: Vec<usize> = batch.trajectories.iter().map(|t| t.steps).collect();
+        assert!(steps.iter().any(|&s| s != steps[0]), "{domain}: lengths {steps:?} should differ");
+        // List scheduling: each trajectory starts on the lane that is free first (the lowest
+        // such lane), at the step it is free.
+        let (mut free, mut last_start) = (vec![0usize; width], 0);
+        for &s in &steps {
+            let lane = (0..width).min_by_key(|&l| free[l]).unwrap();
+            last_start = free[lane];
+            free[lane] += s;
+        }
+        // Once every trajectory has started and at most two lanes still run, the rest finish
+        // one at a time: one lane-step per step they take.
+        let makespan = *free.iter().max().unwrap();
+        let tail = (last_start..=makespan).find(|&t| free.iter().filter(|&&f| f > t).count() <= 2).unwrap();
+        let after: usize = free.iter().map(|&f| f.saturating_sub(tail)).sum();
+        assert!(tail < makespan && after > 0, "{domain}: the batch should end with a tail: {steps:?}");
+        assert_eq!(batch.lane_steps, width * tail + after, "{domain}: lengths {steps:?}");
+        let groups: usize = steps.chunks(width).map(|g| g.iter().max().unwrap()).sum();
+        assert!(makespan < groups, "{domain}: {makespan} lockstep steps, fixed groups {groups}");
+        let taken: usize = steps.iter().sum();
+        assert_eq!(batch.lane_utilization(), taken as f64 / (width * tail + after) as f64);
+    }
     let task = Domain::CartPole.sample(11);
-    let mut policy =
+    let policy =
         LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, task.state_dim(), vec![1.0]).unwrap();
-    let mut rng = ChaCha8Rng::seed_from_u64(9);
-    for t in &mut policy.theta {
-        *t = 3.0 * rng.random_range(-1.0..=1.0);
-    }
     let count = 37;
-    let batch = run(&task, &policy, count, true, 1);
-    let steps: Vec<usize> = batch.trajectories.iter().map(|t| t.steps).collect();
-    assert!(steps.iter().any(|&s| s != steps[0]), "lengths {steps:?} should differ");
-    // List scheduling: each trajectory starts on the lane that is free first (the lowest
-    // such lane), at the step it is free.
-    let (mut free, mut last_start) = ([0usize; LANES], 0);
-    for &s in &steps {
-        let lane = (0..LANES).min_by_key(|&l| free[l]).unwrap();
-        last_start = free[lane];
-        free[lane] += s;
-    }
-    // Once every trajectory has started and at most two lanes still run, the rest finish one
-    // at a time: one lane-step per step they take.
-    let makespan = *free.iter().max().unwrap();
-    let tail = (last_start..=makespan).find(|&t| free.iter().filter(|&&f| f > t).count() <= 2).unwrap();
-    let after: usize = free.iter().map(|&f| f.saturating_sub(tail)).sum();
-    assert!(tail < makespan && after > 0, "the batch should end with a tail: {steps:?}");
-    assert_eq!(batch.lane_steps, LANES * tail + after, "lengths {steps:?}");
-    let groups: usize = steps.chunks(LANES).map(|g| g.iter().max().unwrap()).sum();
-    assert!(makespan < groups, "{makespan} lockstep steps, fixed groups {groups}");
-    let taken: usize = steps.iter().sum();
-    assert_eq!(batch.lane_utilization(), taken as f64 / (LANES * tail + after) as f64);
     let empty = run(&task, &policy, 0, true, 2);
     assert!(empty.trajectories.is_empty() && empty.lane_steps == 0 && empty.lane_utilization().is_nan());
     // A horizon of no steps ends at once, as one trajectory at a time does.
