@@ -369,7 +369,10 @@ impl Environment for AnyTask {
         a: &[Lanes<N>],
         active: [bool; N],
         scratch: &mut TaskScratch,
-    ) -> [StepOutcome; N] {
+    ) -> [StepOutcome; N]
+    where
+        Lanes<N>: crate::task::Width,
+    {
         dispatch!(self, t => t.step_lanes(x, a, active, scratch))
     }
     #[inline]

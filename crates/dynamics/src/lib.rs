@@ -23,7 +23,8 @@ pub use lanes::{F64x8, F64x16, LANES, Lanes, Real};
 pub use linalg::{discretize, expm};
 pub use system::{Rk4, System};
 pub use task::{
-    Environment, NegativeDistance, NegativeQuadratic, Reward, StepOutcome, Task, TaskScratch, Termination,
+    Environment, LaneScratch, NegativeDistance, NegativeQuadratic, Reward, StepOutcome, Task, TaskScratch,
+    Termination, Width,
 };
 
 /// Standard gravity, m/s² (SPEC.md §4).

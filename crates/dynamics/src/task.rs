@@ -2,8 +2,6 @@
 
 use serde::Serialize;
 
-use std::any::Any;
-
 use crate::lanes::{LANES, Lanes, Real};
 use crate::system::{Rk4, System, gather};
 
@@ -76,7 +74,10 @@ pub trait Environment: Send + Sync {
         a: &[Lanes<N>],
         active: [bool; N],
         scratch: &mut Self::Scratch,
-    ) -> [StepOutcome; N] {
+    ) -> [StepOutcome; N]
+    where
+        Lanes<N>: Width,
+    {
         let mut out = [StepOutcome { reward: 0.0, terminated: None }; N];
         let (mut xs, mut us) = (vec![0.0; x.len()], vec![0.0; a.len()]);
         for l in (0..N).filter(|&l| active[l]) {
@@ -92,53 +93,51 @@ pub trait Environment: Send + Sync {
 }
 
 /// What a [`Task`] keeps between steps: the integrator's stages for one state and for the
-/// lanes of a lockstep step, and the states before the last step (to undo one that left the
-/// domain).
+/// lanes of a lockstep step (each width's made at its first step), and the states before the
+/// last step (to undo one that left the domain).
+#[derive(Debug, Clone)]
 pub struct TaskScratch {
     rk4: Rk4<f64>,
     saved: Vec<f64>,
-    /// A [`LaneScratch`] of the width last stepped, made at the first lockstep step (a width's
-    /// stages are a different type for each width).
-    lanes: Option<Box<dyn Any + Send>>,
+    lanes8: Option<LaneScratch<Lanes<8>>>,
+    lanes16: Option<LaneScratch<Lanes<16>>>,
 }
 
-/// The integrator's stages and the saved states of `N` lanes.
-struct LaneScratch<const N: usize> {
-    rk4: Rk4<Lanes<N>>,
-    saved: Vec<Lanes<N>>,
+/// The integrator's stages and the saved states of one vector of lanes.
+#[derive(Debug, Clone)]
+pub struct LaneScratch<V> {
+    rk4: Rk4<V>,
+    saved: Vec<V>,
 }
 
 impl TaskScratch {
     /// Scratch for states of dimension `state_dim`.
     pub fn new(state_dim: usize) -> Self {
-        Self { rk4: Rk4::new(state_dim), saved: vec![0.0; state_dim], lanes: None }
-    }
-
-    /// The scratch of `N` lanes, made (once per width) where it is not there yet.
-    fn lanes<const N: usize>(&mut self) -> &mut LaneScratch<N> {
-        if !self.lanes.as_ref().is_some_and(|l| l.is::<LaneScratch<N>>()) {
-            let dim = self.saved.len();
-            self.lanes =
-                Some(Box::new(LaneScratch::<N> { rk4: Rk4::new(dim), saved: vec![Lanes::default(); dim] }));
-        }
-        self.lanes
-            .as_mut()
-            .and_then(|l| l.downcast_mut())
-            .unwrap_or_else(|| unreachable!("the scratch was just made for {N} lanes"))
+        Self { rk4: Rk4::new(state_dim), saved: vec![0.0; state_dim], lanes8: None, lanes16: None }
     }
 }
 
-impl Clone for TaskScratch {
-    /// A scratch for the same dimension: its contents are never read before they are written,
-    /// so the lanes' part is made afresh where it is needed.
-    fn clone(&self) -> Self {
-        Self::new(self.saved.len())
+/// A width a lockstep rollout steps: [`Lanes<8>`](Lanes) and [`Lanes<16>`](Lanes), each with its
+/// own part of a [`TaskScratch`].
+pub trait Width: Real {
+    /// This width's part of `scratch`, made where it is not there yet.
+    fn scratch(scratch: &mut TaskScratch) -> &mut LaneScratch<Self>;
+}
+
+impl Width for Lanes<8> {
+    #[inline]
+    fn scratch(s: &mut TaskScratch) -> &mut LaneScratch<Self> {
+        let dim = s.saved.len();
+        s.lanes8.get_or_insert_with(|| LaneScratch { rk4: Rk4::new(dim), saved: vec![Lanes::default(); dim] })
     }
 }
 
-impl std::fmt::Debug for TaskScratch {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("TaskScratch").field("state_dim", &self.saved.len()).finish_non_exhaustive()
+impl Width for Lanes<16> {
+    #[inline]
+    fn scratch(s: &mut TaskScratch) -> &mut LaneScratch<Self> {
+        let dim = s.saved.len();
+        s.lanes16
+            .get_or_insert_with(|| LaneScratch { rk4: Rk4::new(dim), saved: vec![Lanes::default(); dim] })
     }
 }
 
@@ -461,9 +460,12 @@ impl<S: System, R: Reward> Environment for Task<S, R> {
         a: &[Lanes<N>],
         active: [bool; N],
         scratch: &mut TaskScratch,
-    ) -> [StepOutcome; N] {
+    ) -> [StepOutcome; N]
+    where
+        Lanes<N>: Width,
+    {
         let reward = self.reward.reward(x, &self.goal);
-        let scratch = scratch.lanes::<N>();
+        let scratch = Lanes::<N>::scratch(scratch);
         scratch.saved.copy_from_slice(x);
         let h = self.dt / self.substeps as f64;
         for _ in 0..self.substeps {

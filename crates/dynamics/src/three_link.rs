@@ -213,12 +213,14 @@ impl System for ThreeLinkCartPole {
         1
     }
     derivative_from_eval!();
-    /// Sixteen: one vector's derivative is a long chain (three `sincos`, the mass matrix, its
-    /// solve with a division per pivot), and a second vector beside it runs while the first
-    /// waits. On the rollout benchmark's task, 1.9× the steps per second of eight lanes, with
-    /// the same bits.
+    /// Sixteen where the build targets AVX-512, eight elsewhere. One vector's derivative is a
+    /// long chain (three `sincos`, the mass matrix, its solve with a division per pivot); with
+    /// AVX-512's 32 registers a second vector runs beside it while the first waits, 2.1× the
+    /// steps per second of eight lanes on the rollout benchmark's task (AMD Zen 5). With
+    /// AVX2's 16 registers sixteen lanes spill and run about 10% slower than eight. The same
+    /// bits either way.
     fn lanes(&self) -> usize {
-        16
+        if cfg!(target_feature = "avx512f") { 16 } else { crate::LANES }
     }
     fn state_names(&self) -> Vec<String> {
         names(&["x", "phi1", "phi2", "phi3", "x_dot", "phi1_dot", "phi2_dot", "phi3_dot"])

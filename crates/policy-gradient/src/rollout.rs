@@ -8,7 +8,7 @@
 //!
 //! On an environment that steps its states with vector instructions
 //! ([`Environment::lockstep`]), [`Environment::lanes`] trajectories (8, or 16 on the three-link
-//! cart-pole) run in lockstep, one per lane, and a lane whose trajectory ends takes the batch's
+//! cart-pole built for AVX-512) run in lockstep, one per lane, and a lane whose trajectory ends takes the batch's
 //! next one: policy, noise, integration, reward, bounds and records are the one-trajectory
 //! operations applied lanewise, a lane without a trajectory is masked (it draws no noise and
 //! its state is held), and each lane keeps its own random stream. Lane `l`'s summary is
@@ -17,7 +17,7 @@
 //! it on every system.
 
 use dynamics::lanes::dot as lane_dot;
-use dynamics::{Environment, Lanes, Real};
+use dynamics::{Environment, Lanes, Real, Width};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -414,7 +414,10 @@ fn lockstep<const N: usize, E: Environment + ?Sized, F: FeatureMap>(
     stream: Stream,
     what: (usize, f64, Summaries),
     trajectories: &mut [TrajectorySummary],
-) -> usize {
+) -> usize
+where
+    Lanes<N>: Width,
+{
     // Each chunk streams its trajectories through one vector of lanes; a chunk is split off
     // for another thread only where both keep at least two trajectories per lane, and chunks
     // are whole multiples of the lanes, so that the lanes stay busy (the bits of a trajectory
@@ -540,9 +543,10 @@ impl Sums {
 }
 
 /// At most this many trajectories still running, and none left to start: a rollout finishes
-/// them one at a time. A step of eight lanes costs about as much as two or three single
-/// trajectory steps (SM: 31 M lane-steps/s against 11 M steps/s one at a time; 3CP: 1.0 M
-/// against 0.33 M), so below three running lanes the vector no longer pays.
+/// them one at a time. A step of all the lanes costs about as much as two or three single
+/// trajectory steps (SM: 31 M lane-steps/s on eight lanes against 11 M steps/s one at a time;
+/// 3CP: 2.1 M on sixteen against 0.61 M, on AVX-512), so below three running lanes the vector no longer
+/// pays.
 const TAIL: usize = 2;
 
 /// Trajectories `first …` (one per entry of `out`) streamed through `N` lanes in
@@ -560,7 +564,10 @@ fn run_lanes<const N: usize, E: Environment + ?Sized, F: FeatureMap>(
     (horizon, gamma, summaries): (usize, f64, Summaries),
     s: &mut Scratch<E::Scratch, N>,
     out: &mut [TrajectorySummary],
-) -> usize {
+) -> usize
+where
+    Lanes<N>: Width,
+{
     let (n, m, p) = (policy.n, policy.m, s.x.len());
     if horizon == 0 {
         // No step to take: every summary is empty, as on the portable path.

@@ -1,8 +1,9 @@
-//! Lockstep rollouts (eight trajectories per vector of lanes) are bit-identical to the portable
-//! path that simulates one trajectory at a time, on every system, on one thread or many.
+//! Lockstep rollouts (8 or 16 trajectories per vector of lanes) are bit-identical to the
+//! portable path that simulates one trajectory at a time, on every system, at both widths, on
+//! one thread or many.
 
 use dynamics::Real;
-use dynamics::{Domain, Environment, LANES};
+use dynamics::{AnyTask, Domain, Environment, LANES, Lanes, StepOutcome, TaskScratch, Width};
 use policy_gradient::{
     Batch, FeatureMap, Features, LinearGaussianPolicy, Stream, TrajectorySummary, rollout,
 };
@@ -24,8 +25,57 @@ fn bits(t: &TrajectorySummary) -> Vec<u64> {
     v
 }
 
-fn run<F: FeatureMap>(
-    task: &dynamics::AnyTask,
+/// A task stepped in lockstep at the width `lanes` instead of its own.
+struct AtWidth<'a> {
+    task: &'a AnyTask,
+    lanes: usize,
+}
+
+impl Environment for AtWidth<'_> {
+    type Scratch = TaskScratch;
+    fn scratch(&self) -> TaskScratch {
+        self.task.scratch()
+    }
+    fn state_dim(&self) -> usize {
+        self.task.state_dim()
+    }
+    fn action_dim(&self) -> usize {
+        self.task.action_dim()
+    }
+    fn goal(&self) -> &[f64] {
+        self.task.goal()
+    }
+    fn reset(&self, standard_normal: &[f64], x: &mut [f64]) {
+        self.task.reset(standard_normal, x);
+    }
+    fn step(&self, x: &mut [f64], a: &[f64], scratch: &mut TaskScratch) -> StepOutcome {
+        self.task.step(x, a, scratch)
+    }
+    fn worst_reward(&self) -> f64 {
+        self.task.worst_reward()
+    }
+    fn lockstep(&self) -> bool {
+        self.task.lockstep()
+    }
+    fn lanes(&self) -> usize {
+        self.lanes
+    }
+    fn step_lanes<const N: usize>(
+        &self,
+        x: &mut [Lanes<N>],
+        a: &[Lanes<N>],
+        active: [bool; N],
+        scratch: &mut TaskScratch,
+    ) -> [StepOutcome; N]
+    where
+        Lanes<N>: Width,
+    {
+        self.task.step_lanes(x, a, active, scratch)
+    }
+}
+
+fn run<E: Environment, F: FeatureMap>(
+    task: &E,
     policy: &LinearGaussianPolicy<F>,
     count: usize,
     lockstep: bool,
@@ -41,15 +91,16 @@ fn run<F: FeatureMap>(
 
 /// For each system: the zero policy, and random policies from gentle to ones that leave the
 /// domain within a few steps, so that lanes end at different steps and are masked; batch sizes
-/// that fill the last group of lanes (8, or 16 on 3CP) and ones that do not.
+/// that fill the last group of lanes and ones that do not; eight lanes and sixteen (whichever
+/// the system's own width, `System::lanes`, is on this machine).
 #[test]
 fn lockstep_is_bit_identical_to_one_trajectory_at_a_time() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     for domain in Domain::ALL {
         let task = domain.sample(11);
         assert!(task.lockstep(), "{domain}: this crate's systems step in lockstep");
-        let width = task.lanes();
-        assert_eq!(width, if domain == Domain::ThreeLink { 16 } else { LANES }, "{domain}");
+        let wide = domain == Domain::ThreeLink && cfg!(target_feature = "avx512f");
+        assert_eq!(task.lanes(), if wide { 16 } else { LANES }, "{domain}");
         let p = task.state_dim();
         let mut terminated = 0;
         let mut mixed = 0;
@@ -60,15 +111,16 @@ fn lockstep_is_bit_identical_to_one_trajectory_at_a_time() {
             for t in &mut policy.theta {
                 *t = scale * rng.random_range(-1.0..=1.0);
             }
-            for count in [1, width, width + 5, 2 * width, 20, 50] {
+            for count in [1, 8, 13, 16, 20, 21, 32, 50] {
                 let reference = run(&task, &policy, count, false, 1);
-                for threads in [1, 2] {
-                    let lanes = run(&task, &policy, count, true, threads);
+                for (width, threads) in [(8, 1), (8, 2), (16, 1), (16, 2)] {
+                    let lanes = run(&AtWidth { task: &task, lanes: width }, &policy, count, true, threads);
+                    assert!(lanes.lane_steps > 0, "{domain}: {width} lanes ran in lockstep");
                     for (i, (a, b)) in lanes.trajectories.iter().zip(&reference.trajectories).enumerate() {
                         assert_eq!(
                             bits(a),
                             bits(b),
-                            "{domain}, policy {k}, {count} trajectories, trajectory {i}, {threads} threads"
+                            "{domain}, policy {k}, {count} trajectories, trajectory {i}, {width} lanes, {threads} threads"
                         );
                     }
                 }
@@ -349,16 +401,16 @@ fn assert_same_enac<F: FeatureMap>(
 }
 
 /// A lane whose trajectory ends starts the next one: the lockstep loop runs exactly as long as
-/// list scheduling of the trajectories' lengths, in index order, on the task's lanes (8 on the
-/// cart-pole, 16 on 3CP; fixed groups would take the sum of each group's longest), until every
+/// list scheduling of the trajectories' lengths, in index order, on the lanes (8 on the
+/// cart-pole, 16 on 3CP, set here; fixed groups would take the sum of each group's longest), until every
 /// trajectory has started and at most two still run, which then finish one at a time. On one
 /// thread, with trajectories that leave at different steps; and an empty batch simulates
 /// nothing.
 #[test]
 fn lanes_take_the_next_trajectory_when_theirs_ends() {
     for (domain, width) in [(Domain::CartPole, 8), (Domain::ThreeLink, 16)] {
-        let task = domain.sample(11);
-        assert_eq!(task.lanes(), width);
+        let sampled = domain.sample(11);
+        let task = AtWidth { task: &sampled, lanes: width };
         let mut policy =
             LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, task.state_dim(), vec![1.0]).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(9);
