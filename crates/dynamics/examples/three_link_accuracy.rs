@@ -6,11 +6,11 @@
 //! ```
 //!
 //! For each bound `h λ_max ≤ s` it prints the mean substeps per control step over 300 sampled
-//! tasks and the largest relative state error `‖x − x_ref‖ / ‖x_ref‖` against an integration 16
-//! times finer, over each task's episode (150 steps of actions drawn from `N(0, 2²)`, until
-//! the reference leaves the bounds), and the same at the stiffest corner of the ranges (the
-//! largest `λ_max` over the 1,024 corners of the ten ranges) over 150 steps of `N(0, 1)`
-//! actions, against an integration 64 times finer.
+//! tasks and the largest relative state error `‖x − x_ref‖ / ‖x_ref‖` against an
+//! integration 16 times finer, over each task's episode (150 steps of actions drawn from
+//! `N(0, 2²)`, until the reference leaves the bounds), and the same at the stiffest corner of
+//! the ranges (the largest `λ_max` over the 1,024 corners of the ten ranges) over 150 steps of
+//! `N(0, 1)` actions, against an integration 64 times finer.
 
 use dynamics::Environment;
 use dynamics::three_link::{ThreeLinkCartPole, ThreeLinkRanges};

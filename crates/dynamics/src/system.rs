@@ -37,10 +37,10 @@ pub trait System: Send + Sync {
         false
     }
     /// How many trajectories a lockstep rollout steps together, 8 or 16 ([`LANES`] unless
-    /// overridden). Eight fill one AVX-512 register. Sixteen pay where one vector's derivative
-    /// is a long chain of dependent operations, so that a second, independent vector keeps
-    /// the units busy while the first waits; they cost more lanes idling at a batch's end.
-    /// The numbers do not depend on it.
+    /// overridden; a rollout steps eight for any other value). Eight fill one AVX-512
+    /// register. Sixteen pay where one vector's derivative is a long chain of dependent
+    /// operations, so that a second, independent vector keeps the units busy while the first
+    /// waits; they cost more lanes idling at a batch's end. The numbers do not depend on it.
     fn lanes(&self) -> usize {
         LANES
     }

@@ -59,7 +59,8 @@ pub trait Environment: Send + Sync {
         false
     }
     /// How many trajectories a lockstep rollout steps together, 8 or 16 ([`LANES`] unless
-    /// overridden; see [`System::lanes`]). The numbers do not depend on it.
+    /// overridden; a rollout steps eight for any other value; see [`System::lanes`]). The
+    /// numbers do not depend on it.
     fn lanes(&self) -> usize {
         LANES
     }

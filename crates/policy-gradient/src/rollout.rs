@@ -8,10 +8,10 @@
 //!
 //! On an environment that steps its states with vector instructions
 //! ([`Environment::lockstep`]), [`Environment::lanes`] trajectories (8, or 16 on the three-link
-//! cart-pole built for AVX-512) run in lockstep, one per lane, and a lane whose trajectory ends takes the batch's
-//! next one: policy, noise, integration, reward, bounds and records are the one-trajectory
-//! operations applied lanewise, a lane without a trajectory is masked (it draws no noise and
-//! its state is held), and each lane keeps its own random stream. Lane `l`'s summary is
+//! cart-pole built for AVX-512) run in lockstep, one per lane, and a lane whose trajectory
+//! ends takes the batch's next one: policy, noise, integration, reward, bounds and records
+//! are the one-trajectory operations applied lanewise, a lane without a trajectory is masked
+//! (it draws no noise and its state is held), and each lane keeps its own random stream. Lane `l`'s summary is
 //! therefore bit-identical to the same trajectory simulated alone ([`Batch::lockstep`] `=
 //! false` forces that path); `lockstep_is_bit_identical_to_one_trajectory_at_a_time` checks
 //! it on every system.
@@ -140,8 +140,9 @@ pub struct Batch {
     pub horizon: usize,
     /// The discount `γ` of the returns and discounted scores.
     pub gamma: f64,
-    /// Whether to step [`Environment::lanes`] trajectories in lockstep where the environment supports it
-    /// (the default); `false` simulates one trajectory at a time, with the same bits.
+    /// Whether to step [`Environment::lanes`] trajectories in lockstep where the environment
+    /// supports it (the default); `false` simulates one trajectory at a time, with the same
+    /// bits.
     pub lockstep: bool,
     /// What each trajectory's summary holds ([`Summaries::Full`] unless set); the sums left
     /// out are not computed, and the rest have the same bits either way.
@@ -545,8 +546,8 @@ impl Sums {
 /// At most this many trajectories still running, and none left to start: a rollout finishes
 /// them one at a time. A step of all the lanes costs about as much as two or three single
 /// trajectory steps (SM: 31 M lane-steps/s on eight lanes against 11 M steps/s one at a time;
-/// 3CP: 2.1 M on sixteen against 0.61 M, on AVX-512), so below three running lanes the vector no longer
-/// pays.
+/// 3CP: 2.1 M on sixteen against 0.61 M, on AVX-512), so below three running lanes the vector
+/// no longer pays.
 const TAIL: usize = 2;
 
 /// Trajectories `first …` (one per entry of `out`) streamed through `N` lanes in

@@ -402,10 +402,10 @@ fn assert_same_enac<F: FeatureMap>(
 
 /// A lane whose trajectory ends starts the next one: the lockstep loop runs exactly as long as
 /// list scheduling of the trajectories' lengths, in index order, on the lanes (8 on the
-/// cart-pole, 16 on 3CP, set here; fixed groups would take the sum of each group's longest), until every
-/// trajectory has started and at most two still run, which then finish one at a time. On one
-/// thread, with trajectories that leave at different steps; and an empty batch simulates
-/// nothing.
+/// cart-pole, 16 on 3CP, set here; fixed groups would take the sum of each group's longest),
+/// until every trajectory has started and at most two still run, which then finish one at a
+/// time. On one thread, with trajectories that leave at different steps; and an empty batch
+/// simulates nothing.
 #[test]
 fn lanes_take_the_next_trajectory_when_theirs_ends() {
     for (domain, width) in [(Domain::CartPole, 8), (Domain::ThreeLink, 16)] {
