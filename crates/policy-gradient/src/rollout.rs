@@ -11,10 +11,11 @@
 //! cart-pole built for AVX-512) run in lockstep, one per lane, and a lane whose trajectory
 //! ends takes the batch's next one: policy, noise, integration, reward, bounds and records
 //! are the one-trajectory operations applied lanewise, a lane without a trajectory is masked
-//! (it draws no noise and its state is held), and each lane keeps its own random stream. Lane `l`'s summary is
-//! therefore bit-identical to the same trajectory simulated alone ([`Batch::lockstep`] `=
-//! false` forces that path); `lockstep_is_bit_identical_to_one_trajectory_at_a_time` checks
-//! it on every system.
+//! (it draws no noise and its state is held), and each lane keeps its own random stream.
+//! Lane `l`'s summary is therefore bit-identical to the same trajectory simulated alone
+//! ([`Batch::lockstep`] `= false` forces that path);
+//! `lockstep_is_bit_identical_to_one_trajectory_at_a_time` checks it on every system, at both
+//! widths.
 
 use dynamics::lanes::dot as lane_dot;
 use dynamics::{Environment, Lanes, Real, Width};
