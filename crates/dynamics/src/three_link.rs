@@ -215,7 +215,7 @@ impl System for ThreeLinkCartPole {
     derivative_from_eval!();
     /// Sixteen where the build targets AVX-512, eight elsewhere. One vector's derivative is a
     /// long chain (three `sincos`, the mass matrix, its solve with a division per pivot); with
-    /// AVX-512's 32 registers a second vector runs beside it while the first waits, 2.1× the
+    /// AVX-512's 32 registers a second vector runs beside it while the first waits, 1.8–2.3× the
     /// steps per second of eight lanes on the rollout benchmark's task (AMD Zen 5). With
     /// AVX2's 16 registers sixteen lanes spill and run about 10% slower than eight. The same
     /// bits either way.
