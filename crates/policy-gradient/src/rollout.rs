@@ -545,10 +545,10 @@ impl Sums {
 }
 
 /// At most this many trajectories still running, and none left to start: a rollout finishes
-/// them one at a time. A step of all the lanes costs about as much as two or three single
-/// trajectory steps (SM: 31 M lane-steps/s on eight lanes against 11 M steps/s one at a time;
-/// 3CP: 2.1 M on sixteen against 0.61 M, on AVX-512), so below three running lanes the vector
-/// no longer pays.
+/// them one at a time. A step of eight lanes costs about as much as two or three single
+/// trajectory steps (SM: 31 M lane-steps/s against 11 M steps/s one at a time), so below three
+/// running lanes the vector no longer pays. Sixteen lanes of 3CP cost about four or five
+/// (2.1 M lane-steps/s against 0.61 M, on AVX-512), so there the threshold is conservative.
 const TAIL: usize = 2;
 
 /// Trajectories `first …` (one per entry of `out`) streamed through `N` lanes in
