@@ -440,6 +440,13 @@ fn lanes_take_the_next_trajectory_when_theirs_ends() {
         assert!(makespan < groups, "{domain}: {makespan} lockstep steps, fixed groups {groups}");
         let taken: usize = steps.iter().sum();
         assert_eq!(batch.lane_utilization(), taken as f64 / (width * tail + after) as f64);
+        if width == 8 {
+            // A width other than 8 or 16 steps eight (`Environment::lanes`), to the same bits.
+            let other = run(&AtWidth { task: &sampled, lanes: 5 }, &policy, count, true, 1);
+            assert_eq!(other.lane_steps, batch.lane_steps, "{domain}: 5 lanes asked, 8 stepped");
+            let bits_of = |b: &Batch| b.trajectories.iter().map(bits).collect::<Vec<_>>();
+            assert_eq!(bits_of(&other), bits_of(&batch));
+        }
     }
     let task = Domain::CartPole.sample(11);
     let policy =
