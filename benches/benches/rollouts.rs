@@ -2,9 +2,10 @@
 //!
 //! * `rollouts/single/<system>` and `rollouts/parallel/<system>`: 50 trajectories of 150 steps
 //!   of a linear-Gaussian policy (features, Gaussian noise, RK4 step, reward and score
-//!   accumulation included) into a reused batch, on one thread and on all cores, eight
-//!   trajectories in lockstep; the throughput is environment steps per second, and their
-//!   ratio is the parallel speedup.
+//!   accumulation included) into a reused batch, on one thread and on all cores, the
+//!   environment's lanes in lockstep; the throughput is environment steps per second, and
+//!   their ratio is the parallel speedup. Each is measured from inside its thread pool, as a
+//!   learner's rollouts run, so the timing holds no hand-off of the batch to the pool.
 //! * `rollouts/portable/<system>`: the same on one thread, one trajectory at a time (the
 //!   portable path, `Batch::lockstep = false`, with the same bits).
 //! * `rollouts/reference/cp`: a plain hand-written RK4 loop of the same cart-pole equations on
@@ -22,9 +23,11 @@ const TRAJECTORIES: usize = 50;
 const HORIZON: usize = 150;
 
 fn bench_rollouts(c: &mut Criterion) {
+    // Inside the pool, as a learner calls its rollouts: no hand-off per batch (module docs).
     let single = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let all = rayon::ThreadPoolBuilder::new().build().unwrap();
     for (name, pool, lockstep) in
-        [("single", Some(&single), true), ("parallel", None, true), ("portable", Some(&single), false)]
+        [("single", &single, true), ("parallel", &all, true), ("portable", &single, false)]
     {
         let mut group = c.benchmark_group(format!("rollouts/{name}"));
         group.throughput(Throughput::Elements((TRAJECTORIES * HORIZON) as u64));
@@ -34,16 +37,14 @@ fn bench_rollouts(c: &mut Criterion) {
             batch.lockstep = lockstep;
             let mut iteration = 0u64;
             group.bench_function(BenchmarkId::from_parameter(domain.name()), |b| {
-                b.iter(|| {
-                    iteration += 1;
-                    let stream = Stream { seed: 1, task: 0, iteration };
-                    if let Some(pool) = pool {
-                        pool.install(|| rollout(&task, &policy, stream, TRAJECTORIES, &mut batch).unwrap());
-                    } else {
+                pool.install(|| {
+                    b.iter(|| {
+                        iteration += 1;
+                        let stream = Stream { seed: 1, task: 0, iteration };
                         rollout(&task, &policy, stream, TRAJECTORIES, &mut batch).unwrap();
-                    }
-                    debug_assert!(batch.trajectories.iter().all(|t| t.steps == HORIZON));
-                    std::hint::black_box(batch.mean_average_reward())
+                        debug_assert!(batch.trajectories.iter().all(|t| t.steps == HORIZON));
+                        std::hint::black_box(batch.mean_average_reward())
+                    });
                 });
             });
         }

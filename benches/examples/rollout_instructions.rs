@@ -25,11 +25,14 @@ fn main() {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("one thread");
     let mut sum = 0.0;
     let clock = std::time::Instant::now();
-    for iteration in 0..reps {
-        pool.install(|| rollout(&task, &policy, Stream { seed: 1, task: 0, iteration }, 48, &mut batch))
-            .expect("the rollout runs");
-        sum += batch.mean_average_reward();
-    }
+    // Inside the pool, as a learner calls its rollouts (no hand-off to the pool per batch).
+    pool.install(|| {
+        for iteration in 0..reps {
+            rollout(&task, &policy, Stream { seed: 1, task: 0, iteration }, 48, &mut batch)
+                .expect("the rollout runs");
+            sum += batch.mean_average_reward();
+        }
+    });
     let rate = (reps * 48 * 150) as f64 / clock.elapsed().as_secs_f64() / 1e6;
     println!("{sum:.17e} {rate:.3} M steps/s");
 }

@@ -428,6 +428,10 @@ where
     let chunks = rayon::current_num_threads().min(count / (2 * N)).max(1);
     let size = count.div_ceil(chunks).next_multiple_of(N).max(N);
     let scratch = || Scratch::<_, N>::new(env, policy.n, what.0, true);
+    if chunks == 1 {
+        // One chunk: on the calling thread, without handing it to the pool and waiting.
+        return run_lanes(env, policy, stream, 0, what, &mut scratch(), trajectories);
+    }
     trajectories
         .par_chunks_mut(size)
         .enumerate()
@@ -849,6 +853,52 @@ mod tests {
                 assert_eq!(dot(&b[k], &a).to_bits(), want, "n = {n}, k = {k}: products commute");
             }
             assert_eq!([two[0].to_bits(), two[1].to_bits()], [four[2].to_bits(), four[3].to_bits()]);
+        }
+    }
+
+    /// Every sum of a summary lands in its own place, for each kind of summary, with the bits of
+    /// one [`dot`] at a time.
+    #[test]
+    fn summaries_hold_each_sum_in_its_place() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for (n, m, horizon, steps) in
+            [(1, 1, 5, 5), (2, 1, 9, 4), (5, 1, 20, 13), (7, 4, 30, 30), (3, 2, 11, 1)]
+        {
+            let mut v = |len| (0..len).map(|_| rng.random_range(-10.0..10.0)).collect::<Vec<f64>>();
+            let record = Record {
+                features: v(n * horizon),
+                weights: v(m * horizon),
+                discounted_weights: v(m * horizon),
+            };
+            let sums = Sums { steps, ..Sums::ZERO };
+            let feature = |i| row(&record.features, i, horizon, steps);
+            for summaries in [Summaries::Full, Summaries::Scores, Summaries::Rewards] {
+                let mut out = TrajectorySummary::new(m * n, n);
+                summarize(&record, sums, (n, m, horizon, summaries), &mut out);
+                let scores = summaries != Summaries::Rewards;
+                assert_eq!(out.score_sum.len(), if scores { m * n } else { 0 });
+                assert_eq!(out.discounted_score_sum.len(), if scores { m * n } else { 0 });
+                assert_eq!(out.feature_outer.len(), if summaries == Summaries::Full { n * n } else { 0 });
+                assert_eq!(out.steps, steps);
+                for (j, i) in (0..m).flat_map(|j| (0..n).map(move |i| (j, i))).filter(|_| scores) {
+                    let w = row(&record.weights, j, horizon, steps);
+                    let dw = row(&record.discounted_weights, j, horizon, steps);
+                    let at = format!("n = {n}, m = {m}, action {j}, feature {i}");
+                    assert_eq!(
+                        out.score_sum[j * n + i].to_bits(),
+                        reference(feature(i), w).to_bits(),
+                        "{at}"
+                    );
+                    let want = reference(feature(i), dw).to_bits();
+                    assert_eq!(out.discounted_score_sum[j * n + i].to_bits(), want, "{at}");
+                }
+                for (r, c) in (0..n).flat_map(|r| (0..n).map(move |c| (r, c))) {
+                    if summaries == Summaries::Full {
+                        let want = reference(feature(r), feature(c)).to_bits();
+                        assert_eq!(out.feature_outer[r + c * n].to_bits(), want, "n = {n}: ({r}, {c})");
+                    }
+                }
+            }
         }
     }
 }
