@@ -428,10 +428,6 @@ where
     let chunks = rayon::current_num_threads().min(count / (2 * N)).max(1);
     let size = count.div_ceil(chunks).next_multiple_of(N).max(N);
     let scratch = || Scratch::<_, N>::new(env, policy.n, what.0, true);
-    if chunks == 1 {
-        // One chunk: on the calling thread, without handing it to the pool and waiting.
-        return run_lanes(env, policy, stream, 0, what, &mut scratch(), trajectories);
-    }
     trajectories
         .par_chunks_mut(size)
         .enumerate()
