@@ -888,11 +888,10 @@ mod tests {
                     let want = reference(feature(i), dw).to_bits();
                     assert_eq!(out.discounted_score_sum[j * n + i].to_bits(), want, "{at}");
                 }
-                for (r, c) in (0..n).flat_map(|r| (0..n).map(move |c| (r, c))) {
-                    if summaries == Summaries::Full {
-                        let want = reference(feature(r), feature(c)).to_bits();
-                        assert_eq!(out.feature_outer[r + c * n].to_bits(), want, "n = {n}: ({r}, {c})");
-                    }
+                let outer = (0..n).flat_map(|r| (0..n).map(move |c| (r, c)));
+                for (r, c) in outer.filter(|_| summaries == Summaries::Full) {
+                    let want = reference(feature(r), feature(c)).to_bits();
+                    assert_eq!(out.feature_outer[r + c * n].to_bits(), want, "n = {n}: ({r}, {c})");
                 }
             }
         }
