@@ -2,13 +2,16 @@
 """Recompute a run's paired differences and verdicts from its curves.csv, independently of the
 Rust code, and compare them with what the run wrote.
 
-    python3 scripts/check_results.py run results/cp            # a `reproduce` folder
-    python3 scripts/check_results.py study results/studies/readings-cp
+    python3 scripts/check_results.py run runs/cp               # a `reproduce` folder
+    python3 scripts/check_results.py study runs/studies/readings-cp
 
 Only the standard library. Per seed, a curve's initial value is its first point, its final value
 its last, its area the trapezoidal mean over the iterations. A paired difference is, per seed,
 one curve's value minus another's; its interval is the mean ± t(0.975, n−1)·s/√n, with the t
-quantile computed here by integrating Student's density. Exits 1 on any disagreement.
+quantile computed here by integrating Student's density. A share (episodes in bounds) gets
+Wilson's score interval on the effective number of episodes, n_eff = p(1 − p)/v with v the
+variance of the mean over seeds, at most the episodes counted, with the same t quantile; every
+share's interval must lie within [0, 1]. Exits 1 on any disagreement.
 """
 
 import csv
@@ -48,6 +51,32 @@ def interval(values):
     var = sum((v - mean) ** 2 for v in values) / (n - 1)
     half = t975(n - 1) * math.sqrt(var / n)
     return {"mean": mean, "low": mean - half, "high": mean + half, "n": n}
+
+
+def share_interval(values, count):
+    """Wilson's score interval of a share over seeds (see the module's doc)."""
+    n = len(values)
+    p = sum(values) / n
+    if n < 2:
+        return {"mean": p, "low": p, "high": p, "n": n}
+    var = sum((v - p) ** 2 for v in values) / ((n - 1) * n)
+    events = n * max(count, 1)
+    n_eff = min(p * (1 - p) / var, events) if var > 0 else events
+    n_eff = max(n_eff, sys.float_info.min)
+    t = t975(n - 1)
+    t2 = t * t
+    centre = (p + t2 / (2 * n_eff)) / (1 + t2 / n_eff)
+    half = t / (1 + t2 / n_eff) * math.sqrt(p * (1 - p) / n_eff + t2 / (4 * n_eff * n_eff))
+    return {"mean": p, "low": min(max(centre - half, 0.0), p), "high": max(min(centre + half, 1.0), p), "n": n}
+
+
+def read_in_bounds(folder):
+    """Per (curve, seed), the share of episodes in bounds at the first and the last point."""
+    points = defaultdict(list)
+    with open(Path(folder) / "curves.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            points[(row["curve"], int(row["seed"]))].append((int(row["iteration"]), float(row["in_bounds"])))
+    return {key: (min(pts)[1], max(pts)[1]) for key, pts in points.items()}
 
 
 def read_curves(folder):
@@ -96,6 +125,12 @@ class Checker:
             self.failures += 1
             print(f"MISMATCH {what}.n: {written['n']} vs {recomputed['n']}")
 
+    def within(self, what, share):
+        self.checked += 1
+        if not (0.0 <= share["low"] <= share["mean"] <= share["high"] <= 1.0):
+            self.failures += 1
+            print(f"OUT OF RANGE {what}: a share's interval {share} leaves [0, 1]")
+
     def equal(self, what, got, want):
         self.checked += 1
         if got != want:
@@ -119,6 +154,15 @@ def check_run(folder, checker):
         recomputed = paired(measures, d["curve"], "pg")
         for m in ("initial", "final", "area"):
             checker.interval(f"{folder}: {d['curve']} − pg {m}", d[m], recomputed[m])
+    config = summary["configuration"]
+    episodes = config["tasks"] * config["evaluation"]["episodes"]
+    bounds = read_in_bounds(folder)
+    for b in summary["in_bounds"]:
+        seeds = sorted(s for (c, s) in bounds if c == b["curve"])
+        for m, i in (("initial", 0), ("final", 1)):
+            recomputed = share_interval([bounds[(b["curve"], s)][i] for s in seeds], episodes)
+            checker.interval(f"{folder}: in_bounds {b['curve']} {m}", b[m], recomputed)
+            checker.within(f"{folder}: in_bounds {b['curve']} {m}", b[m])
     top = summary["transfer_curve"]
     controls = {"beyond_own_alpha": "own_alpha", "beyond_random_basis": "random_basis"}
     for row in summary["transfer"]:
@@ -172,6 +216,10 @@ def check_study(folder, checker):
                 f"start: {source(own['initial'], rnd['initial'])}; end: {source(own['final'], rnd['final'])}"
             )
         checker.equal(f"{row['variant']}: verdict", row["verdict"], verdict)
+        summary = json.loads((sub / "summary.json").read_text())
+        enac = next(b for b in summary["in_bounds"] if b["curve"] == "pg")
+        checker.interval(f"{row['variant']}: enac_in_bounds_final", row["enac_in_bounds_final"], enac["final"])
+        checker.within(f"{row['variant']}: enac_in_bounds_final", row["enac_in_bounds_final"])
         if "start: transfer" in row["verdict"] and own["initial"]["low"] <= 0:
             checker.failures += 1
             print(f"{row['variant']}: claims transfer with beyond own α containing zero")

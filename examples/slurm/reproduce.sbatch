@@ -20,7 +20,7 @@
 set -euo pipefail
 DOMAIN=${DOMAIN:-3cp}
 SHARDS=${SHARDS:-8}
-OUT=${OUT:-results/$DOMAIN}
+OUT=${OUT:-runs/$DOMAIN}
 # A shard whose heartbeat is silent this long is taken over (a node that died).
 export PGELLA_LOCK_STALE_SECS=${PGELLA_LOCK_STALE_SECS:-300}
 

@@ -106,17 +106,19 @@ pub fn run(args: &BaselineArgs) -> anyhow::Result<()> {
         total += per_task.len();
     }
     progress.finish();
-    let show = |name: &str, values: &[f64]| {
-        let i = Interval::of(values);
-        println!("  {name:<28} {:>10.4}  [{:.4}, {:.4}]", i.mean, i.low, i.high);
-    };
+    let print =
+        |name: &str, i: Interval| println!("  {name:<28} {:>10.4}  [{:.4}, {:.4}]", i.mean, i.low, i.high);
+    let show = |name: &str, values: &[f64]| print(name, Interval::of(values));
+    // A share of each seed's episodes: Wilson's interval, within [0, 1] (stats::Interval::of_share).
+    let episodes = experiment.tasks * experiment.evaluation.episodes;
+    let share_of = |name: &str, values: &[f64]| print(name, Interval::of_share(values, episodes));
     println!("mean over tasks, then mean and 95% interval over seeds:");
     show("initial", &initial);
     show("final", &last);
     show("final − initial", &gain);
     show("best along the curve", &best);
-    show("episodes in bounds, initial", &in_bounds_start);
-    show("episodes in bounds, final", &in_bounds_end);
+    share_of("episodes in bounds, initial", &in_bounds_start);
+    share_of("episodes in bounds, final", &in_bounds_end);
     println!(
         "  tasks whose final performance is above their start: {improved} of {total}; wall time {:.1} s",
         start.elapsed().as_secs_f64()

@@ -6,17 +6,38 @@ use std::path::{Path, PathBuf};
 use dynamics::Domain;
 
 use crate::cli::{RunArgs, Target};
-use crate::experiment::{ValidExperiment, configure_threads, outputs, progress, protocol, run_experiment};
+use crate::experiment::{
+    ValidExperiment, configure_threads, earlier, outputs, progress, protocol, run_experiment,
+};
+
+/// Where runs go by default (ignored by git).
+pub const RUNS: &str = "runs";
+
+/// What `reproduce --help` says of the outputs (docs/outputs.md says more).
+const OUTPUTS: &str = "\
+Writes into the output folder:
+  curves.csv          per curve, seed and evaluation point: iteration, avg_reward, in_bounds
+  curves_by_task.csv  the same per task
+  learned.json        per seed: the basis L, each task's s(t), θ(t) = L s(t) and α(t), the tasks
+  summary.json        means and 95% intervals over seeds, paired differences, configuration
+  figure.svg          the curves, and each one's paired difference from standard eNAC
+  report.md           the tables in words
+and its saved results (one file per curve and seed, and per seed's learning phase) in state/.
+Curves: pg (standard eNAC), pgella_<percent of tasks observed>, and the controls own_alpha and
+random_basis. See docs/outputs.md.";
 
 /// Arguments of `reproduce`.
 #[derive(Debug, clap::Args)]
+#[command(after_help = OUTPUTS)]
 pub struct ReproduceArgs {
     /// The domain, or `all`.
     #[arg(value_parser = crate::cli::target())]
     target: Target,
     #[command(flatten)]
     run: RunArgs,
-    /// Output directory (default: `results/<domain>/`, or `results/<domain>-quick/`).
+    /// Output directory (default: `runs/<domain>/`, or `runs/<domain>-quick/`). A folder that
+    /// already holds the complete run of the same configuration gets its outputs written again,
+    /// to the same bytes; one that holds anything else is refused unless `--resume`d.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Read the experiment from this file instead of `experiments/<domain>.toml` (one domain).
@@ -64,17 +85,27 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             },
             |s| format!("config {}", s.to_string_lossy()),
         );
+        let resume = earlier::resumes(
+            &experiment,
+            &out,
+            &out,
+            (args.run.resume, args.run.shard.is_some()),
+            &progress,
+        )?;
         match run_experiment(
             &experiment,
             &out,
             (&name, args.run.quick),
-            (args.run.resume, args.run.shard),
+            (resume, args.run.shard),
             None,
             &progress,
         )? {
             Some((summary, timing)) => {
                 println!("{}", outputs::report(&experiment, &summary, &timing, args.run.quick));
-                eprintln!("wrote {}/{{curves.csv, summary.json, figure.svg, report.md}}", out.display());
+                eprintln!(
+                    "wrote {}/{{curves.csv, curves_by_task.csv, learned.json, summary.json, figure.svg, report.md}}",
+                    out.display()
+                );
             }
             None => eprintln!(
                 "shard {} of {domain}: its units are in {}/state; `--resume` without `--shard` writes the outputs once every shard is done",
@@ -86,15 +117,16 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The default output folder: `results/<domain>`, or `results/<config file stem>` for a
-/// `--config`, then `-seed<S>` for a `--seed` and `-quick` for `--quick`, so that a variant, a
-/// seed or a smoke test never lands on the paper's run.
+/// The default output folder: `runs/<domain>`, or `runs/<config file stem>` for a `--config`,
+/// then `-seed<S>` for a `--seed` and `-quick` for `--quick`, so that a variant, a seed or a
+/// smoke test never lands on the paper's run. `runs/` is not tracked by git; the reference runs
+/// the documentation cites are committed under `results/`, where no default run writes.
 fn default_out(domain: Domain, config: Option<&Path>, seed: Option<u64>, quick: bool) -> PathBuf {
     let stem = config
         .and_then(|c| c.file_stem())
         .map_or_else(|| domain.name().to_string(), |s| s.to_string_lossy().into_owned());
     let seed = seed.map_or_else(String::new, |s| format!("-seed{s}"));
-    PathBuf::from(format!("results/{stem}{seed}{}", if quick { "-quick" } else { "" }))
+    PathBuf::from(format!("{RUNS}/{stem}{seed}{}", if quick { "-quick" } else { "" }))
 }
 
 #[cfg(test)]
@@ -106,11 +138,11 @@ mod tests {
         let out = |config: Option<&str>, seed, quick| {
             super::default_out(Domain::CartPole, config.map(Path::new), seed, quick)
         };
-        assert_eq!(out(None, None, false), PathBuf::from("results/cp"));
+        assert_eq!(out(None, None, false), PathBuf::from("runs/cp"));
         assert_eq!(
             out(Some("experiments/variants/cp-balances.toml"), None, false),
-            PathBuf::from("results/cp-balances")
+            PathBuf::from("runs/cp-balances")
         );
-        assert_eq!(out(None, Some(2026), true), PathBuf::from("results/cp-seed2026-quick"));
+        assert_eq!(out(None, Some(2026), true), PathBuf::from("runs/cp-seed2026-quick"));
     }
 }

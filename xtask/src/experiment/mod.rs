@@ -5,6 +5,7 @@
 
 pub mod claim;
 pub mod config;
+pub mod earlier;
 pub mod outputs;
 pub mod progress;
 pub mod protocol;

@@ -11,7 +11,7 @@ use super::config::{AlphaKind, Experiment, SpaceKind, fraction_names};
 use super::protocol::{
     BasisSnapshot, Curve, Learned, LearningSummary, OWN_ALPHA, RANDOM_BASIS_CURVE, Timing, curve_names,
 };
-use super::stats::Interval;
+use super::stats::{Interval, Spread};
 use crate::io::write_atomic;
 
 /// Initial, final and area-under-curve performance of one curve over seeds.
@@ -64,10 +64,10 @@ pub struct Summary {
     pub transfer_curve: String,
     /// Per curve, the fraction of evaluation episodes that stayed in bounds.
     pub in_bounds: Vec<InBounds>,
-    /// Trajectories each seed's learning phase sampled.
-    pub learning_trajectories: Interval,
-    /// Sessions of each seed's learning phase.
-    pub learning_sessions: Interval,
+    /// Trajectories each seed's learning phase sampled (mean and range over seeds).
+    pub learning_trajectories: Spread,
+    /// Sessions of each seed's learning phase (mean and range over seeds).
+    pub learning_sessions: Spread,
 }
 
 /// A seed's initial, final and area-under-curve performance on one curve.
@@ -127,8 +127,11 @@ pub fn summarize(experiment: &Experiment, curves: &[Curve], learning: &[Learning
     let in_bounds = names
         .iter()
         .map(|name| {
-            let of =
-                |i: &dyn Fn(&Curve) -> f64| Interval::of(&named(curves, name).map(i).collect::<Vec<_>>());
+            // Each seed's value is a share of its tasks' evaluation episodes.
+            let episodes = experiment.tasks * experiment.evaluation.episodes;
+            let of = |i: &dyn Fn(&Curve) -> f64| {
+                Interval::of_share(&named(curves, name).map(i).collect::<Vec<_>>(), episodes)
+            };
             InBounds {
                 curve: name.clone(),
                 initial: of(&|c| c.in_bounds[0]),
@@ -142,10 +145,10 @@ pub fn summarize(experiment: &Experiment, curves: &[Curve], learning: &[Learning
         transfer,
         transfer_curve,
         in_bounds,
-        learning_trajectories: Interval::of(
+        learning_trajectories: Spread::of(
             &learning.iter().map(|l| l.trajectories as f64).collect::<Vec<_>>(),
         ),
-        learning_sessions: Interval::of(&learning.iter().map(|l| l.sessions as f64).collect::<Vec<_>>()),
+        learning_sessions: Spread::of(&learning.iter().map(|l| l.sessions as f64).collect::<Vec<_>>()),
     }
 }
 
@@ -268,7 +271,7 @@ pub fn write_summary(
             "rustc": env!("RUSTC_VERSION"),
             "git": git_revision(),
         },
-        "statistics": "mean and 95% confidence interval (Student's t) over seeds; performance is the mean over tasks of the average reward over episodes; paired_differences are, per seed, a curve's value minus standard eNAC's on the same tasks; transfer rows are, per seed, transfer_curve's value minus own_alpha's (beyond_own_alpha) and minus random_basis's (beyond_random_basis); in_bounds is the mean over tasks of the fraction of evaluation episodes that reached the horizon without leaving the domain",
+        "statistics": "mean and 95% confidence interval (Student's t) over seeds; performance is the mean over tasks of the average reward over episodes; paired_differences are, per seed, a curve's value minus standard eNAC's on the same tasks; transfer rows are, per seed, transfer_curve's value minus own_alpha's (beyond_own_alpha) and minus random_basis's (beyond_random_basis); in_bounds is the mean over tasks of the fraction of evaluation episodes that reached the horizon without leaving the domain, with Wilson's score interval on the effective number of episodes (n_eff = p(1 − p) / v, v the variance of the mean over seeds, at most the episodes counted; Student's t quantile on seeds − 1 degrees of freedom), so that it stays within [0, 1]; learning_phase gives the mean, min and max over seeds",
     });
     write_atomic(
         &dir.join("summary.json"),

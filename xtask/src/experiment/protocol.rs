@@ -542,7 +542,9 @@ fn same_bits(a: &[f64], b: &[f64]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
-fn fingerprint(experiment: &Experiment) -> u64 {
+/// The fingerprint of an experiment: its every key, the base seed included. Every state file
+/// of a run records it, and only files of the same fingerprint are resumed from.
+pub fn fingerprint(experiment: &Experiment) -> u64 {
     let text = serde_json::to_string(experiment).expect("the experiment serializes");
     pgella::fnv1a(text.as_bytes())
 }

@@ -95,6 +95,15 @@ fn parse<T: DeserializeOwned>(text: &str, unit: &str, fingerprint: u64) -> anyho
     serde_json::from_str(body).context("its body is not the expected state")
 }
 
+/// The configuration fingerprint a state file's header names, if it has a readable header.
+pub fn written_by(path: &Path) -> Option<u64> {
+    use std::io::BufRead as _;
+    let mut line = String::new();
+    std::io::BufReader::new(std::fs::File::open(path).ok()?).read_line(&mut line).ok()?;
+    let field = line.split(' ').find_map(|f| f.strip_prefix("config="))?;
+    u64::from_str_radix(field.trim(), 16).ok()
+}
+
 /// The CRC-32 of a file's bytes (to tie the learner's checkpoint to the progress file).
 pub fn file_crc(path: &Path) -> anyhow::Result<u32> {
     Ok(crc32fast::hash(&std::fs::read(path).with_context(|| format!("reading {}", path.display()))?))

@@ -46,7 +46,7 @@ use anyhow::{Context, bail};
 
 use crate::experiment::progress::Progress;
 
-use crate::experiment::{ValidExperiment, configure_threads, run_experiment};
+use crate::experiment::{ValidExperiment, configure_threads, earlier, run_experiment};
 
 /// Arguments of `study`.
 #[derive(Debug, clap::Args)]
@@ -55,8 +55,9 @@ pub struct StudyArgs {
     file: PathBuf,
     #[command(flatten)]
     run: crate::cli::RunArgs,
-    /// Output directory (default: `results/studies/<study name>/`, `-quick` appended with
-    /// `--quick`).
+    /// Output directory (default: `runs/studies/<study name>/`, `-quick` appended with
+    /// `--quick`). Its variants' folders are examined as `reproduce` examines its own, before
+    /// anything is written.
     #[arg(long)]
     out: Option<PathBuf>,
 }
@@ -338,16 +339,29 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
         variant.experiment = args.run.apply(variant.experiment.clone())?;
     }
     let out = args.out.clone().unwrap_or_else(|| {
-        PathBuf::from(format!("results/studies/{}{}", study.name, if args.run.quick { "-quick" } else { "" }))
+        PathBuf::from(format!(
+            "{}/studies/{}{}",
+            crate::reproduce::RUNS,
+            study.name,
+            if args.run.quick { "-quick" } else { "" }
+        ))
     });
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    crate::io::write_atomic(
-        &out.join("study.toml"),
-        &std::fs::read(&args.file).with_context(|| format!("reading {}", args.file.display()))?,
-    )?;
+    let file = std::fs::read(&args.file).with_context(|| format!("reading {}", args.file.display()))?;
+    // Every variant's folder is examined before anything is written, so that a refused study
+    // leaves its folder as it was.
+    let checking = Progress::new();
+    let resume = study
+        .variants
+        .iter()
+        .map(|v| {
+            let sharded = args.run.shard.is_some();
+            earlier::resumes(&v.experiment, &out, &out.join(&v.name), (args.run.resume, sharded), &checking)
+        })
+        .collect::<Result<Vec<bool>, _>>()?;
+    checking.finish();
     let clock = Instant::now();
     let mut rows = Vec::with_capacity(study.variants.len());
-    for (index, variant) in study.variants.iter().enumerate() {
+    for ((index, variant), &resume) in study.variants.iter().enumerate().zip(&resume) {
         let progress = Progress::new();
         let dir = out.join(&variant.name);
         progress.log(&format!(
@@ -365,7 +379,7 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
             &variant.experiment,
             &dir,
             (&name, args.run.quick),
-            (args.run.resume, args.run.shard),
+            (resume, args.run.shard),
             Some(&out.join(SHARED)),
             &progress,
         )? {
@@ -380,6 +394,8 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
         );
         return Ok(());
     }
+    // The study file last: the folder's description follows what it holds.
+    crate::io::write_atomic(&out.join("study.toml"), &file)?;
     outputs::write(&out, &study, &rows, args.run.quick)?;
     println!("{}", outputs::markdown(&study, &rows, args.run.quick));
     eprintln!(

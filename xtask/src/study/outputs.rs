@@ -8,7 +8,7 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use super::{Study, Variant};
-use crate::experiment::stats::Interval;
+use crate::experiment::stats::{Interval, Spread};
 use crate::experiment::{CurveSummary, Summary, Timing, decimals, reading_text};
 use crate::io::write_atomic;
 
@@ -46,10 +46,10 @@ pub struct Row {
     pub area: Interval,
     /// Share of standard eNAC's final evaluation episodes that stayed in bounds.
     pub enac_in_bounds_final: Interval,
-    /// Trajectories each seed's learning phase sampled.
-    pub learning_trajectories: Interval,
-    /// Each seed's wall time (its learning phase and all its curves), seconds.
-    pub wall_time_seconds: Interval,
+    /// Trajectories each seed's learning phase sampled (mean and range over seeds).
+    pub learning_trajectories: Spread,
+    /// Each seed's wall time (its learning phase and all its curves), seconds (mean and range).
+    pub wall_time_seconds: Spread,
     /// The threads the units ran on.
     pub threads: Vec<usize>,
     /// The one-line verdict.
@@ -81,7 +81,7 @@ impl Row {
             area: summary.curves[at].area,
             enac_in_bounds_final: enac_bounds.r#final,
             learning_trajectories: summary.learning_trajectories,
-            wall_time_seconds: Interval::of(&timing.per_seed),
+            wall_time_seconds: Spread::of(&timing.per_seed),
             threads: timing.threads.clone(),
             verdict: verdict(&paired.initial, &paired.r#final, own, random),
         }
@@ -140,6 +140,14 @@ fn fmt(d: &Interval) -> String {
     format!("{:+.p$} [{:+.p$}, {:+.p$}]", d.mean, d.low, d.high)
 }
 
+/// A count or a time: its mean and range over seeds.
+fn fmt_spread(d: &Spread, p: usize) -> String {
+    if d.n < 2 {
+        return format!("{:.p$} (one seed)", d.mean);
+    }
+    format!("{:.p$} ({:.p$}–{:.p$})", d.mean, d.min, d.max)
+}
+
 fn fmt_plain(d: &Interval, p: usize) -> String {
     if d.n < 2 {
         return format!("{:.p$} (one seed)", d.mean);
@@ -184,7 +192,7 @@ pub fn markdown(study: &Study, rows: &[Row], quick: bool) -> String {
     .unwrap();
     writeln!(
         s,
-        "| variant | learning trajectories per seed | jumpstart (− eNAC, initial) | beyond own α (initial) | beyond random basis (initial) | final − eNAC | beyond own α (final) | beyond random basis (final) | area − eNAC | final performance | eNAC final in bounds | wall time per seed (s) |\n\
+        "| variant | learning trajectories per seed (mean, range) | jumpstart (− eNAC, initial) | beyond own α (initial) | beyond random basis (initial) | final − eNAC | beyond own α (final) | beyond random basis (final) | area − eNAC | final performance | eNAC final in bounds (%) | wall time per seed (s; mean, range) |\n\
          | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
     )
     .unwrap();
@@ -193,7 +201,7 @@ pub fn markdown(study: &Study, rows: &[Row], quick: bool) -> String {
             s,
             "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             r.variant,
-            fmt_plain(&r.learning_trajectories, 0),
+            fmt_spread(&r.learning_trajectories, 0),
             fmt(&r.jumpstart),
             fmt(&r.beyond_own_alpha.initial),
             fmt(&r.beyond_random_basis.initial),
@@ -211,7 +219,7 @@ pub fn markdown(study: &Study, rows: &[Row], quick: bool) -> String {
                 },
                 1
             ),
-            fmt_plain(&r.wall_time_seconds, 1),
+            fmt_spread(&r.wall_time_seconds, 1),
         )
         .unwrap();
     }
@@ -240,7 +248,7 @@ pub fn write(dir: &Path, study: &Study, rows: &[Row], quick: bool) -> anyhow::Re
         "quick": quick,
         "config": super::shown(&study.config),
         "rows": rows,
-        "statistics": "per seed, the PG-ELLA curve of the largest fraction (transfer_curve) minus pg (jumpstart, final_vs_enac, area_vs_enac), minus own_alpha (beyond_own_alpha) and minus random_basis (beyond_random_basis), on the same tasks; then the mean and 95% confidence interval (Student's t) over seeds. Performance is the mean over tasks of the average reward over evaluation episodes; area is the trapezoidal mean over the evaluation iterations.",
+        "statistics": "per seed, the PG-ELLA curve of the largest fraction (transfer_curve) minus pg (jumpstart, final_vs_enac, area_vs_enac), minus own_alpha (beyond_own_alpha) and minus random_basis (beyond_random_basis), on the same tasks; then the mean and 95% confidence interval (Student's t) over seeds. enac_in_bounds_final is a share, with Wilson's score interval on the effective number of episodes (as summary.json's in_bounds), within [0, 1]; learning_trajectories and wall_time_seconds are the mean, min and max over seeds. Performance is the mean over tasks of the average reward over evaluation episodes; area is the trapezoidal mean over the evaluation iterations.",
         "verdict_rule": "a claim holds where its paired interval lies above zero; transfer is claimed where both beyond_own_alpha and beyond_random_basis lie above zero",
     });
     write_atomic(&dir.join("study.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;
