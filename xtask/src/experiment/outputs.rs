@@ -772,7 +772,8 @@ fn report_for_enac(experiment: &Experiment, summary: &Summary, timing: &Timing, 
     writeln!(
         s,
         "\nThe share of evaluation episodes that reach the horizon without leaving the domain, mean over tasks, then \
-         mean and 95% interval over seeds. A trajectory that leaves earns the worst reward inside the bounds on every \
+         mean and 95% interval over seeds (Wilson's, on the effective number of episodes, so that it stays within 0 \
+         and 100%; SPEC.md §5). A trajectory that leaves earns the worst reward inside the bounds on every \
          remaining step (SPEC.md §4), so leaving never pays."
     )
     .unwrap();
