@@ -71,7 +71,8 @@ pub struct RunArgs {
     /// of `--out`; shards may run at the same time, on one machine or on many sharing the
     /// folder. A shard implies `--resume` and writes no outputs: a final `--resume` without
     /// `--shard` does, byte for byte those of one process.
-    #[arg(long)]
+    // A value that starts with `-` (`-1/2`) still reaches the shard syntax and its message.
+    #[arg(long, allow_hyphen_values = true)]
     pub shard: Option<Shard>,
 }
 
@@ -122,6 +123,18 @@ mod tests {
         let message = format!("{:#}", parse(&["--seeds", "0"]).apply(sm).unwrap_err());
         assert!(message.contains("--seeds") && message.contains("`seeds` = 0"), "{message}");
         assert!(Run::try_parse_from(["x", "--threads", "0"]).is_err());
+    }
+
+    #[test]
+    fn a_negative_shard_is_named_by_the_shard_syntax() {
+        for bad in ["-1/2", "-0/2", "2/2", "x"] {
+            let message = Run::try_parse_from(["x", "--shard", bad]).unwrap_err().to_string();
+            assert!(message.contains("expected I/N with 0 ≤ I < N"), "{bad}: {message}");
+        }
+        assert_eq!(
+            Run::try_parse_from(["x", "--shard", "1/2"]).unwrap().run.shard.unwrap().to_string(),
+            "1/2"
+        );
     }
 
     #[test]

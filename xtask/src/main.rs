@@ -38,6 +38,7 @@ enum Command {
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
+    experiment::claim::read_stale_limit()?;
     match cli.command {
         Command::Baseline(args) => baseline::run(&args),
         Command::BenchReport(args) => bench_report::run(&args),

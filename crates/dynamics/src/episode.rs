@@ -32,6 +32,7 @@ pub struct Episode<E: Environment> {
     horizon: usize,
     steps: usize,
     over: bool,
+    started: bool,
 }
 
 impl<E: Environment> Episode<E> {
@@ -40,7 +41,7 @@ impl<E: Environment> Episode<E> {
     pub fn new(env: E, horizon: usize) -> Self {
         let scratch = env.scratch();
         let x = vec![0.0; env.state_dim()];
-        Self { env, scratch, x, horizon, steps: 0, over: true }
+        Self { env, scratch, x, horizon, steps: 0, over: true, started: false }
     }
 
     /// Starts an episode: `x₀ = μ₀ + S₀^{1/2} ξ` with `ξ` standard normal from a ChaCha8
@@ -51,19 +52,24 @@ impl<E: Environment> Episode<E> {
         self.env.reset(&xi, &mut self.x);
         self.steps = 0;
         self.over = false;
+        self.started = true;
         &self.x
     }
 
     /// Applies `action` for one time step.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] if the episode is over (or was never reset), if `action`
-    /// does not have the environment's action dimension, or if it is not finite.
+    /// [`Error::NoEpisode`] before the first [`Episode::reset`] or after the episode ended;
+    /// [`Error::InvalidParameter`] if `action` does not have the environment's action
+    /// dimension, or if it is not finite.
     pub fn step(&mut self, action: &[f64]) -> Result<Transition<'_>> {
         let refuse =
             |why: &'static str, value: f64| Err(Error::InvalidParameter { key: "action".into(), value, why });
+        if !self.started {
+            return Err(Error::NoEpisode("the episode has not started"));
+        }
         if self.over {
-            return refuse("the episode is over (terminated or truncated): call reset first", f64::NAN);
+            return Err(Error::NoEpisode("the episode is over (terminated or truncated)"));
         }
         if action.len() != self.env.action_dim() {
             return refuse("has the wrong number of components for this environment", action.len() as f64);
@@ -107,7 +113,8 @@ mod tests {
     #[test]
     fn an_episode_resets_by_seed_steps_and_truncates_or_terminates() {
         let mut episode = Episode::new(Domain::CartPole.sample(3), 5);
-        assert!(episode.step(&[0.0]).is_err(), "never reset");
+        let never = episode.step(&[0.0]).unwrap_err().to_string();
+        assert_eq!(never, "the episode has not started: call reset first");
         let first = episode.reset(7).to_vec();
         assert_eq!(episode.reset(7), first.as_slice(), "the same seed, the same start");
         assert_ne!(episode.reset(8), first.as_slice());
@@ -121,7 +128,8 @@ mod tests {
             assert_eq!((t.observation, t.reward, t.terminated), (direct.as_slice(), expected.reward, None));
             assert_eq!(t.truncated, h == 4);
         }
-        assert!(episode.step(&[0.1]).unwrap_err().to_string().contains("call reset"));
+        let over = episode.step(&[0.1]).unwrap_err().to_string();
+        assert_eq!(over, "the episode is over (terminated or truncated): call reset first");
         episode.reset(1);
         assert!(episode.step(&[0.1, 0.2]).unwrap_err().to_string().contains("wrong number"));
         assert!(episode.step(&[f64::NAN]).unwrap_err().to_string().contains("not finite"));

@@ -39,6 +39,10 @@ pub enum Error {
         /// What is wrong.
         why: &'static str,
     },
+    /// [`crate::Episode::step`] when there is no episode to step: before the first `reset`, or
+    /// after the episode ended.
+    #[error("{0}: call reset first")]
+    NoEpisode(&'static str),
 }
 
 /// Result alias of this crate.

@@ -157,6 +157,12 @@ fn bad(field: &'static str, value: impl std::fmt::Display, reason: &'static str)
 /// internal sum (`y_sq`) instead of this field.
 const MAX_FIRST_VISIT_SCALE: f64 = 1e100;
 
+/// The largest `k` a configuration accepts.
+pub const MAX_K: usize = 4096;
+/// The largest `d · k` a learner accepts: its basis system holds `(d k)²` numbers (512 MiB
+/// here), allocated when the learner is made.
+pub const MAX_DK: usize = 8192;
+
 impl Config {
     /// Validates every field.
     ///
@@ -165,6 +171,9 @@ impl Config {
     pub fn check(self) -> Result<ValidConfig> {
         if self.k == 0 {
             return Err(bad("k", self.k, "must be at least 1"));
+        }
+        if self.k > MAX_K {
+            return Err(bad("k", self.k, "must be at most 4096 (pgella::MAX_K)"));
         }
         if !(self.mu.is_finite() && self.mu >= 0.0) {
             return Err(bad("mu", self.mu, "must be finite and ≥ 0"));

@@ -106,12 +106,20 @@ impl Learner {
     /// An empty learner for policies with `d` parameters.
     ///
     /// # Errors
-    /// [`Error::Config`] if `d` is zero.
+    /// [`Error::Config`] if `d` is zero or `d · k` exceeds [`crate::MAX_DK`], before anything
+    /// is allocated.
     pub fn new(config: ValidConfig, d: usize) -> Result<Self> {
         if d == 0 {
             return Err(Error::Config { field: "d", value: "0".into(), reason: "must be at least 1" });
         }
         let c = config.get();
+        if d.checked_mul(c.k).is_none_or(|dk| dk > crate::MAX_DK) {
+            return Err(Error::Config {
+                field: "d",
+                value: format!("{d} (with k = {})", c.k),
+                reason: "d · k must be at most 8192 (pgella::MAX_DK): the basis system holds (d k)² numbers",
+            });
+        }
         let system = BasisSystem::new(d, c.k, c.lambda).map_err(Error::System)?;
         Ok(Self { config, d, basis: Mat::zeros(d, c.k), tasks: BTreeMap::new(), system, sessions: 0 })
     }

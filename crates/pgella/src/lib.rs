@@ -6,7 +6,7 @@ mod error;
 mod learner;
 
 pub use checkpoint::{FORMAT_VERSION, fnv1a, write_atomic, write_atomic_with};
-pub use config::{Config, FirstVisit, ValidConfig};
+pub use config::{Config, FirstVisit, MAX_DK, MAX_K, ValidConfig};
 pub use error::{CheckpointError, Error, Result};
 /// The faer version whose matrix types appear in this crate's API.
 pub use faer;

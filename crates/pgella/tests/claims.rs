@@ -280,6 +280,18 @@ fn a_failed_session_leaves_the_learner_exactly_as_it_was() {
 }
 
 #[test]
+fn sizes_past_the_limits_are_refused_before_anything_is_allocated() {
+    let message = Config::new(1 << 20, 1e-3, 1e-5).check().unwrap_err().to_string();
+    assert!(message.contains("field `k` = 1048576") && message.contains("MAX_K"), "{message}");
+    let config = Config::new(pgella::MAX_K, 1e-3, 1e-5).check().unwrap();
+    let message = Learner::new(config, 3).unwrap_err().to_string();
+    assert!(message.contains("field `d` = 3 (with k = 4096)") && message.contains("MAX_DK"), "{message}");
+    let config = Config::new(2, 1e-3, 1e-5).check().unwrap();
+    assert!(Learner::new(config, usize::MAX).is_err(), "d · k overflows: refused, not wrapped");
+    assert!(Learner::new(config, 64).is_ok());
+}
+
+#[test]
 fn configuration_errors_name_the_field() {
     let err = |c: Config| c.check().unwrap_err().to_string();
     assert!(err(Config::new(0, 1e-3, 1e-5)).contains("`k`"));

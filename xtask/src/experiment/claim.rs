@@ -94,11 +94,53 @@ impl Holder {
 /// How long a lock's heartbeat may be silent before the lock counts as stale: 120 s, or
 /// `PGELLA_LOCK_STALE_SECS`. Hosts sharing a directory must agree on the time to within it.
 pub fn stale_after() -> Duration {
-    static STALE: OnceLock<Duration> = OnceLock::new();
     *STALE.get_or_init(|| {
-        let secs = std::env::var("PGELLA_LOCK_STALE_SECS").ok().and_then(|v| v.parse::<f64>().ok());
-        Duration::from_secs_f64(secs.filter(|s| s.is_finite() && *s > 0.0).unwrap_or(120.0))
+        stale_limit(std::env::var("PGELLA_LOCK_STALE_SECS").ok().as_deref()).map_or(DEFAULT_STALE, |(d, _)| d)
     })
+}
+
+static STALE: OnceLock<Duration> = OnceLock::new();
+
+/// The stale limit without `PGELLA_LOCK_STALE_SECS`.
+const DEFAULT_STALE: Duration = Duration::from_secs(120);
+/// The limits a value of `PGELLA_LOCK_STALE_SECS` is clamped to: a heartbeat every quarter of a
+/// second at the least, and a week at the most.
+const STALE_RANGE: (f64, f64) = (1.0, 7.0 * 24.0 * 3600.0);
+
+/// The stale limit a value of `PGELLA_LOCK_STALE_SECS` gives, with a warning when it was
+/// clamped into [`STALE_RANGE`].
+///
+/// # Errors
+/// A message naming the variable and its value, when the value is not a positive, finite
+/// number of seconds.
+pub fn stale_limit(value: Option<&str>) -> Result<(Duration, Option<String>), String> {
+    let Some(value) = value else { return Ok((DEFAULT_STALE, None)) };
+    let secs = value.trim().parse::<f64>().ok().filter(|s| s.is_finite() && *s > 0.0).ok_or_else(|| {
+        format!(
+            "PGELLA_LOCK_STALE_SECS = {value:?}: not a positive number of seconds (e.g. 120, the default)"
+        )
+    })?;
+    let (low, high) = STALE_RANGE;
+    let clamped = secs.clamp(low, high);
+    let warning = (clamped != secs).then(|| {
+        format!("PGELLA_LOCK_STALE_SECS = {value:?} is outside [{low}, {high}] seconds; using {clamped}")
+    });
+    Ok((Duration::from_secs_f64(clamped), warning))
+}
+
+/// Reads `PGELLA_LOCK_STALE_SECS` once, at the start of the process, so that a bad value is an
+/// error before anything runs (and a clamped one a warning), never a silent default.
+///
+/// # Errors
+/// As [`stale_limit`].
+pub fn read_stale_limit() -> anyhow::Result<()> {
+    let (limit, warning) =
+        stale_limit(std::env::var("PGELLA_LOCK_STALE_SECS").ok().as_deref()).map_err(anyhow::Error::msg)?;
+    if let Some(warning) = warning {
+        eprintln!("warning: {warning}");
+    }
+    let _ = STALE.set(limit);
+    Ok(())
 }
 
 /// The locks this process holds, refreshed by the heartbeat thread.
@@ -271,6 +313,25 @@ pub fn lock_dir(dir: &Path) -> anyhow::Result<PathBuf> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_stale_limit_is_parsed_strictly_and_clamped() {
+        use super::stale_limit;
+        assert_eq!(stale_limit(None).unwrap(), (super::DEFAULT_STALE, None));
+        assert_eq!(stale_limit(Some("5")).unwrap(), (std::time::Duration::from_secs(5), None));
+        for bad in ["abc", "30s", "", "-5", "0", "nan", "inf"] {
+            let message = stale_limit(Some(bad)).unwrap_err();
+            assert!(
+                message.starts_with("PGELLA_LOCK_STALE_SECS = ") && message.contains("not a positive number"),
+                "{bad}: {message}"
+            );
+        }
+        for (huge, secs) in [("1e20", 604_800.0), ("1e300", 604_800.0), ("0.001", 1.0)] {
+            let (limit, warning) = stale_limit(Some(huge)).unwrap();
+            assert_eq!(limit.as_secs_f64(), secs, "{huge}");
+            assert!(warning.unwrap().contains("outside"), "{huge}");
+        }
+    }
+
     use std::fs::File;
 
     use super::*;
