@@ -85,9 +85,15 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             },
             |s| format!("config {}", s.to_string_lossy()),
         );
+        // For `all`, starting again elsewhere means another folder for every domain.
+        let root = match (&args.out, args.target) {
+            (Some(o), Target::All) => o.clone(),
+            (None, Target::All) => PathBuf::from(RUNS),
+            _ => out.clone(),
+        };
         let resume = earlier::resumes(
             &experiment,
-            &out,
+            &root,
             &out,
             (args.run.resume, args.run.shard.is_some()),
             &progress,
