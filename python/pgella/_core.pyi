@@ -108,7 +108,7 @@ def domains() -> list[str]: ...
 def lasso_design(x: F64, y: F64, mu: float, tolerance: float = 1e-12, max_iterations: int = 10000) -> F64:
     """``min ‖y − Xw‖²/(2n) + μ‖w‖₁`` (scikit-learn's ``Lasso(alpha=μ, fit_intercept=False)``)."""
 def lasso_gram(
-    q: F64, c: F64, mu: float, y_sq: float = 0.0, tolerance: float = 1e-12, max_iterations: int = 10000
+    q: F64, c: F64, mu: float, y_sq: float, tolerance: float = 1e-12, max_iterations: int = 10000
 ) -> F64:
     """``min wᵀQw − 2cᵀw + ‖y‖² + μ‖w‖₁``; with ``Q = XᵀX/n``, ``c = Xᵀy/n`` and ``2μ`` it is
     ``lasso_design(X, y, μ)``."""

@@ -184,9 +184,20 @@ fn rollout<'py>(
     if trajectories == 0 || horizon == 0 {
         return Err(error("`trajectories` and `horizon` must be at least 1"));
     }
+    if !(gamma.is_finite() && gamma > 0.0 && gamma <= 1.0) {
+        return Err(error(format!("`gamma` = {gamma}: the discount must lie in (0, 1]")));
+    }
     let task = parse_domain(domain)?.sample(task_seed);
     let (p, m) = (task.state_dim(), task.action_dim());
-    let policy = policy(p, vector("theta", &theta)?, vector("sigma", &sigma)?)?;
+    let (theta, sigma) = (vector("theta", &theta)?, vector("sigma", &sigma)?);
+    if sigma.len() != m {
+        return Err(error(format!(
+            "`sigma` has {} entries; `{domain}` has {m} action{}, one standard deviation each",
+            sigma.len(),
+            if m == 1 { "" } else { "s" }
+        )));
+    }
+    let policy = policy(p, theta, sigma)?;
     let stream = Stream { seed, task: task_seed, iteration };
     let mut batch = Batch::new(trajectories, horizon, gamma);
     let recorded =
@@ -442,9 +453,10 @@ fn lasso_design<'py>(
 
 /// The lasso in Gram form, `min wᵀQw − 2cᵀw + ‖y‖² + μ‖w‖₁` (`Q` `k × k` symmetric PSD; PG-ELLA's
 /// coefficient problem with `Q = LᵀΓL`, `c = LᵀΓα`, `‖y‖² = αᵀΓα`): the coefficients. With
-/// `Q = XᵀX/n`, `c = Xᵀy/n` and penalty `2μ` it is `lasso_design(X, y, μ)`.
+/// `Q = XᵀX/n`, `c = Xᵀy/n` and penalty `2μ` it is `lasso_design(X, y, μ)`. `y_sq` is required:
+/// the solver's stopping rule is relative to the objective at `w = 0`, which it sets.
 #[pyfunction]
-#[pyo3(signature = (q, c, mu, y_sq = 0.0, tolerance = 1e-12, max_iterations = 10_000))]
+#[pyo3(signature = (q, c, mu, y_sq, tolerance = 1e-12, max_iterations = 10_000))]
 fn lasso_gram<'py>(
     py: Python<'py>,
     q: PyReadonlyArray2<'py, f64>,
@@ -454,8 +466,14 @@ fn lasso_gram<'py>(
     tolerance: f64,
     max_iterations: usize,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let (q, _, _) = column_major("q", &q)?;
+    let (q, rows, cols) = column_major("q", &q)?;
     let c = vector("c", &c)?;
+    if rows != c.len() || cols != c.len() {
+        return Err(error(format!(
+            "`q` is {rows}×{cols}; with `c` of length {} it must be {0}×{0}",
+            c.len()
+        )));
+    }
     let problem = lasso::GramLasso::new(&q, &c, y_sq, mu).map_err(error)?;
     let solution = problem.solve(&lasso::Options::new(tolerance, max_iterations)).map_err(error)?;
     Ok(solution.coefficients.into_pyarray(py))

@@ -20,6 +20,16 @@ def test_every_domain_passes_gymnasiums_checker():
         checker.check_env(env, skip_render_check=True)
 
 
+def test_a_step_without_an_episode_says_so():
+    env = pgella.envs.make("cp", task_seed=3, horizon=1)
+    with pytest.raises(pgella.PgellaError, match="the episode has not started: call reset first"):
+        env.step(np.zeros(1))
+    env.reset(seed=0)
+    env.step(np.zeros(1))
+    with pytest.raises(pgella.PgellaError, match="the episode is over"):
+        env.step(np.zeros(1))
+
+
 def test_reset_step_and_attributes():
     env = pgella.envs.make("cp", task_seed=3, horizon=5)
     obs, info = env.reset(seed=1)

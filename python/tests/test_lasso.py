@@ -41,4 +41,12 @@ def test_bad_input_is_refused():
     with pytest.raises(pgella.PgellaError):
         pgella.lasso_design(np.ones((3, 2)), np.ones(4), 0.1)
     with pytest.raises(pgella.PgellaError):
-        pgella.lasso_gram(np.eye(2), np.ones(2), -1.0)
+        pgella.lasso_gram(np.eye(2), np.ones(2), -1.0, y_sq=1.0)
+    # Q's shape must match c's length, not only its element count.
+    with pytest.raises(pgella.PgellaError, match="`q` is 2×8"):
+        pgella.lasso_gram(np.ones((2, 8)), np.ones(4), 0.1, y_sq=1.0)
+    with pytest.raises(pgella.PgellaError, match="`q` is 4×1"):
+        pgella.lasso_gram(np.ones((4, 1)), np.ones(2), 0.1, y_sq=1.0)
+    # y_sq has no silently wrong default.
+    with pytest.raises(TypeError):
+        pgella.lasso_gram(np.eye(2), np.ones(2), 0.1)

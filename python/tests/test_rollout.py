@@ -36,6 +36,17 @@ def test_a_wrong_policy_is_refused():
         pgella.rollout("cp", 2, np.zeros(3), np.ones(1), 4)
     with pytest.raises(pgella.PgellaError):
         pgella.rollout("cp", 2, np.zeros(5), np.zeros(1), 4)
+    # A wrong sigma is named as sigma, not blamed on theta.
+    with pytest.raises(pgella.PgellaError, match="`sigma` has 2 entries; `cp` has 1 action"):
+        pgella.rollout("cp", 0, np.zeros(5), np.ones(2), 5)
+    with pytest.raises(pgella.PgellaError, match="`sigma` has 0 entries"):
+        pgella.rollout("cp", 0, np.zeros(5), np.ones(0), 5)
+
+
+@pytest.mark.parametrize("gamma", [float("nan"), float("inf"), 1e10, 1.5, 0.0, -0.5])
+def test_a_discount_outside_zero_one_is_refused(gamma):
+    with pytest.raises(pgella.PgellaError, match="`gamma`"):
+        pgella.rollout("sm", 0, np.zeros(3), np.ones(1), 5, gamma=gamma)
 
 
 def logged(out):

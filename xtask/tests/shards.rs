@@ -1,7 +1,8 @@
 //! `reproduce --shard I/N` as separate processes: shards running at once into one directory,
 //! then a final `--resume`, write the same `curves.csv` as one process, byte for byte, with
 //! every unit computed once; a shard killed in the middle of a unit and started again changes
-//! nothing; two runs without shards on one directory never mix: the second is refused.
+//! nothing; two runs without shards on one directory never mix: the second is refused while
+//! the first is at work.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -143,15 +144,21 @@ fn two_runs_without_shards_on_one_folder_never_mix() {
     let (a, b) = (reproduce(&dir, &[]).spawn().unwrap(), reproduce(&dir, &[]).spawn().unwrap());
     let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
     let refused: Vec<&Output> = [&a, &b].into_iter().filter(|o| !o.status.success()).collect();
-    // One was refused: while the other ran (the folder's lock), or after it (its saved state).
+    // While the other ran, one was refused (the folder's lock, or its unfinished state); one
+    // that came after the other had finished found its complete run and wrote the same outputs.
     for o in &refused {
         let message = String::from_utf8_lossy(&o.stderr);
         assert!(
-            message.contains("is in use by another run") || message.contains("earlier run; pass --resume"),
+            message.contains("is in use by another run")
+                || message.contains("already holds an unfinished run"),
             "{message}"
         );
     }
-    assert_eq!(refused.len(), 1, "the second run is refused");
+    if refused.is_empty() {
+        let logs = [&a, &b].map(|o| String::from_utf8_lossy(&o.stderr).into_owned());
+        assert!(logs.iter().any(|l| l.contains("already holds the complete run")), "{logs:?}");
+    }
+    assert!(refused.len() <= 1, "one of them computed the run");
     assert_eq!(curves(&dir), curves(&reference));
     for dir in [reference, dir] {
         let _ = std::fs::remove_dir_all(dir);

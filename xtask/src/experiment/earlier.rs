@@ -202,14 +202,14 @@ pub fn refusal(out: &Path, folder: &Path, why: Why) -> EarlierRun {
 /// # Errors
 /// An [`EarlierRun`], before anything is written, when the folder holds a run of another
 /// configuration or a saved result that cannot be read back, or (without `resume`) an
-/// unfinished run.
+/// unfinished run; the folder's lock error instead when that unfinished run is at work now.
 pub fn resumes(
     experiment: &Experiment,
     out: &Path,
     folder: &Path,
     (resume, sharded): (bool, bool),
     progress: &super::progress::Progress,
-) -> Result<bool, EarlierRun> {
+) -> anyhow::Result<bool> {
     if sharded {
         return Ok(true);
     }
@@ -225,7 +225,13 @@ pub fn resumes(
             ));
             Ok(true)
         }
-        Err(why) => Err(refusal(out, folder, why)),
+        Err(why) => {
+            // A run at work in the folder is the reason to name, not the state it is writing.
+            if matches!(why, Why::Unfinished { .. }) {
+                drop(super::lock(folder, false)?);
+            }
+            Err(refusal(out, folder, why).into())
+        }
     }
 }
 
