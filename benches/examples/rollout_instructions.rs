@@ -18,7 +18,7 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let reps: u64 = args.next().map_or(2, |s| s.parse().expect("REPS is a count"));
     let domain = args.next().map_or(Domain::ThreeLink, |s| {
-        Domain::ALL.into_iter().find(|d| d.name() == s).expect("SYSTEM is sm, cp, 3cp, quad or linear")
+        Domain::ALL.into_iter().find(|d| d.name() == s).expect("SYSTEM is sm, cp, 3cp, quad, linear or lq")
     });
     let (task, policy) = benches::rollout_workload(domain);
     let mut batch = Batch::new(48, 150, 0.99);

@@ -1,7 +1,7 @@
 """PG-ELLA (Bou Ammar, Eaton, Ruvolo and Taylor, ICML 2014) with a Rust core.
 
 * ``pgella.envs.make("cp", task_seed=3)``: a task of one of the benchmark systems (``sm``,
-  ``cp``, ``3cp``, ``quad``, ``linear``), a ``gymnasium.Env`` when gymnasium is installed.
+  ``cp``, ``3cp``, ``quad``, ``linear``, ``lq``), a ``gymnasium.Env`` when gymnasium is installed.
 * ``pgella.rollout(...)``: N trajectories of a linear-Gaussian policy at Rust speed, as arrays.
 * ``pgella.estimate(...)``: eNAC or REINFORCE from logged trajectories.
 * ``pgella.Learner(d, k, mu, lam)``: the PG-ELLA learner (Algorithm 1).

@@ -79,7 +79,7 @@ struct Env {
 
 #[pymethods]
 impl Env {
-    /// Task `task_seed` of `domain` (`sm`, `cp`, `3cp`, `quad`, `linear`), drawn from the
+    /// Task `task_seed` of `domain` (`sm`, `cp`, `3cp`, `quad`, `linear`, `lq`), drawn from the
     /// paper's ranges, with episodes of `horizon` steps.
     #[new]
     #[pyo3(signature = (domain, task_seed = 0, horizon = 150))]

@@ -70,7 +70,7 @@ def test_leaving_the_bounds_terminates():
 
 
 @pytest.mark.skipif(shutil.which("cargo") is None, reason="needs cargo for the Rust side")
-@pytest.mark.parametrize("name", ["sm", "cp", "3cp", "quad", "linear"])
+@pytest.mark.parametrize("name", ["sm", "cp", "3cp", "quad", "linear", "lq"])
 def test_stepping_agrees_bit_for_bit_with_cargo_xtask_simulate(name, root, tmp_path):
     seed = 5
     out = tmp_path / f"{name}.csv"
@@ -93,7 +93,7 @@ def test_stepping_agrees_bit_for_bit_with_cargo_xtask_simulate(name, root, tmp_p
 
 
 def test_sample_task_and_domains():
-    assert pgella.domains() == ["sm", "cp", "3cp", "quad", "linear"]
+    assert pgella.domains() == ["sm", "cp", "3cp", "quad", "linear", "lq"]
     params = pgella.sample_task("sm", 4)
     assert set(params) == {"k", "d", "m", "goal"}
     assert 1.0 <= params["k"] <= 10.0 and 0.5 <= params["m"] <= 5.0

@@ -135,7 +135,9 @@ fn chosen_policy(args: &SimulateArgs, path: &Path) -> anyhow::Result<Chosen> {
     let task_seed = recorded["task_seed"].as_u64().context("learned.json: a task without its task_seed")?;
     let config = args.config.clone().unwrap_or_else(|| experiment_path(args.system));
     let experiment = ValidExperiment::load(&config)?;
-    let task = experiment.ranges().sample(task_seed)?;
+    // The run seed, where the tasks share a structure drawn per run (`lq`'s planted span).
+    let run_seed = seed["seed"].as_u64().context("learned.json: a seed without its run seed")?;
+    let task = experiment.ranges().sample_in_run(run_seed, task_seed)?;
     anyhow::ensure!(
         params(&task)? == recorded["params"],
         "{}'s ranges do not give task {} of {}: pass the run's experiment file with --config",
@@ -224,7 +226,9 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
                 }
             }
             let row_state = x.clone();
-            let outcome = task.step(&mut x, &a, &mut scratch);
+            // Process noise (`lq`), from the same stream after the step's actions; none elsewhere.
+            let xi: Vec<f64> = (0..task.disturbance_dim()).map(|_| StandardNormal.sample(&mut rng)).collect();
+            let outcome = task.step_disturbed(&mut x, &a, &xi, &mut scratch);
             write!(csv, "{h},{}", h as f64 * task.dt())?;
             for v in row_state.iter().chain(&a) {
                 write!(csv, ",{v}")?;

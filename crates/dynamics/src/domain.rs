@@ -6,6 +6,7 @@ use serde::Serialize;
 use crate::cart_pole::{CartPole, CartPoleRanges};
 use crate::lanes::Lanes;
 use crate::linear::{LinearSystem, OscillatorRanges};
+use crate::lq::{LqFamily, LqRanges, LqTask};
 use crate::mass_spring::{MassSpringDamper, MassSpringRanges};
 use crate::quadrotor::{Quadrotor, QuadrotorRanges};
 use crate::system::System;
@@ -30,12 +31,15 @@ pub enum Domain {
     /// `linear`: a linear damped oscillator (ground truth for tests).
     #[serde(rename = "linear")]
     Linear,
+    /// `lq`: a planted family of discrete-time linear-quadratic tasks (the positive control).
+    #[serde(rename = "lq")]
+    Lq,
 }
 
 impl Domain {
     /// All domains, in the order reports and `all` run them.
-    pub const ALL: [Domain; 5] =
-        [Self::MassSpring, Self::CartPole, Self::ThreeLink, Self::Quadrotor, Self::Linear];
+    pub const ALL: [Domain; 6] =
+        [Self::MassSpring, Self::CartPole, Self::ThreeLink, Self::Quadrotor, Self::Linear, Self::Lq];
 
     /// The short name (`sm`, `cp`, `3cp`, `quad`, `linear`), as in `experiments/<name>.toml`.
     pub fn name(self) -> &'static str {
@@ -45,6 +49,7 @@ impl Domain {
             Self::ThreeLink => "3cp",
             Self::Quadrotor => "quad",
             Self::Linear => "linear",
+            Self::Lq => "lq",
         }
     }
 
@@ -56,6 +61,7 @@ impl Domain {
             Self::ThreeLink => "three-link inverted pendulum on a cart",
             Self::Quadrotor => "quadrotor",
             Self::Linear => "linear damped oscillator",
+            Self::Lq => "planted linear-quadratic family (where transfer must appear)",
         }
     }
 
@@ -68,24 +74,27 @@ impl Domain {
     pub fn in_paper(self) -> bool {
         match self {
             Self::MassSpring | Self::CartPole | Self::ThreeLink | Self::Quadrotor => true,
-            Self::Linear => false,
+            Self::Linear | Self::Lq => false,
         }
     }
 
-    /// The state dimension `p` of every task of the domain.
+    /// The state dimension `p` of every task of the domain (for `lq`, of its default ranges:
+    /// its `p` is a key of the ranges).
     pub fn state_dim(self) -> usize {
         match self {
             Self::MassSpring | Self::Linear => 2,
             Self::CartPole => 4,
             Self::ThreeLink => 8,
             Self::Quadrotor => 6,
+            Self::Lq => LqRanges::default().p,
         }
     }
 
-    /// The action dimension `m` of every task of the domain.
+    /// The action dimension `m` of every task of the domain (for `lq`, of its default ranges).
     pub fn action_dim(self) -> usize {
         match self {
             Self::Quadrotor => 4,
+            Self::Lq => LqRanges::default().p,
             Self::MassSpring | Self::CartPole | Self::ThreeLink | Self::Linear => 1,
         }
     }
@@ -95,7 +104,7 @@ impl Domain {
     pub fn has_linearization(self) -> bool {
         match self {
             Self::Quadrotor | Self::Linear => true,
-            Self::MassSpring | Self::CartPole | Self::ThreeLink => false,
+            Self::MassSpring | Self::CartPole | Self::ThreeLink | Self::Lq => false,
         }
     }
 
@@ -105,7 +114,7 @@ impl Domain {
     pub fn random_action_scale(self) -> f64 {
         match self {
             Self::MassSpring | Self::CartPole => 2.0,
-            Self::ThreeLink | Self::Linear => 1.0,
+            Self::ThreeLink | Self::Linear | Self::Lq => 1.0,
             Self::Quadrotor => 5.0,
         }
     }
@@ -118,6 +127,7 @@ impl Domain {
             Self::ThreeLink => AnyRanges::ThreeLink(ThreeLinkRanges::default()),
             Self::Quadrotor => AnyRanges::Quadrotor(QuadrotorRanges::default()),
             Self::Linear => AnyRanges::Linear(OscillatorRanges::default()),
+            Self::Lq => AnyRanges::Lq(LqRanges::default()),
         }
     }
 
@@ -139,7 +149,7 @@ impl std::fmt::Display for Domain {
 #[error("unknown domain `{0}`: expected {list}", list = domain_list())]
 pub struct UnknownDomain(pub String);
 
-/// `sm, cp, 3cp, quad or linear`.
+/// `sm, cp, 3cp, quad, linear or lq`.
 fn domain_list() -> String {
     let names: Vec<&str> = Domain::ALL.iter().map(|d| d.name()).collect();
     let (last, rest) = names.split_last().expect("there are domains");
@@ -168,6 +178,8 @@ pub enum AnyRanges {
     Quadrotor(QuadrotorRanges),
     /// Linear oscillators.
     Linear(OscillatorRanges),
+    /// The planted LQ family.
+    Lq(LqRanges),
 }
 
 impl AnyRanges {
@@ -187,6 +199,7 @@ impl AnyRanges {
             Domain::ThreeLink => Self::ThreeLink(ThreeLinkRanges::deserialize(deserializer)?),
             Domain::Quadrotor => Self::Quadrotor(QuadrotorRanges::deserialize(deserializer)?),
             Domain::Linear => Self::Linear(OscillatorRanges::deserialize(deserializer)?),
+            Domain::Lq => Self::Lq(LqRanges::deserialize(deserializer)?),
         })
     }
 
@@ -198,15 +211,39 @@ impl AnyRanges {
             Self::ThreeLink(_) => Domain::ThreeLink,
             Self::Quadrotor(_) => Domain::Quadrotor,
             Self::Linear(_) => Domain::Linear,
+            Self::Lq(_) => Domain::Lq,
         }
     }
 
-    /// A task drawn from the ranges, deterministically from `seed`.
+    /// A task drawn from the ranges, deterministically from `seed` (for `lq`, in the planted
+    /// span of run seed 0; [`AnyRanges::sample_in_run`] names the run).
     ///
     /// # Errors
     /// When the ranges fail their check (the error names the field and its value).
     pub fn sample(&self, seed: u64) -> crate::Result<AnyTask> {
+        self.sample_in_run(0, seed)
+    }
+
+    /// The planted span of run seed `run_seed`, for the domains that have one (`lq`).
+    ///
+    /// # Errors
+    /// When the ranges fail their check.
+    pub fn family(&self, run_seed: u64) -> crate::Result<Option<LqFamily>> {
+        match self {
+            Self::Lq(r) => r.family(run_seed).map(Some),
+            _ => Ok(None),
+        }
+    }
+
+    /// Task `seed` of the run with seed `run_seed`: the run seed matters only where the tasks
+    /// share a structure drawn per run (`lq`'s planted span); elsewhere this is
+    /// [`AnyRanges::sample`]'s draw.
+    ///
+    /// # Errors
+    /// When the ranges fail their check (the error names the field and its value).
+    pub fn sample_in_run(&self, run_seed: u64, seed: u64) -> crate::Result<AnyTask> {
         Ok(match self {
+            Self::Lq(r) => AnyTask::Lq(r.sample_in(&r.family(run_seed)?, seed)?),
             Self::MassSpring(r) => AnyTask::MassSpring(r.sample(seed)?),
             Self::CartPole(r) => AnyTask::CartPole(r.sample(seed)?),
             Self::ThreeLink(r) => AnyTask::ThreeLink(r.sample(seed)?),
@@ -230,6 +267,8 @@ pub enum AnyTask {
     Quadrotor(Task<Quadrotor>),
     /// A linear-system task.
     Linear(Task<LinearSystem>),
+    /// A task of the planted LQ family.
+    Lq(LqTask),
 }
 
 macro_rules! dispatch {
@@ -240,6 +279,7 @@ macro_rules! dispatch {
             AnyTask::ThreeLink($t) => $e,
             AnyTask::Quadrotor($t) => $e,
             AnyTask::Linear($t) => $e,
+            AnyTask::Lq($t) => $e,
         }
     };
 }
@@ -286,6 +326,7 @@ impl AnyTask {
             Self::ThreeLink(_) => Domain::ThreeLink,
             Self::Quadrotor(_) => Domain::Quadrotor,
             Self::Linear(_) => Domain::Linear,
+            Self::Lq(_) => Domain::Lq,
         }
     }
     /// The continuous-time linearization `(A, B)` of `ẋ = f(x, u)` about the goal with zero
@@ -296,7 +337,7 @@ impl AnyTask {
         match self {
             Self::Quadrotor(t) => Some(t.system.hover_linearization()),
             Self::Linear(t) => Some((t.system.a_matrix(), t.system.b_matrix())),
-            Self::MassSpring(_) | Self::CartPole(_) | Self::ThreeLink(_) => None,
+            Self::MassSpring(_) | Self::CartPole(_) | Self::ThreeLink(_) | Self::Lq(_) => None,
         }
     }
     /// The system's parameters, serialized as the system's own fields (`k`, `d`, `m` and the
@@ -378,5 +419,13 @@ impl Environment for AnyTask {
     #[inline]
     fn worst_reward(&self) -> f64 {
         dispatch!(self, t => t.worst_reward())
+    }
+    #[inline]
+    fn disturbance_dim(&self) -> usize {
+        dispatch!(self, t => t.disturbance_dim())
+    }
+    #[inline]
+    fn step_disturbed(&self, x: &mut [f64], a: &[f64], xi: &[f64], scratch: &mut TaskScratch) -> StepOutcome {
+        dispatch!(self, t => t.step_disturbed(x, a, xi, scratch))
     }
 }

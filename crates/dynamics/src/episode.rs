@@ -33,6 +33,10 @@ pub struct Episode<E: Environment> {
     steps: usize,
     over: bool,
     started: bool,
+    /// The stream `reset` seeded: after the initial state's draws, the process noise's
+    /// (for an environment that has any, [`Environment::disturbance_dim`]).
+    rng: ChaCha8Rng,
+    xi: Vec<f64>,
 }
 
 impl<E: Environment> Episode<E> {
@@ -41,15 +45,28 @@ impl<E: Environment> Episode<E> {
     pub fn new(env: E, horizon: usize) -> Self {
         let scratch = env.scratch();
         let x = vec![0.0; env.state_dim()];
-        Self { env, scratch, x, horizon, steps: 0, over: true, started: false }
+        let xi = vec![0.0; env.disturbance_dim()];
+        Self {
+            env,
+            scratch,
+            x,
+            horizon,
+            steps: 0,
+            over: true,
+            started: false,
+            rng: ChaCha8Rng::seed_from_u64(0),
+            xi,
+        }
     }
 
     /// Starts an episode: `x₀ = μ₀ + S₀^{1/2} ξ` with `ξ` standard normal from a ChaCha8
-    /// stream seeded by `seed` (the same seed, the same start). Returns the observation.
+    /// stream seeded by `seed` (the same seed, the same start; the same stream then gives the
+    /// process noise of an environment that has any). Returns the observation.
     pub fn reset(&mut self, seed: u64) -> &[f64] {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let xi: Vec<f64> = (0..self.x.len()).map(|_| StandardNormal.sample(&mut rng)).collect();
         self.env.reset(&xi, &mut self.x);
+        self.rng = rng;
         self.steps = 0;
         self.over = false;
         self.started = true;
@@ -77,7 +94,14 @@ impl<E: Environment> Episode<E> {
         if let Some(v) = action.iter().find(|v| !v.is_finite()) {
             return refuse("has a component that is not finite", *v);
         }
-        let outcome = self.env.step(&mut self.x, action, &mut self.scratch);
+        let outcome = if self.xi.is_empty() {
+            self.env.step(&mut self.x, action, &mut self.scratch)
+        } else {
+            for v in &mut self.xi {
+                *v = StandardNormal.sample(&mut self.rng);
+            }
+            self.env.step_disturbed(&mut self.x, action, &self.xi, &mut self.scratch)
+        };
         self.steps += 1;
         let truncated = outcome.terminated.is_none() && self.steps >= self.horizon;
         self.over = outcome.terminated.is_some() || truncated;

@@ -7,6 +7,7 @@ mod error;
 pub mod lanes;
 mod linalg;
 pub mod linear;
+pub mod lq;
 pub mod lqr;
 pub mod mass_spring;
 pub mod quadrotor;

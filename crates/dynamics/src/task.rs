@@ -48,6 +48,25 @@ pub trait Environment: Send + Sync {
     /// Applies `a_h` for one time step: returns `R(x_h, a_h)` and advances `x` to `x_{h+1}`,
     /// unless that leaves the domain, in which case `x` stays `x_h` and the outcome says why.
     fn step(&self, x: &mut [f64], a: &[f64], scratch: &mut Self::Scratch) -> StepOutcome;
+    /// How many standard normal draws a step's process noise takes (0 unless overridden: the
+    /// systems of this crate but `lq` are deterministic given the action). A rollout draws them
+    /// from the trajectory's stream after the action's noise, and passes them to
+    /// [`Environment::step_disturbed`]; with 0, no draw is made and no number changes.
+    fn disturbance_dim(&self) -> usize {
+        0
+    }
+    /// [`Environment::step`] with the process noise of the standard normal draws `xi`
+    /// ([`Environment::disturbance_dim`] of them); the default ignores them.
+    fn step_disturbed(
+        &self,
+        x: &mut [f64],
+        a: &[f64],
+        xi: &[f64],
+        scratch: &mut Self::Scratch,
+    ) -> StepOutcome {
+        let _ = xi;
+        self.step(x, a, scratch)
+    }
     /// The reward of every step after a trajectory has left the domain: at most the lowest
     /// reward any state inside the bounds earns, so that leaving is never better than staying
     /// (SPEC.md §4). Must be finite.

@@ -19,6 +19,7 @@ fn the_default_ranges_are_valid() {
     ThreeLinkRanges::default().check().unwrap();
     QuadrotorRanges::default().check().unwrap();
     OscillatorRanges::default().check().unwrap();
+    dynamics::lq::LqRanges::default().check().unwrap();
     for domain in Domain::ALL {
         let _ = domain.sample(0);
     }
@@ -52,7 +53,7 @@ fn the_domain_registry_agrees_with_its_tasks() {
         assert!(domain.random_action_scale() > 0.0);
     }
     let message = "cartpole".parse::<Domain>().unwrap_err().to_string();
-    assert_eq!(message, "unknown domain `cartpole`: expected sm, cp, 3cp, quad or linear");
+    assert_eq!(message, "unknown domain `cartpole`: expected sm, cp, 3cp, quad, linear or lq");
 }
 
 /// A task's parameters are its system's fields, and SM's include the goal drawn with them

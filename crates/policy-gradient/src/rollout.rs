@@ -307,6 +307,8 @@ struct Scratch<S, const N: usize> {
     phi: Vec<f64>,
     a: Vec<f64>,
     noise: Vec<f64>,
+    /// The process noise's standard normal draws of one step (`Environment::disturbance_dim`).
+    xi: Vec<f64>,
     lx: Vec<Lanes<N>>,
     lphi: Vec<Lanes<N>>,
     la: Vec<Lanes<N>>,
@@ -325,6 +327,7 @@ impl<S, const N: usize> Scratch<S, N> {
             phi: vec![0.0; n],
             a: vec![0.0; m],
             noise: vec![0.0; p.max(m)],
+            xi: vec![0.0; env.disturbance_dim()],
             lx: vec![Lanes::default(); width * p],
             lphi: vec![Lanes::default(); width * n],
             la: vec![Lanes::default(); width * m],
@@ -394,7 +397,8 @@ pub fn rollout<E: Environment + ?Sized, F: FeatureMap>(
     let (horizon, gamma, summaries) = (batch.horizon, batch.gamma, batch.summaries);
     let what = (horizon, gamma, summaries);
     batch.lane_steps = 0;
-    if batch.lockstep && env.lockstep() {
+    // Lanes draw no process noise: an environment with any steps one trajectory at a time.
+    if batch.lockstep && env.lockstep() && env.disturbance_dim() == 0 {
         batch.lane_steps = match env.lanes() {
             16 => lockstep::<16, _, _>(env, policy, stream, what, &mut batch.trajectories),
             _ => lockstep::<8, _, _>(env, policy, stream, what, &mut batch.trajectories),
@@ -742,7 +746,16 @@ fn steps_from<const N: usize, E: Environment + ?Sized, F: FeatureMap>(
             t.states.extend_from_slice(&s.x);
             t.actions.extend_from_slice(&s.a);
         }
-        let outcome = env.step(&mut s.x, &s.a, &mut s.env);
+        // Process noise, where the environment has any: drawn after the action's, from the
+        // same stream (no draw, and no number changed, where it has none).
+        let outcome = if s.xi.is_empty() {
+            env.step(&mut s.x, &s.a, &mut s.env)
+        } else {
+            for v in &mut s.xi {
+                *v = StandardNormal.sample(rng);
+            }
+            env.step_disturbed(&mut s.x, &s.a, &s.xi, &mut s.env)
+        };
         if let Some(t) = recorded.as_deref_mut() {
             t.rewards.push(outcome.reward);
             t.terminated = outcome.terminated.is_some();

@@ -96,7 +96,9 @@ fn run<E: Environment, F: FeatureMap>(
 #[test]
 fn lockstep_is_bit_identical_to_one_trajectory_at_a_time() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    for domain in Domain::ALL {
+    // `lq` steps one trajectory at a time: its process noise is drawn per step from each
+    // trajectory's stream (`a_disturbed_environment_steps_one_trajectory_at_a_time` below).
+    for domain in Domain::ALL.into_iter().filter(|&d| d != Domain::Lq) {
         let task = domain.sample(11);
         assert!(task.lockstep(), "{domain}: this crate's systems step in lockstep");
         let wide = domain == Domain::ThreeLink && cfg!(target_feature = "avx512f");
@@ -463,4 +465,21 @@ fn lanes_take_the_next_trajectory_when_theirs_ends() {
     assert!(lanes.trajectories.iter().all(|t| t.steps == 0));
     let bits_of = |b: &Batch| b.trajectories.iter().map(bits).collect::<Vec<_>>();
     assert_eq!(bits_of(&lanes), bits_of(&one));
+}
+
+#[test]
+fn a_disturbed_environment_steps_one_trajectory_at_a_time() {
+    let task = Domain::Lq.sample(3);
+    assert!(task.disturbance_dim() > 0 && !task.lockstep());
+    let policy = LinearGaussianPolicy::zeros(
+        Features::GoalRelativeWithBias,
+        task.state_dim(),
+        vec![0.5; task.action_dim()],
+    )
+    .unwrap();
+    let (scalar, asked) = (run(&task, &policy, 20, false, 1), run(&task, &policy, 20, true, 2));
+    assert_eq!(asked.lane_steps, 0, "no lanes where the environment draws process noise");
+    for (a, b) in asked.trajectories.iter().zip(&scalar.trajectories) {
+        assert_eq!(bits(a), bits(b));
+    }
 }

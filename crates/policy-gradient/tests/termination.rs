@@ -42,6 +42,7 @@ fn staying(task: &AnyTask) -> Option<Vec<f64>> {
         AnyTask::CartPole(t) => Some(lqr_policy(&t.system, &t.goal, t.dt, 1.0, 0.1)),
         AnyTask::Quadrotor(t) => Some(lqr_policy(&t.system, &t.goal, t.dt, 1.0, 1e-4)),
         AnyTask::ThreeLink(_) => None,
+        AnyTask::Lq(t) => Some(t.system.theta_star()),
     }
 }
 
@@ -64,7 +65,8 @@ fn score(task: &AnyTask, theta: Vec<f64>, seed: u64) -> Evaluation {
 
 #[test]
 fn leaving_at_once_scores_below_the_zero_policy_and_below_staying_on_every_system() {
-    for domain in Domain::ALL {
+    // `lq` has no bounds, so nothing leaves it (only a non-finite state ends a trajectory).
+    for domain in Domain::ALL.into_iter().filter(|&d| d != Domain::Lq) {
         for seed in 0..4 {
             let task = domain.sample(seed);
             let zero = score(&task, vec![0.0; (task.state_dim() + 1) * task.action_dim()], seed);
@@ -98,7 +100,8 @@ fn leaving_at_once_scores_below_the_zero_policy_and_below_staying_on_every_syste
 
 #[test]
 fn the_worst_reward_is_below_every_state_inside_the_bounds() {
-    for domain in Domain::ALL {
+    // `lq` has no bounds to have corners (its reward is bounded below by its worst, by a clamp).
+    for domain in Domain::ALL.into_iter().filter(|&d| d != Domain::Lq) {
         let task = domain.sample(11);
         let goal = task.goal().to_vec();
         let worst = task.worst_reward();
@@ -132,6 +135,7 @@ fn bounds_of(task: &AnyTask) -> Vec<f64> {
         AnyTask::ThreeLink(t) => t.bounds.clone(),
         AnyTask::Quadrotor(t) => t.bounds.clone(),
         AnyTask::Linear(t) => t.bounds.clone(),
+        AnyTask::Lq(t) => t.bounds.clone(),
     }
 }
 

@@ -187,6 +187,10 @@ pub struct LearningSection {
     pub training_rates: Vec<f64>,
     /// `trained`: a session's step is this times the task's training rate.
     pub visit_rate: f64,
+    /// `trained`: the longest training step (Euclidean norm); unset, a training step is not
+    /// limited. Optional, and left out of the experiment's fingerprint when unset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub training_max_step: Option<f64>,
 }
 
 /// How a session's `α(t)` comes about.
@@ -239,6 +243,11 @@ pub struct EvaluationSection {
     pub space: SpaceKind,
     /// Whether to run the controls `own_alpha` and `random_basis` beside the curves.
     pub controls: bool,
+    /// On `lq`: every measurement is the closed-form expected average reward (SPEC.md §4)
+    /// instead of `episodes` Monte Carlo episodes. Optional (default false), and left out of
+    /// the experiment's fingerprint when false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub exact: bool,
 }
 
 /// The most rounds of the learning phase a config may ask for.
@@ -489,6 +498,15 @@ impl Experiment {
             positive(&format!("learning.training_rates[{i}]"), r)?;
         }
         positive("learning.visit_rate", self.learning.visit_rate)?;
+        if let Some(max) = self.learning.training_max_step {
+            positive("learning.training_max_step", max)?;
+        }
+        if self.evaluation.exact && self.domain != Domain::Lq {
+            bail!(
+                "key `evaluation.exact` = true: only `lq` has a closed form of its performance (`{}` has none)",
+                self.domain
+            );
+        }
         if self.learning.alpha == AlphaKind::Trained && self.learning.inner_steps != 1 {
             bail!(
                 "key `learning.inner_steps` = {}: with `learning.alpha` = \"trained\" a session takes one step",
@@ -542,11 +560,11 @@ impl Experiment {
         let table = toml::Value::Table(self.ranges.clone());
         let ranges = AnyRanges::deserialize_for(self.domain, table).context("in table `ranges`")?;
         ranges.sample(0).map_err(|e| anyhow::anyhow!("in table `ranges`: {e}"))?;
-        if self.policy.sigma.len() != self.domain.action_dim() {
+        if self.policy.sigma.len() != self.action_dim() {
             bail!(
                 "key `policy.sigma` has {} entries: the domain has {} action dimensions",
                 self.policy.sigma.len(),
-                self.domain.action_dim()
+                self.action_dim()
             );
         }
         if self.policy.initial == InitialPolicy::Lqr {
@@ -559,12 +577,12 @@ impl Experiment {
                     have.join(" and ")
                 );
             }
-            if self.policy.lqr_q.len() != self.domain.state_dim() {
+            if self.policy.lqr_q.len() != self.state_dim() {
                 bail!(
                     "key `policy.lqr_q` has {} entries: `{}` has {} states",
                     self.policy.lqr_q.len(),
                     self.domain,
-                    self.domain.state_dim()
+                    self.state_dim()
                 );
             }
         }
@@ -573,8 +591,31 @@ impl Experiment {
 
     /// `d = n·m` of the domain's policy (features `[x − g, 1]`).
     pub fn dim(&self) -> usize {
-        policy_gradient::Features::GoalRelativeWithBias.dim(self.domain.state_dim())
-            * self.domain.action_dim()
+        policy_gradient::Features::GoalRelativeWithBias.dim(self.state_dim()) * self.action_dim()
+    }
+
+    /// The state dimension of the experiment's tasks: the domain's, or for `lq` the `p` of its
+    /// `ranges` table (where it is a key; its default if that is missing or not a count, which the
+    /// check of the ranges then names).
+    pub fn state_dim(&self) -> usize {
+        match self.domain {
+            Domain::Lq => self
+                .ranges
+                .get("p")
+                .and_then(toml::Value::as_integer)
+                .and_then(|p| usize::try_from(p).ok())
+                .filter(|&p| p <= dynamics::lq::LQ_MAX_P)
+                .unwrap_or_else(|| self.domain.state_dim()),
+            _ => self.domain.state_dim(),
+        }
+    }
+
+    /// The action dimension of the experiment's tasks (for `lq`, its `p`, as the state's).
+    pub fn action_dim(&self) -> usize {
+        match self.domain {
+            Domain::Lq => self.state_dim(),
+            _ => self.domain.action_dim(),
+        }
     }
 }
 

@@ -6,6 +6,8 @@
 pub mod claim;
 pub mod config;
 pub mod earlier;
+#[cfg(test)]
+mod lq_tests;
 pub mod outputs;
 pub mod progress;
 pub mod protocol;

@@ -206,12 +206,16 @@ fn snapshot_json(snapshot: &BasisSnapshot, initial: &[Vec<f64>]) -> serde_json::
 /// Writes `learned.json`: per seed, the basis `L` and every task's `s(t)` and `θ(t) = L s(t)`
 /// at each fraction, each task's `α(t)` as the final learner holds it, and the random basis of
 /// the control with its fitted coefficients.
-pub fn write_learned(dir: &Path, experiment: &Experiment, learned: &[Learned]) -> anyhow::Result<()> {
+pub fn write_learned(
+    dir: &Path,
+    experiment: &super::ValidExperiment,
+    learned: &[Learned],
+) -> anyhow::Result<()> {
     let seeds: Vec<serde_json::Value> = learned
         .iter()
         .enumerate()
-        .map(|(index, l)| {
-            serde_json::json!({
+        .map(|(index, l)| -> anyhow::Result<serde_json::Value> {
+            let mut seed = serde_json::json!({
                 "seed_index": index,
                 "seed": l.seed,
                 "fractions": l.snapshots.bases.iter().map(|b| snapshot_json(b, &l.initial)).collect::<Vec<_>>(),
@@ -224,9 +228,14 @@ pub fn write_learned(dir: &Path, experiment: &Experiment, learned: &[Learned]) -
                     "params": crate::simulate::params(task).unwrap_or(serde_json::Value::Null),
                     "goal": dynamics::Environment::goal(task),
                 })).collect::<Vec<_>>(),
-            })
+            });
+            // The planted span of the run, where its tasks share one (`lq`: `U_j` by rows).
+            if let Some(family) = experiment.ranges().family(l.seed)? {
+                seed["family"] = serde_json::to_value(family)?;
+            }
+            Ok(seed)
         })
-        .collect();
+        .collect::<anyhow::Result<_>>()?;
     let json = serde_json::json!({
         "format": "pg-ella-rs learned.json 1",
         "domain": experiment.domain.name(),

@@ -618,8 +618,12 @@ fn pretrain(phase: &Phase<'_>) -> anyhow::Result<Pretraining> {
         .map(|(t, task)| -> anyhow::Result<(Vec<f64>, f64)> {
             let mut best: Option<(f64, Vec<f64>, f64)> = None;
             for &rate in &learning.training_rates {
+                let step = match learning.training_max_step {
+                    None => StepRule::Fixed { size: rate },
+                    Some(max_norm) => StepRule::FixedClipped { size: rate, max_norm },
+                };
                 let pg = PolicyGradient {
-                    step: StepRule::Fixed { size: rate },
+                    step,
                     ..experiment.base.learner(learning.training_trajectories, learning.training_horizon)
                 };
                 let mut policy = template.clone();
@@ -690,7 +694,14 @@ fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
             .rates
             .iter()
             .map(|rate| PolicyGradient {
-                step: StepRule::Fixed { size: learning.visit_rate * rate },
+                step: match learning.training_max_step {
+                    None => StepRule::Fixed { size: learning.visit_rate * rate },
+                    // A session's step is a fraction of a training step, and so is its limit.
+                    Some(max) => StepRule::FixedClipped {
+                        size: learning.visit_rate * rate,
+                        max_norm: learning.visit_rate * max,
+                    },
+                },
                 ..base.clone()
             })
             .collect(),
@@ -827,7 +838,7 @@ pub fn seed_tasks(
 ) -> anyhow::Result<(u64, Vec<AnyTask>, Vec<Vec<f64>>)> {
     let seed = mix(experiment.seed, SEEDS, seed_index as u64);
     let tasks: Vec<AnyTask> = (0..experiment.tasks)
-        .map(|i| experiment.ranges().sample(task_seed(seed, i)))
+        .map(|i| experiment.ranges().sample_in_run(seed, task_seed(seed, i)))
         .collect::<Result<_, _>>()?;
     let initial = tasks.iter().map(|t| initial_policy(experiment, t)).collect::<anyhow::Result<_>>()?;
     Ok((seed, tasks, initial))
@@ -859,6 +870,9 @@ pub struct CurveInputs<'a> {
     starts: &'a Start,
     /// The seed whose training and evaluation streams the curve uses.
     seed: u64,
+    /// Measurements from the closed form (`lq`), not Monte Carlo; left out of the key when false.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    exact: bool,
 }
 
 impl<'a> CurveInputs<'a> {
@@ -876,6 +890,7 @@ impl<'a> CurveInputs<'a> {
             tasks,
             starts,
             seed,
+            exact: ev.exact,
         }
     }
 
@@ -936,8 +951,19 @@ fn evaluate_tasks_knowing(
     known: &[Known],
     progress: &Progress,
 ) -> anyhow::Result<(Vec<usize>, Vec<Vec<policy_gradient::Evaluation>>)> {
-    let &CurveInputs { iterations, trajectories, horizon, episodes, every, base, sigma, tasks, starts, seed } =
-        inputs;
+    let &CurveInputs {
+        iterations,
+        trajectories,
+        horizon,
+        episodes,
+        every,
+        base,
+        sigma,
+        tasks,
+        starts,
+        seed,
+        exact,
+    } = inputs;
     assert_eq!(known.len(), tasks.len(), "one entry of `known` per task");
     let base = base.learner(trajectories, horizon);
     let template = template(sigma, &tasks[0])?;
@@ -970,10 +996,18 @@ fn evaluate_tasks_knowing(
                 if checkpoints.contains(&it) {
                     let stream =
                         Stream { seed: mix(seed, EVALUATION, it as u64), task: t as u64, iteration: 0 };
-                    values.push(
-                        evaluate_detailed(task, &policy, stream, episodes, horizon)
+                    values.push(match (exact, task) {
+                        (true, AnyTask::Lq(lq)) => policy_gradient::Evaluation {
+                            average_reward: lq.expected_average_reward_of(
+                                &policy.theta,
+                                &policy.sigma,
+                                horizon,
+                            ),
+                            in_bounds: 1.0,
+                        },
+                        _ => evaluate_detailed(task, &policy, stream, episodes, horizon)
                             .with_context(|| format!("evaluating task {t}"))?,
-                    );
+                    });
                 }
                 if it < iterations {
                     let stream =

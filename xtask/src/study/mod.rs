@@ -37,6 +37,7 @@
 //! another variant computed (standard eNAC's, in every variant that changes only the learning
 //! phase) is taken from `DIR/shared/` instead of computed again (SPEC.md §6).
 
+mod dose;
 mod outputs;
 
 use std::path::{Path, PathBuf};
@@ -73,6 +74,23 @@ pub struct Study {
     pub config: PathBuf,
     /// The variants, in the file's order.
     pub variants: Vec<Variant>,
+    /// The dose–response axes, if the file has a `[dose]` table.
+    pub dose: Option<Dose>,
+}
+
+/// A study's `[dose]` table: two dotted experiment keys, the dose along which a benefit is
+/// read (`x`, e.g. `learning.trajectories`) and the key whose values draw one line each
+/// (`series`, e.g. `ranges.rank`), and the variants that are not points of the lines
+/// (`off_grid`, e.g. the arms that change something else). `dose.svg` draws the others; the
+/// dose table of `study.md` lists every variant.
+#[derive(Debug, Clone)]
+pub struct Dose {
+    /// The dose's key.
+    pub x: String,
+    /// The series' key.
+    pub series: String,
+    /// The variants that are not points of the figure's lines.
+    pub off_grid: Vec<String>,
 }
 
 /// One variant: its overrides and the experiment they give.
@@ -88,6 +106,38 @@ pub struct Variant {
     pub overrides: Vec<(String, toml::Value)>,
     /// The validated experiment, with its task ranges.
     pub experiment: ValidExperiment,
+    /// With a `[dose]` table: the variant's values of its two keys, and whether its overrides
+    /// change nothing else (a point of the dose figure).
+    pub dose: Option<DosePoint>,
+}
+
+/// A variant's place on a study's dose axes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DosePoint {
+    /// The value of [`Dose::x`].
+    pub x: f64,
+    /// The value of [`Dose::series`].
+    pub series: f64,
+    /// Whether the variant is a point of the figure's lines (not in `off_grid`).
+    pub on_grid: bool,
+}
+
+/// The number at dotted `key` of `table`, if there is one.
+fn number_at(table: &toml::Table, key: &str) -> Option<f64> {
+    let mut parts = key.split('.').peekable();
+    let mut at = table;
+    while let Some(part) = parts.next() {
+        let value = at.get(part)?;
+        if parts.peek().is_none() {
+            return match value {
+                toml::Value::Integer(i) => Some(*i as f64),
+                toml::Value::Float(f) => Some(*f),
+                _ => None,
+            };
+        }
+        at = value.as_table()?;
+    }
+    None
 }
 
 /// Keys of the study that every variant shares.
@@ -146,9 +196,9 @@ impl Study {
     pub fn parse(text: &str, file: &str) -> anyhow::Result<Self> {
         let table: toml::Table = toml::from_str(text).with_context(|| format!("study {file}"))?;
         for key in table.keys() {
-            if !["name", "why", "config", "seed", "seeds", "variants"].contains(&key.as_str()) {
+            if !["name", "why", "config", "seed", "seeds", "dose", "variants"].contains(&key.as_str()) {
                 bail!(
-                    "study {file}: unknown key `{key}` (expected name, why, config, seed, seeds and [[variants]])"
+                    "study {file}: unknown key `{key}` (expected name, why, config, seed, seeds, [dose] and [[variants]])"
                 );
             }
         }
@@ -187,6 +237,38 @@ impl Study {
         }
         let base_path = resolve(&config, file);
         let base = read_table(&base_path).with_context(|| format!("study {file}: key `config`"))?;
+        let dose = match table.get("dose") {
+            None => None,
+            Some(toml::Value::Table(d)) => {
+                for key in d.keys() {
+                    if !["x", "series", "off_grid"].contains(&key.as_str()) {
+                        bail!("study {file}: [dose]: unknown key `{key}` (expected x, series and off_grid)");
+                    }
+                }
+                let what = format!("study {file}: [dose]");
+                let off_grid = match d.get("off_grid") {
+                    None => Vec::new(),
+                    Some(toml::Value::Array(keys)) => keys
+                        .iter()
+                        .map(|k| k.as_str().map(str::to_string))
+                        .collect::<Option<Vec<_>>>()
+                        .with_context(|| format!("{what}: key `off_grid` must list variant names"))?,
+                    Some(other) => bail!("{what}: key `off_grid` = {other}: must list variant names"),
+                };
+                let dose =
+                    Dose { x: string_key(d, "x", &what)?, series: string_key(d, "series", &what)?, off_grid };
+                for key in [&dose.x, &dose.series] {
+                    if number_at(&base, key).is_none() {
+                        bail!(
+                            "{what}: `{key}` is not a number of the base experiment {}",
+                            base_path.display()
+                        );
+                    }
+                }
+                Some(dose)
+            }
+            Some(other) => bail!("study {file}: key `dose` = {other}: must be a table with x and series"),
+        };
         let mut variants: Vec<Variant> = Vec::with_capacity(entries.len());
         for (index, entry) in entries.iter().enumerate() {
             let toml::Value::Table(entry) = entry else {
@@ -257,9 +339,19 @@ impl Study {
                 experiment =
                     experiment.with_seeds(seeds).with_context(|| format!("{what}: the study's `seeds`"))?;
             }
-            variants.push(Variant { name, why, config: config_path, overrides, experiment });
+            let point = dose.as_ref().map(|d| DosePoint {
+                x: number_at(&experiment_table, &d.x).unwrap_or(f64::NAN),
+                series: number_at(&experiment_table, &d.series).unwrap_or(f64::NAN),
+                on_grid: !d.off_grid.contains(&name),
+            });
+            variants.push(Variant { name, why, config: config_path, overrides, experiment, dose: point });
         }
-        Ok(Self { name, why, config: base_path, variants })
+        if let Some(d) = &dose
+            && let Some(unknown) = d.off_grid.iter().find(|n| !variants.iter().any(|v| &v.name == *n))
+        {
+            bail!("study {file}: [dose]: key `off_grid` names `{unknown}`, which is no variant");
+        }
+        Ok(Self { name, why, config: base_path, variants, dose })
     }
 }
 

@@ -54,6 +54,9 @@ pub struct Row {
     pub threads: Vec<usize>,
     /// The one-line verdict.
     pub verdict: String,
+    /// The variant's point of the study's dose–response, if it has a `[dose]` table.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dose: Option<super::dose::DoseRow>,
 }
 
 impl Row {
@@ -84,6 +87,7 @@ impl Row {
             wall_time_seconds: Spread::of(&timing.per_seed),
             threads: timing.threads.clone(),
             verdict: verdict(&paired.initial, &paired.r#final, own, random),
+            dose: super::dose::DoseRow::new(variant, summary),
         }
     }
 }
@@ -223,6 +227,7 @@ pub fn markdown(study: &Study, rows: &[Row], quick: bool) -> String {
         )
         .unwrap();
     }
+    s.push_str(&super::dose::markdown(study, rows));
     writeln!(s, "\n## Verdicts\n").unwrap();
     for r in rows {
         writeln!(s, "- `{}`: {}.", r.variant, r.verdict).unwrap();
@@ -253,6 +258,7 @@ pub fn write(dir: &Path, study: &Study, rows: &[Row], quick: bool) -> anyhow::Re
     });
     write_atomic(&dir.join("study.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;
     write_atomic(&dir.join("study.md"), markdown(study, rows, quick).as_bytes())?;
+    super::dose::write_figure(dir, study, rows)?;
     write_forest(dir, study, rows)
 }
 
