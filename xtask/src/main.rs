@@ -4,6 +4,7 @@ mod baseline;
 mod bench_report;
 mod cli;
 mod experiment;
+mod fewshot;
 mod io;
 mod reproduce;
 mod simulate;
@@ -26,6 +27,8 @@ enum Command {
     Baseline(baseline::BaselineArgs),
     /// Run the criterion benchmarks and condense them into target/bench-report.json.
     BenchReport(bench_report::BenchReportArgs),
+    /// After a run: does its learned basis help held-out tasks, each given one session?
+    Fewshot(fewshot::FewShotArgs),
     /// Run an experiment (a domain, or all) and write curves, a figure and a report.
     Reproduce(reproduce::ReproduceArgs),
     /// Choose the step size (line search) and k (cross-validation) for a domain.
@@ -42,6 +45,7 @@ fn main() -> anyhow::Result<()> {
     match cli.command {
         Command::Baseline(args) => baseline::run(&args),
         Command::BenchReport(args) => bench_report::run(&args),
+        Command::Fewshot(args) => fewshot::run(&args),
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Study(args) => study::run(&args),
