@@ -8,15 +8,19 @@ Rust code, and compare them with what the run wrote.
 Only the standard library. Per seed, a curve's initial value is its first point, its final value
 its last, its area the trapezoidal mean over the iterations. A paired difference is, per seed,
 one curve's value minus another's; its interval is the mean ± t(0.975, n−1)·s/√n, with the t
-quantile computed here by integrating Student's density. A share (episodes in bounds) gets
+quantile computed here from Student's CDF by the incomplete beta function. A study's verdicts are recomputed
+too: four-way (transfer, negative, equivalent within the study's margin, inconclusive), the
+tests Holm-adjusted over the study's family (SPEC.md §5, "Verdicts"). A share (episodes in bounds) gets
 Wilson's score interval on the effective number of episodes, n_eff = p(1 − p)/v with v the
 variance of the mean over seeds, at most the episodes counted, with the same t quantile; every
 share's interval must lie within [0, 1]. Exits 1 on any disagreement.
 """
 
 import csv
+import functools
 import json
 import math
+import re
 import sys
 from collections import defaultdict
 from pathlib import Path
@@ -24,23 +28,51 @@ from pathlib import Path
 TOLERANCE = 1e-9  # relative: both sides compute the same sums in double precision
 
 
-def t975(df):
-    """The 97.5% quantile of Student's t: bisection on the CDF, the density integrated by
-    Simpson's rule (2,000 panels; the error is far below 1e-10 for df ≥ 1 on [0, 13])."""
-    log_c = math.lgamma((df + 1) / 2) - math.lgamma(df / 2) - 0.5 * math.log(df * math.pi)
+def incomplete_beta(a, b, x):
+    """The regularized incomplete beta function I_x(a, b), by its continued fraction (modified
+    Lentz; Press et al., Numerical Recipes, 6.4), to about 1e-14."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    front = math.exp(math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x))
+    if x > (a + 1) / (a + b + 2):
+        return 1.0 - incomplete_beta(b, a, 1.0 - x)
+    tiny = 1e-300
+    c, d = 1.0, 1.0 - (a + b) * x / (a + 1)
+    d = 1.0 / (d if abs(d) > tiny else tiny)
+    f = d
+    for m in range(1, 10_000):
+        for numerator in (m * (b - m) * x / ((a + 2 * m - 1) * (a + 2 * m)),
+                          -(a + m) * (a + b + m) * x / ((a + 2 * m) * (a + 2 * m + 1))):
+            d = 1.0 + numerator * d
+            d = 1.0 / (d if abs(d) > tiny else tiny)
+            c = 1.0 + numerator / c
+            c = c if abs(c) > tiny else tiny
+            f *= c * d
+        if abs(c * d - 1.0) < 1e-15:
+            break
+    return front * f / a
 
-    def cdf(t):
-        n = 2000
-        h = t / n
-        f = lambda x: math.exp(log_c - (df + 1) / 2 * math.log1p(x * x / df))
-        s = f(0) + f(t) + sum((4 if i % 2 else 2) * f(i * h) for i in range(1, n))
-        return 0.5 + s * h / 3
 
+def t_cdf(t, df):
+    """Student's t CDF, from the incomplete beta function: P(T > |t|) = I_{df/(df+t²)}(df/2, 1/2)/2."""
+    tail = 0.5 * incomplete_beta(df / 2, 0.5, df / (df + t * t))
+    return 1.0 - tail if t >= 0 else tail
+
+
+@functools.lru_cache(maxsize=None)
+def t_quantile(p, df):
     lo, hi = 0.0, 20.0 if df > 1 else 64.0
     for _ in range(80):
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if cdf(mid) < 0.975 else (lo, mid)
+        lo, hi = (mid, hi) if t_cdf(mid, df) < p else (lo, mid)
     return 0.5 * (lo + hi)
+
+
+def t975(df):
+    """The 97.5% quantile of Student's t, by bisection on the CDF."""
+    return t_quantile(0.975, df)
 
 
 def interval(values):
@@ -68,6 +100,69 @@ def share_interval(values, count):
     centre = (p + t2 / (2 * n_eff)) / (1 + t2 / n_eff)
     half = t / (1 + t2 / n_eff) * math.sqrt(p * (1 - p) / n_eff + t2 / (4 * n_eff * n_eff))
     return {"mean": p, "low": min(max(centre - half, 0.0), p), "high": max(min(centre + half, 1.0), p), "n": n}
+
+
+LEVEL, POWER, MAX_SEEDS = 0.05, 0.8, 100_000
+
+
+def standard_error(d):
+    return 0.0 if d["n"] < 2 else (d["high"] - d["mean"]) / t975(d["n"] - 1)
+
+
+def p_values(d, margin):
+    if d["n"] < 2:
+        return 1.0, (None if margin is None else 1.0)
+    se, df = standard_error(d), d["n"] - 1
+    if se == 0.0:
+        return (1.0 if d["mean"] == 0 else 0.0), (None if margin is None else (0.0 if abs(d["mean"]) < margin else 1.0))
+    zero = 2 * (1 - t_cdf(abs(d["mean"] / se), df))
+    if margin is None:
+        return zero, None
+    return zero, max(1 - t_cdf((d["mean"] + margin) / se, df), 1 - t_cdf((margin - d["mean"]) / se, df))
+
+
+def holm(p):
+    m = len(p)
+    order = sorted(range(m), key=lambda i: p[i])
+    adjusted, running = [0.0] * m, 0.0
+    for rank, i in enumerate(order):
+        running = max(running, min(1.0, (m - rank) * p[i]))
+        adjusted[i] = running
+    return adjusted
+
+
+def judge(family, margin):
+    """Four-way verdicts of a family of paired differences (SPEC.md §5, "Verdicts")."""
+    p = [p_values(d, margin) for d in family]
+    zero = holm([x[0] for x in p])
+    equivalence = None if margin is None else holm([x[1] for x in p])
+    out = []
+    for i, d in enumerate(family):
+        eq = None if equivalence is None else equivalence[i]
+        if d["n"] >= 2 and zero[i] < LEVEL and d["mean"] > 0:
+            verdict = "transfer"
+        elif d["n"] >= 2 and zero[i] < LEVEL and d["mean"] < 0:
+            verdict = "negative"
+        elif d["n"] >= 2 and eq is not None and eq < LEVEL:
+            verdict = "equivalent"
+        else:
+            verdict = "inconclusive"
+        df = max(d["n"], 2) - 1
+        se = standard_error(d)
+        seeds = None
+        if margin is not None and d["n"] >= 2:
+            sd = se * math.sqrt(d["n"])
+            detects = lambda n: (t975(n - 1) + t_quantile(POWER, n - 1)) * sd / math.sqrt(n) <= margin
+            if detects(MAX_SEEDS):
+                lo, hi = 2, MAX_SEEDS  # the smallest n that detects lies in [lo, hi]
+                while lo < hi:
+                    mid = (lo + hi) // 2
+                    lo, hi = (lo, mid) if detects(mid) else (mid + 1, hi)
+                seeds = lo
+        out.append({"verdict": verdict, "p_zero": p[i][0], "p_zero_holm": zero[i], "p_equivalence": p[i][1],
+                    "p_equivalence_holm": eq, "minimum_detectable": (t975(df) + t_quantile(POWER, df)) * se,
+                    "seeds_needed": seeds})
+    return out
 
 
 def read_in_bounds(folder):
@@ -165,30 +260,27 @@ def check_run(folder, checker):
             checker.within(f"{folder}: in_bounds {b['curve']} {m}", b[m])
     top = summary["transfer_curve"]
     controls = {"beyond_own_alpha": "own_alpha", "beyond_random_basis": "random_basis"}
+    vs_pg = paired(measures, top, "pg")
+    family = [("jumpstart", vs_pg["initial"]), ("final_vs_enac", vs_pg["final"])]
     for row in summary["transfer"]:
         recomputed = paired(measures, top, controls[row["curve"]])
         for m in ("initial", "final", "area"):
             checker.interval(f"{folder}: {row['curve']} {m}", row[m], recomputed[m])
-
-
-def claim(d):
-    if d["n"] < 2:
-        return None
-    return "yes" if d["low"] > 0 else ("no, below" if d["high"] < 0 else "no, interval contains zero")
-
-
-def source(own, random):
-    if own["low"] > 0 and random["low"] > 0:
-        return "transfer (above own α and a random basis)"
-    if own["low"] > 0:
-        return "above own α but not above a random basis (confinement, not knowledge)"
-    if own["high"] < 0:
-        return "below own α"
-    return "no transfer beyond own α"
+        family += [(f"{row['curve']}_initial", recomputed["initial"]), (f"{row['curve']}_final", recomputed["final"])]
+    margin = None if summary.get("verdict_margin") is None else summary["verdict_margin"]["margin"]
+    judged = judge([d for _, d in family], margin)
+    written = summary.get("verdicts", [])
+    checker.equal(f"{folder}: the verdicts' differences", [w["difference"] for w in written], [n for n, _ in family])
+    for w, want in zip(written, judged):
+        what = f"{folder}: {w['difference']} verdict"
+        checker.equal(what, w["verdict"], want["verdict"])
+        for key in ("p_zero", "p_zero_holm", "p_equivalence", "p_equivalence_holm"):
+            near(checker, f"{what} {key}", w[key], want[key], 1e-6)
 
 
 def check_study(folder, checker):
     study = json.loads((Path(folder) / "study.json").read_text())
+    family = []
     for row in study["rows"]:
         sub = Path(folder) / row["variant"]
         check_run(sub, checker)
@@ -208,21 +300,56 @@ def check_study(folder, checker):
         for m in ("initial", "final", "area"):
             checker.interval(f"{row['variant']}: beyond_own_alpha {m}", row["beyond_own_alpha"][m], own[m])
             checker.interval(f"{row['variant']}: beyond_random_basis {m}", row["beyond_random_basis"][m], rnd[m])
-        if vs_pg["initial"]["n"] < 2:
-            verdict = "one seed: no verdict"
-        else:
-            verdict = (
-                f"jumpstart over eNAC: {claim(vs_pg['initial'])}; final over eNAC: {claim(vs_pg['final'])}; "
-                f"start: {source(own['initial'], rnd['initial'])}; end: {source(own['final'], rnd['final'])}"
-            )
-        checker.equal(f"{row['variant']}: verdict", row["verdict"], verdict)
+        family.extend([vs_pg["initial"], vs_pg["final"], own["initial"], own["final"], rnd["initial"], rnd["final"]])
         summary = json.loads((sub / "summary.json").read_text())
         enac = next(b for b in summary["in_bounds"] if b["curve"] == "pg")
         checker.interval(f"{row['variant']}: enac_in_bounds_final", row["enac_in_bounds_final"], enac["final"])
         checker.within(f"{row['variant']}: enac_in_bounds_final", row["enac_in_bounds_final"])
-        if "start: transfer" in row["verdict"] and own["initial"]["low"] <= 0:
+    check_verdicts(study, family, checker)
+
+
+def near(checker, what, got, want, tolerance):
+    """p-values and detectable effects: the t CDF here is integrated, not statrs', so 1e-6."""
+    checker.checked += 1
+    if (got is None) != (want is None) or (got is not None and abs(got - want) > tolerance):
+        checker.failures += 1
+        print(f"MISMATCH {what}: written {got!r}, recomputed {want!r}")
+
+
+def check_verdicts(study, family, checker):
+    margin = None if study.get("margin") is None else study["margin"]["margin"]
+    judged = judge(family, margin)
+    names = ["jumpstart", "final_vs_enac", ("beyond_own_alpha", 0), ("beyond_own_alpha", 1),
+             ("beyond_random_basis", 0), ("beyond_random_basis", 1)]
+    for r, row in enumerate(study["rows"]):
+        written = row.get("verdicts")
+        if written is None:
             checker.failures += 1
-            print(f"{row['variant']}: claims transfer with beyond own α containing zero")
+            print(f"{row['variant']}: no verdicts")
+            continue
+        for k, name in enumerate(names):
+            w = written[name] if isinstance(name, str) else written[name[0]][name[1]]
+            want = judged[6 * r + k]
+            what = f"{row['variant']}: {name} verdict"
+            checker.equal(what, w["verdict"], want["verdict"])
+            for key in ("p_zero", "p_zero_holm", "p_equivalence", "p_equivalence_holm"):
+                near(checker, f"{what} {key}", w[key], want[key], 1e-6)
+            near(checker, f"{what} minimum_detectable", w["minimum_detectable"], want["minimum_detectable"],
+                 1e-6 * abs(want["minimum_detectable"]) + 1e-15)
+            if (w["seeds_needed"] is None) != (want["seeds_needed"] is None) or (
+                    w["seeds_needed"] is not None and abs(w["seeds_needed"] - want["seeds_needed"]) > 1):
+                checker.failures += 1
+                print(f"MISMATCH {what} seeds_needed: {w['seeds_needed']} vs {want['seeds_needed']}")
+        # The one-line verdict's words (the numbers of an inconclusive one checked above).
+        words = re.sub(r" \(detectable:[^)]*\)", "", row["verdict"])
+        if row["jumpstart"]["n"] < 2:
+            expected = "one seed: no verdict"
+        else:
+            claim = lambda v: {"transfer": "above", "negative": "below"}.get(v, v)
+            j = [x["verdict"] for x in judged[6 * r: 6 * r + 6]]
+            expected = (f"jumpstart over eNAC: {claim(j[0])}; final over eNAC: {claim(j[1])}; "
+                        f"beyond own α: start {j[2]}, end {j[3]}; beyond random basis: start {j[4]}, end {j[5]}")
+        checker.equal(f"{row['variant']}: one-line verdict", words, expected)
 
 
 def main():

@@ -146,6 +146,6 @@ mod tests {
         assert_eq!(Target::All.domains(), Domain::ALL.to_vec());
         let message = Args::try_parse_from(["x", "cartpole"]).unwrap_err().to_string();
         assert!(message.contains("invalid value 'cartpole'"), "{message}");
-        assert!(message.contains("[possible values: sm, cp, 3cp, quad, linear, all]"), "{message}");
+        assert!(message.contains("[possible values: sm, cp, 3cp, quad, linear, lq, all]"), "{message}");
     }
 }

@@ -323,7 +323,15 @@ mod tests {
             let x0: Vec<f64> =
                 meta["initial_state"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
             assert_eq!(&first[2..2 + x0.len()], &x0[..]);
-            assert_eq!(*first.last().unwrap(), task.reward(&x0));
+            // `lq`'s reward is of the state a step reaches, −‖x₁‖² (the second row's state).
+            let rewarded = if domain == Domain::Lq {
+                let second: Vec<f64> =
+                    csv.lines().nth(2).unwrap().split(',').map(|v| v.parse().unwrap()).collect();
+                second[2..2 + x0.len()].to_vec()
+            } else {
+                x0.clone()
+            };
+            assert_eq!(*first.last().unwrap(), task.reward(&rewarded));
         }
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -31,6 +31,21 @@ pub struct Experiment {
     pub evaluation: EvaluationSection,
     /// The parameter ranges tasks are drawn from, and the domain's fixed choices.
     pub ranges: toml::Table,
+    /// The smallest effect of interest of the run's four-way verdicts (SPEC.md §5,
+    /// "Verdicts"). Optional; it changes no number of the run, so it is not serialized and not
+    /// part of the fingerprint (`summary.json` records it beside the verdicts).
+    #[serde(default, skip_serializing)]
+    pub verdict: Option<VerdictSection>,
+}
+
+/// An experiment's `[verdict]` table.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VerdictSection {
+    /// `δ > 0`, in the units of performance.
+    pub margin: f64,
+    /// Why it is that size.
+    pub why: String,
 }
 
 /// The policy's exploration and initialization.
@@ -498,6 +513,9 @@ impl Experiment {
             positive(&format!("learning.training_rates[{i}]"), r)?;
         }
         positive("learning.visit_rate", self.learning.visit_rate)?;
+        if let Some(v) = &self.verdict {
+            positive("verdict.margin", v.margin)?;
+        }
         if let Some(max) = self.learning.training_max_step {
             positive("learning.training_max_step", max)?;
         }

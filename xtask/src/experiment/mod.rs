@@ -13,6 +13,7 @@ pub mod progress;
 pub mod protocol;
 mod state;
 pub mod stats;
+pub mod verdict;
 
 use std::path::Path;
 

@@ -68,6 +68,20 @@ pub struct Summary {
     pub learning_trajectories: Spread,
     /// Sessions of each seed's learning phase (mean and range over seeds).
     pub learning_sessions: Spread,
+    /// The four-way verdicts (SPEC.md §5, "Verdicts") of the transfer curve's differences:
+    /// from eNAC (initial, final) and, with the controls, beyond own α and beyond a random basis
+    /// (initial, final), Holm-adjusted over these, against the experiment's `[verdict]` margin.
+    pub verdicts: Vec<NamedVerdict>,
+}
+
+/// One difference's four-way verdict.
+#[derive(Debug, Clone, Serialize)]
+pub struct NamedVerdict {
+    /// Which difference: `jumpstart`, `final_vs_enac`, `beyond_own_alpha_initial`, ….
+    pub difference: String,
+    /// Its tests and verdict.
+    #[serde(flatten)]
+    pub judged: super::verdict::Judged,
 }
 
 /// A seed's initial, final and area-under-curve performance on one curve.
@@ -114,7 +128,8 @@ pub fn summarize(experiment: &Experiment, curves: &[Curve], learning: &[Learning
         .iter()
         .map(|name| over_seeds(name.clone(), &named(curves, name).map(measures).collect::<Vec<_>>()));
     let (pg, others) = names.split_first().expect("the protocol has a standard eNAC curve");
-    let paired = others.iter().map(|name| paired_difference(curves, name, pg, name)).collect();
+    let paired: Vec<CurveSummary> =
+        others.iter().map(|name| paired_difference(curves, name, pg, name)).collect();
     let transfer_curve = largest_fraction_curve(experiment);
     let transfer = if experiment.evaluation.controls {
         vec![
@@ -139,10 +154,29 @@ pub fn summarize(experiment: &Experiment, curves: &[Curve], learning: &[Learning
             }
         })
         .collect();
+    let at = names.iter().position(|n| *n == transfer_curve).expect("the transfer curve is a curve");
+    let from_enac: &CurveSummary = &paired[at - 1];
+    let mut family = vec![("jumpstart", from_enac.initial), ("final_vs_enac", from_enac.r#final)];
+    if let [own, random] = &transfer[..] {
+        family.extend([
+            ("beyond_own_alpha_initial", own.initial),
+            ("beyond_own_alpha_final", own.r#final),
+            ("beyond_random_basis_initial", random.initial),
+            ("beyond_random_basis_final", random.r#final),
+        ]);
+    }
+    let margin = experiment.verdict.as_ref().map(|v| v.margin);
+    let judged = super::verdict::judge(&family.iter().map(|f| f.1).collect::<Vec<_>>(), margin);
+    let verdicts = family
+        .iter()
+        .zip(judged)
+        .map(|((name, _), judged)| NamedVerdict { difference: (*name).to_string(), judged })
+        .collect();
     Summary {
         curves: summaries.collect(),
         paired,
         transfer,
+        verdicts,
         transfer_curve,
         in_bounds,
         learning_trajectories: Spread::of(
@@ -267,6 +301,8 @@ pub fn write_summary(
         "transfer_curve": summary.transfer_curve,
         "transfer": summary.transfer,
         "in_bounds": summary.in_bounds,
+        "verdicts": summary.verdicts,
+        "verdict_margin": experiment.verdict,
         "learning_phase": {
             "trajectories": summary.learning_trajectories,
             "sessions": summary.learning_sessions,
@@ -752,17 +788,40 @@ fn report_for_enac(experiment: &Experiment, summary: &Summary, timing: &Timing, 
             )
             .unwrap();
         }
-        let beyond = &summary.transfer[0].initial;
-        let verdict = if beyond.n < 2 {
-            "one seed: no verdict"
-        } else if beyond.low > 0.0 && summary.transfer[1].initial.low > 0.0 {
-            "the start carries transfer: above both controls"
-        } else if beyond.low > 0.0 {
-            "the start is above the task's own α but not above a random basis: confinement to a subspace, not knowledge"
-        } else {
-            "no transfer beyond the task's own learning at the start"
-        };
-        writeln!(s, "\nVerdict on the start: {verdict}.").unwrap();
+    }
+    writeln!(s, "\n## Verdicts\n").unwrap();
+    match &experiment.verdict {
+        Some(v) => writeln!(
+            s,
+            "Four-way (SPEC.md §5, \"Verdicts\"), Holm-adjusted over these {} tests, against the smallest effect of interest δ = {} declared in the experiment file: {}.\n",
+            summary.verdicts.len(),
+            v.margin,
+            v.why
+        )
+        .unwrap(),
+        None => writeln!(
+            s,
+            "Four-way (SPEC.md §5, \"Verdicts\"), Holm-adjusted over these {} tests; the experiment file declares no margin, so nothing can be found equivalent.\n",
+            summary.verdicts.len()
+        )
+        .unwrap(),
+    }
+    writeln!(
+        s,
+        "| difference | verdict | p (zero), Holm | p (equivalence), Holm |\n| --- | --- | --- | --- |"
+    )
+    .unwrap();
+    for v in &summary.verdicts {
+        let j = &v.judged;
+        writeln!(
+            s,
+            "| {} | {} | {:.3} | {} |",
+            v.difference,
+            super::verdict::text(j),
+            j.p_zero_holm,
+            j.p_equivalence_holm.map_or_else(|| "—".to_string(), |p| format!("{p:.3}"))
+        )
+        .unwrap();
     }
     writeln!(s, "\n## Can the domain tell learners apart?\n").unwrap();
     let gain = pg.r#final.mean - pg.initial.mean;
@@ -866,9 +925,7 @@ mod tests {
             "{text}"
         );
         assert!(text.contains("| PG-ELLA (100% tasks observed) beats standard eNAC in final performance | no | +0.0000 [+0.0000, +0.0000], contains zero |"), "{text}");
-        assert!(
-            text.contains("Verdict on the start: no transfer beyond the task's own learning at the start."),
-            "{text}"
-        );
+        // Every seed the same difference, 0, within sm.toml's δ = 0.1: equivalent.
+        assert!(text.contains("| beyond_own_alpha_initial | equivalent |"), "{text}");
     }
 }

@@ -76,6 +76,19 @@ pub struct Study {
     pub variants: Vec<Variant>,
     /// The dose–response axes, if the file has a `[dose]` table.
     pub dose: Option<Dose>,
+    /// The smallest effect of interest, from the file's `[verdict]` table.
+    pub margin: Option<Margin>,
+}
+
+/// A study's `[verdict]` table: the smallest effect of interest `δ` (`margin`, in the units of
+/// performance) against which a difference can be found equivalent, and why it is that size.
+/// Declared before the run.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Margin {
+    /// `δ > 0`.
+    pub margin: f64,
+    /// The reason for its size.
+    pub why: String,
 }
 
 /// A study's `[dose]` table: two dotted experiment keys, the dose along which a benefit is
@@ -196,9 +209,11 @@ impl Study {
     pub fn parse(text: &str, file: &str) -> anyhow::Result<Self> {
         let table: toml::Table = toml::from_str(text).with_context(|| format!("study {file}"))?;
         for key in table.keys() {
-            if !["name", "why", "config", "seed", "seeds", "dose", "variants"].contains(&key.as_str()) {
+            if !["name", "why", "config", "seed", "seeds", "dose", "verdict", "variants"]
+                .contains(&key.as_str())
+            {
                 bail!(
-                    "study {file}: unknown key `{key}` (expected name, why, config, seed, seeds, [dose] and [[variants]])"
+                    "study {file}: unknown key `{key}` (expected name, why, config, seed, seeds, [dose], [verdict] and [[variants]])"
                 );
             }
         }
@@ -351,7 +366,28 @@ impl Study {
         {
             bail!("study {file}: [dose]: key `off_grid` names `{unknown}`, which is no variant");
         }
-        Ok(Self { name, why, config: base_path, variants, dose })
+        let margin = match table.get("verdict") {
+            None => None,
+            Some(toml::Value::Table(v)) => {
+                let what = format!("study {file}: [verdict]");
+                for key in v.keys() {
+                    if !["margin", "why"].contains(&key.as_str()) {
+                        bail!("{what}: unknown key `{key}` (expected margin and why)");
+                    }
+                }
+                let margin = match v.get("margin") {
+                    Some(toml::Value::Float(m)) if m.is_finite() && *m > 0.0 => *m,
+                    Some(toml::Value::Integer(m)) if *m > 0 => *m as f64,
+                    Some(other) => bail!("{what}: key `margin` = {other}: must be a finite number > 0"),
+                    None => bail!("{what}: key `margin` is missing"),
+                };
+                Some(Margin { margin, why: string_key(v, "why", &what)? })
+            }
+            Some(other) => {
+                bail!("study {file}: key `verdict` = {other}: must be a table with margin and why")
+            }
+        };
+        Ok(Self { name, why, config: base_path, variants, dose, margin })
     }
 }
 
@@ -486,6 +522,7 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
         );
         return Ok(());
     }
+    outputs::judge(&mut rows, study.margin.as_ref().map(|m| m.margin));
     // The study file last: the folder's description follows what it holds.
     crate::io::write_atomic(&out.join("study.toml"), &file)?;
     outputs::write(&out, &study, &rows, args.run.quick)?;

@@ -9,6 +9,7 @@ use serde::Serialize;
 
 use super::{Study, Variant};
 use crate::experiment::stats::{Interval, Spread};
+use crate::experiment::verdict::{self, Judged, Verdict};
 use crate::experiment::{CurveSummary, Summary, Timing, decimals, reading_text};
 use crate::io::write_atomic;
 
@@ -52,8 +53,10 @@ pub struct Row {
     pub wall_time_seconds: Spread,
     /// The threads the units ran on.
     pub threads: Vec<usize>,
-    /// The one-line verdict.
+    /// The one-line verdict (after [`judge`]).
     pub verdict: String,
+    /// The four-way verdicts of the row's six differences (after [`judge`]).
+    pub verdicts: Option<RowVerdicts>,
     /// The variant's point of the study's dose–response, if it has a `[dose]` table.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dose: Option<super::dose::DoseRow>,
@@ -86,54 +89,75 @@ impl Row {
             learning_trajectories: summary.learning_trajectories,
             wall_time_seconds: Spread::of(&timing.per_seed),
             threads: timing.threads.clone(),
-            verdict: verdict(&paired.initial, &paired.r#final, own, random),
+            verdict: String::new(),
+            verdicts: None,
             dose: super::dose::DoseRow::new(variant, summary),
         }
     }
 }
 
-/// Whether a paired difference supports "better than": its whole 95% interval above zero.
-fn claim(d: &Interval) -> &'static str {
-    if d.low > 0.0 {
-        "yes"
-    } else if d.high < 0.0 {
-        "no, below"
-    } else {
-        "no, interval contains zero"
+/// The six verdicts of a row, each against the study's margin and Holm-adjusted over the
+/// study's family (every row's six).
+#[derive(Debug, Clone, Serialize)]
+pub struct RowVerdicts {
+    /// PG-ELLA − eNAC, initial (the jumpstart).
+    pub jumpstart: Judged,
+    /// PG-ELLA − eNAC, final.
+    pub final_vs_enac: Judged,
+    /// PG-ELLA − own α, initial and final.
+    pub beyond_own_alpha: [Judged; 2],
+    /// PG-ELLA − random basis, initial and final.
+    pub beyond_random_basis: [Judged; 2],
+}
+
+/// A claim against eNAC in words: above, below, equivalent or inconclusive.
+fn claim(j: &Judged) -> String {
+    match j.verdict {
+        Verdict::Transfer => "above".to_string(),
+        Verdict::Negative => "below".to_string(),
+        _ => verdict::text(j),
     }
 }
 
-/// Transfer is claimed only when the difference from both controls lies above zero.
-fn transfer(own: &Interval, random: &Interval) -> &'static str {
-    if own.low > 0.0 && random.low > 0.0 {
-        "transfer (above own α and a random basis)"
-    } else if own.low > 0.0 {
-        "above own α but not above a random basis (confinement, not knowledge)"
-    } else if own.high < 0.0 {
-        "below own α"
-    } else {
-        "no transfer beyond own α"
+/// Judges every row's six differences as one family against `margin` (SPEC.md §5,
+/// "Verdicts"), and writes each row's verdicts and its one-line verdict.
+pub fn judge(rows: &mut [Row], margin: Option<f64>) {
+    let family: Vec<Interval> = rows
+        .iter()
+        .flat_map(|r| {
+            [
+                r.jumpstart,
+                r.final_vs_enac,
+                r.beyond_own_alpha.initial,
+                r.beyond_own_alpha.r#final,
+                r.beyond_random_basis.initial,
+                r.beyond_random_basis.r#final,
+            ]
+        })
+        .collect();
+    let judged = verdict::judge(&family, margin);
+    for (row, j) in rows.iter_mut().zip(judged.chunks(6)) {
+        let v = RowVerdicts {
+            jumpstart: j[0],
+            final_vs_enac: j[1],
+            beyond_own_alpha: [j[2], j[3]],
+            beyond_random_basis: [j[4], j[5]],
+        };
+        row.verdict = if row.jumpstart.n < 2 {
+            "one seed: no verdict".to_string()
+        } else {
+            format!(
+                "jumpstart over eNAC: {}; final over eNAC: {}; beyond own α: start {}, end {}; beyond random basis: start {}, end {}",
+                claim(&v.jumpstart),
+                claim(&v.final_vs_enac),
+                verdict::text(&v.beyond_own_alpha[0]),
+                verdict::text(&v.beyond_own_alpha[1]),
+                verdict::text(&v.beyond_random_basis[0]),
+                verdict::text(&v.beyond_random_basis[1]),
+            )
+        };
+        row.verdicts = Some(v);
     }
-}
-
-/// The one-line verdict: the paper's two claims against eNAC, then where the difference comes
-/// from at the start and at the end.
-pub fn verdict(
-    jumpstart: &Interval,
-    r#final: &Interval,
-    own: &CurveSummary,
-    random: &CurveSummary,
-) -> String {
-    if jumpstart.n < 2 {
-        return "one seed: no verdict".to_string();
-    }
-    format!(
-        "jumpstart over eNAC: {}; final over eNAC: {}; start: {}; end: {}",
-        claim(jumpstart),
-        claim(r#final),
-        transfer(&own.initial, &random.initial),
-        transfer(&own.r#final, &random.r#final)
-    )
 }
 
 fn fmt(d: &Interval) -> String {
@@ -229,6 +253,10 @@ pub fn markdown(study: &Study, rows: &[Row], quick: bool) -> String {
     }
     s.push_str(&super::dose::markdown(study, rows));
     writeln!(s, "\n## Verdicts\n").unwrap();
+    match &study.margin {
+        Some(m) => writeln!(s, "Four-way verdicts (SPEC.md §5), Holm-adjusted over the study's {} tests, against the smallest effect of interest δ = {} declared in the study file: {}\n", 6 * rows.len(), m.margin, m.why).unwrap(),
+        None => writeln!(s, "Four-way verdicts (SPEC.md §5), Holm-adjusted over the study's {} tests; the study file declares no margin, so nothing can be found equivalent.\n", 6 * rows.len()).unwrap(),
+    }
     for r in rows {
         writeln!(s, "- `{}`: {}.", r.variant, r.verdict).unwrap();
     }
@@ -254,7 +282,8 @@ pub fn write(dir: &Path, study: &Study, rows: &[Row], quick: bool) -> anyhow::Re
         "config": super::shown(&study.config),
         "rows": rows,
         "statistics": "per seed, the PG-ELLA curve of the largest fraction (transfer_curve) minus pg (jumpstart, final_vs_enac, area_vs_enac), minus own_alpha (beyond_own_alpha) and minus random_basis (beyond_random_basis), on the same tasks; then the mean and 95% confidence interval (Student's t) over seeds. enac_in_bounds_final is a share, with Wilson's score interval on the effective number of episodes (as summary.json's in_bounds), within [0, 1]; learning_trajectories and wall_time_seconds are the mean, min and max over seeds. Performance is the mean over tasks of the average reward over evaluation episodes; area is the trapezoidal mean over the evaluation iterations.",
-        "verdict_rule": "a claim holds where its paired interval lies above zero; transfer is claimed where both beyond_own_alpha and beyond_random_basis lie above zero",
+        "margin": study.margin,
+        "verdict_rule": "each of a row's six differences (jumpstart, final_vs_enac, beyond_own_alpha and beyond_random_basis, initial and final) gets one of four verdicts, its tests Holm-adjusted over the study's family of every row's six: transfer (the two-sided t-test of a zero mean rejects at 5%, the mean above zero), negative (it rejects, the mean below zero), equivalent (two one-sided t-tests reject |mean| ≥ margin at 5%), inconclusive (none of these; minimum_detectable is the effect the data could have detected at 80% power, two-sided 5%, and seeds_needed the seeds with which the margin would be); the standard error is the interval's, (high − mean)/t(0.975, n − 1); in the one-line verdict, above and below stand for transfer and negative against eNAC",
     });
     write_atomic(&dir.join("study.json"), serde_json::to_string_pretty(&json)?.as_bytes())?;
     write_atomic(&dir.join("study.md"), markdown(study, rows, quick).as_bytes())?;
@@ -363,22 +392,57 @@ mod tests {
         CurveSummary { curve: String::new(), initial, r#final, area: initial }
     }
 
+    fn row(jumpstart: Interval, own: CurveSummary, random: CurveSummary) -> Row {
+        let spread = Spread { mean: 1.0, min: 1.0, max: 1.0, n: 5 };
+        Row {
+            variant: "v".into(),
+            why: None,
+            config: String::new(),
+            overrides: Vec::new(),
+            reading: String::new(),
+            transfer_curve: "pgella_100".into(),
+            jumpstart,
+            final_vs_enac: jumpstart,
+            area_vs_enac: jumpstart,
+            beyond_own_alpha: own,
+            beyond_random_basis: random,
+            final_performance: jumpstart,
+            enac_final_performance: jumpstart,
+            area: jumpstart,
+            enac_in_bounds_final: jumpstart,
+            learning_trajectories: spread,
+            wall_time_seconds: spread,
+            threads: vec![1],
+            verdict: String::new(),
+            verdicts: None,
+            dose: None,
+        }
+    }
+
     #[test]
-    fn transfer_is_never_claimed_where_beyond_own_alpha_contains_zero() {
-        let above = iv(0.3, 0.1, 0.5);
-        let zero = iv(0.1, -0.1, 0.3);
-        let below = iv(-0.3, -0.5, -0.1);
-        let v = verdict(&above, &zero, &summary(zero, zero), &summary(above, above));
+    fn a_row_gets_the_four_way_verdicts_of_its_family() {
+        // Standard errors of 0.01 (t(4) = 2.776): far above, far below, near zero.
+        let t = crate::experiment::stats::t975(4);
+        let at = |mean: f64| iv(mean, mean - 0.01 * t, mean + 0.01 * t);
+        let mut rows = vec![row(at(0.3), summary(at(0.0), at(-0.3)), summary(at(0.3), at(0.001)))];
+        judge(&mut rows, Some(0.1));
         assert_eq!(
-            v,
-            "jumpstart over eNAC: yes; final over eNAC: no, interval contains zero; start: no transfer beyond own α; end: no transfer beyond own α"
+            rows[0].verdict,
+            "jumpstart over eNAC: above; final over eNAC: above; beyond own α: start equivalent, end negative; beyond random basis: start transfer, end equivalent"
         );
-        let v = verdict(&above, &above, &summary(above, below), &summary(zero, above));
-        assert!(v.contains("start: above own α but not above a random basis"), "{v}");
-        assert!(v.contains("end: below own α"), "{v}");
-        let v = verdict(&above, &above, &summary(above, above), &summary(above, above));
-        assert!(v.ends_with("start: transfer (above own α and a random basis); end: transfer (above own α and a random basis)"), "{v}");
+        let v = rows[0].verdicts.as_ref().unwrap();
+        assert_eq!(v.beyond_own_alpha[0].verdict, Verdict::Equivalent);
+        // Without a margin, nothing is equivalent: the near-zero differences are inconclusive,
+        // with what the data could have detected.
+        judge(&mut rows, None);
+        assert!(
+            rows[0].verdict.contains("beyond own α: start inconclusive (detectable: "),
+            "{}",
+            rows[0].verdict
+        );
         let one = Interval { mean: 1.0, low: 1.0, high: 1.0, n: 1 };
-        assert_eq!(verdict(&one, &one, &summary(one, one), &summary(one, one)), "one seed: no verdict");
+        let mut single = vec![row(one, summary(one, one), summary(one, one))];
+        judge(&mut single, Some(0.1));
+        assert_eq!(single[0].verdict, "one seed: no verdict");
     }
 }
