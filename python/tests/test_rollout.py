@@ -86,3 +86,22 @@ def test_estimate_refuses_mismatched_logs():
         pgella.estimate("enac", np.zeros(3), np.ones(1), env.goal, states, actions[:3], rewards, terminated, 20, -1.0)
     with pytest.raises(pgella.PgellaError, match="unknown method"):
         pgella.estimate("npg", np.zeros(3), np.ones(1), env.goal, states, actions, rewards, terminated, 20, -1.0)
+
+
+@pytest.mark.parametrize("trajectories, horizon", [(10**12, 5), (5, 10**10), (2**33, 2**33)])
+def test_sizes_past_the_limits_are_an_error_not_an_abort(trajectories, horizon):
+    with pytest.raises(pgella.PgellaError, match="is too large"):
+        pgella.rollout("sm", 0, np.zeros(3), np.ones(1), trajectories, horizon=horizon)
+
+
+def test_a_huge_k_is_an_error_naming_k():
+    with pytest.raises(pgella.PgellaError, match="`k`"):
+        pgella.Learner(3, 10**6, 1e-3, 1e-5)
+
+
+def test_an_estimate_over_a_huge_horizon_is_an_error_not_an_abort():
+    env = pgella.envs.make("sm")
+    out = pgella.rollout("sm", 0, np.zeros(3), np.ones(1), 4, 20)
+    states, actions, rewards, terminated = logged(out)
+    with pytest.raises(pgella.PgellaError, match="is too large"):
+        pgella.estimate("enac", np.zeros(3), np.ones(1), env.goal, states, actions, rewards, terminated, 10**12, -1.0)

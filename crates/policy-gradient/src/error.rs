@@ -51,6 +51,17 @@ pub enum Error {
     /// The batch is empty.
     #[error("the batch holds no trajectories")]
     EmptyBatch,
+    /// A request would hold more numbers than [`crate::MAX_BATCH_ENTRIES`]: refused before
+    /// anything is allocated.
+    #[error("{what} = {value} is too large: a batch holds at most {limit} numbers")]
+    TooLarge {
+        /// Which size (`"trajectories × (2d + n²)"`, `"horizon × (n + 2m)"`, …).
+        what: &'static str,
+        /// Its value (saturated at `u128::MAX`).
+        value: u128,
+        /// The limit.
+        limit: usize,
+    },
     /// An estimator's own setting is out of range (eNAC's ridge, the Hessian's ridge).
     #[error("invalid estimator setting: {what} = {value}: must be finite and ≥ 0")]
     InvalidEstimator {

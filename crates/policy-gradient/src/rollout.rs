@@ -81,6 +81,31 @@ pub struct TrajectorySummary {
     pub terminated: bool,
 }
 
+/// The most numbers a batch's summaries, or one trajectory's records, may hold: 2²⁸ (2 GiB of
+/// `f64`). A rollout or a batch from logs that would need more is [`crate::Error::TooLarge`],
+/// checked with overflow-free products before anything is allocated.
+pub const MAX_BATCH_ENTRIES: usize = 1 << 28;
+
+/// Whether `factors` multiply to at most [`MAX_BATCH_ENTRIES`] (in `u128`, so no product wraps).
+fn bounded(what: &'static str, factors: &[usize]) -> crate::Result<()> {
+    let value = factors.iter().fold(1u128, |acc, &f| acc.saturating_mul(f as u128));
+    if value <= MAX_BATCH_ENTRIES as u128 {
+        Ok(())
+    } else {
+        Err(crate::Error::TooLarge { what, value, limit: MAX_BATCH_ENTRIES })
+    }
+}
+
+/// The sizes a batch of `count` trajectories of `horizon` steps allocates for a policy of `d`
+/// parameters over `n` features and `m` actions: the summaries (`2d + n²` each) and the
+/// per-trajectory records (`n + 2m` per step).
+fn check_sizes(count: usize, horizon: usize, d: usize, n: usize, m: usize) -> crate::Result<()> {
+    let per_summary = (2 * d as u128 + (n as u128) * (n as u128)).min(usize::MAX as u128) as usize;
+    bounded("trajectories × (2d + n²)", &[count, per_summary])?;
+    bounded("horizon × (n + 2m)", &[horizon, n.saturating_add(m.saturating_mul(2))])?;
+    bounded("trajectories × horizon", &[count, horizon])
+}
+
 impl TrajectorySummary {
     fn new(d: usize, n: usize) -> Self {
         Self {
@@ -159,7 +184,8 @@ impl Batch {
     /// An empty batch for `count` trajectories of `horizon` steps.
     pub fn new(count: usize, horizon: usize, gamma: f64) -> Self {
         Self {
-            trajectories: Vec::with_capacity(count),
+            // A capacity hint only: a count past the limits is refused by the rollout, not here.
+            trajectories: Vec::with_capacity(count.min(1 << 16)),
             horizon,
             gamma,
             lockstep: true,
@@ -227,6 +253,7 @@ impl Batch {
         if !(gamma.is_finite() && worst_reward.is_finite()) {
             return Err(crate::Error::InvalidPolicy { what: "γ and the worst reward must be finite" });
         }
+        check_sizes(trajectories.len(), horizon, policy.dim(), n, m)?;
         let mut batch = Self::new(trajectories.len(), horizon, gamma);
         let mut record = Record {
             features: vec![0.0; n * horizon],
@@ -393,6 +420,7 @@ pub fn rollout<E: Environment + ?Sized, F: FeatureMap>(
 ) -> crate::Result<()> {
     check_fit(env, policy)?;
     let (n, d) = (policy.n, policy.dim());
+    check_sizes(count, batch.horizon, d, n, policy.m)?;
     batch.trajectories.resize_with(count, || TrajectorySummary::new(d, n));
     let (horizon, gamma, summaries) = (batch.horizon, batch.gamma, batch.summaries);
     let what = (horizon, gamma, summaries);
@@ -455,6 +483,9 @@ pub fn rollout_recorded<E: Environment + ?Sized, F: FeatureMap>(
     check_fit(env, policy)?;
     let (n, d) = (policy.n, policy.dim());
     let (horizon, gamma, summaries) = (batch.horizon, batch.gamma, batch.summaries);
+    check_sizes(count, horizon, d, n, policy.m)?;
+    // The records: every step's state and action, for every trajectory.
+    bounded("trajectories × horizon × (p + m + 1)", &[count, horizon, env.state_dim() + policy.m + 1])?;
     batch.trajectories.resize_with(count, || TrajectorySummary::new(d, n));
     let mut recorded = vec![Trajectory::default(); count];
     let scratch = || Scratch::<_, 1>::new(env, n, horizon, false);
