@@ -36,12 +36,15 @@ pub enum Error {
     #[error("basis system: {0}")]
     System(linalg_kron::Error),
     /// The coefficient lasso failed.
-    #[error("task `{task}`: coefficient lasso failed: {source}")]
+    #[error("task `{task}`: coefficient lasso failed: {source}{cause}")]
     Lasso {
         /// The task key.
         task: String,
         /// The cause.
         source: lasso::Error,
+        /// The input whose scale made it fail, where that is the reason (empty otherwise): `"; Γ's
+        /// largest entry is 1e300 …"`.
+        cause: String,
     },
     /// The base learner failed.
     #[error("task `{task}`: base learner failed: {source}")]

@@ -292,6 +292,25 @@ fn sizes_past_the_limits_are_refused_before_anything_is_allocated() {
 }
 
 #[test]
+fn a_lasso_that_fails_on_an_inputs_scale_names_the_input() {
+    let mut learner = learner(3, 2, 1e-3, 1e-5);
+    let alpha = [0.3, -0.2, 0.5];
+    let plain = Mat::<f64>::identity(3, 3);
+    for t in 0..3 {
+        learner.update(&format!("warm{t}"), &[0.1 * f64::from(t), 0.2, -0.3], plain.as_ref()).unwrap();
+    }
+    let huge = Mat::from_fn(3, 3, |i, j| if i == j { 1e300 } else { 0.0 });
+    let message = learner.update("t", &alpha, huge.as_ref()).unwrap_err().to_string();
+    assert!(
+        message.contains("coefficient lasso failed") && message.contains("Γ's largest entry is 1e300"),
+        "{message}"
+    );
+    assert!(message.contains("rescale Γ"), "{message}");
+    // A Γ of ordinary scale gives no such words, and the session goes through.
+    learner.update("t", &alpha, plain.as_ref()).unwrap();
+}
+
+#[test]
 fn configuration_errors_name_the_field() {
     let err = |c: Config| c.check().unwrap_err().to_string();
     assert!(err(Config::new(0, 1e-3, 1e-5)).contains("`k`"));
