@@ -213,6 +213,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         writeln!(csv, ",reward")?;
         let mut scratch = task.scratch();
         let mut a = vec![0.0; m];
+        let mut xi = vec![0.0; task.disturbance_dim()];
         let scale = args.system.random_action_scale();
         let mut phi = vec![0.0; chosen.as_ref().map_or(0, |c| c.policy.n)];
         for h in 0..args.steps {
@@ -227,7 +228,9 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             }
             let row_state = x.clone();
             // Process noise (`lq`), from the same stream after the step's actions; none elsewhere.
-            let xi: Vec<f64> = (0..task.disturbance_dim()).map(|_| StandardNormal.sample(&mut rng)).collect();
+            for v in &mut xi {
+                *v = StandardNormal.sample(&mut rng);
+            }
             let outcome = task.step_disturbed(&mut x, &a, &xi, &mut scratch);
             write!(csv, "{h},{}", h as f64 * task.dt())?;
             for v in row_state.iter().chain(&a) {

@@ -127,3 +127,30 @@ fn bad_ranges_are_named() {
     assert!(message(LqRanges { radius: [0.5, 1.2], ..LqRanges::default() }).contains("range `radius`"));
     assert!(message(LqRanges { w: -1.0, ..LqRanges::default() }).contains("`w` = -1"));
 }
+
+#[test]
+fn a_diverging_policy_ends_at_a_non_finite_state_and_earns_the_floor_after() {
+    // A gain of 1e100 on every state: x grows by about 1e100 a step and leaves f64 by step 4.
+    let task = Domain::Lq.sample(1);
+    let p = task.state_dim();
+    let mut theta = vec![0.0; p * (p + 1)];
+    for j in 0..p {
+        theta[j * (p + 1) + j] = 1e100;
+    }
+    let mut policy = LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, p, vec![0.5; p]).unwrap();
+    policy.theta = theta;
+    let mut batch = Batch { summaries: Summaries::Rewards, ..Batch::new(8, HORIZON, 1.0) };
+    rollout(&task, &policy, Stream { seed: 3, task: 0, iteration: 0 }, 8, &mut batch).unwrap();
+    let worst = dynamics::lq::LQ_WORST_REWARD;
+    assert_eq!(task.worst_reward(), worst);
+    for t in &batch.trajectories {
+        assert!(t.terminated && t.steps < HORIZON, "steps {}", t.steps);
+        // Every step earns at least the floor, and the steps after the end earn it exactly.
+        let after = (HORIZON - t.steps) as f64 * worst / HORIZON as f64;
+        assert!(
+            t.average_reward.is_finite() && t.average_reward >= worst && t.average_reward <= after,
+            "{}",
+            t.average_reward
+        );
+    }
+}

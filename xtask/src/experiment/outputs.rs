@@ -329,7 +329,8 @@ fn git_revision() -> Option<String> {
     out.status.success().then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
 }
 
-const COLORS: [RGBColor; 7] = [
+/// The curves' colours, standard eNAC's (black) first; the dose figure uses the rest.
+pub const COLORS: [RGBColor; 7] = [
     RGBColor(0, 0, 0),
     RGBColor(31, 119, 180),
     RGBColor(44, 160, 44),

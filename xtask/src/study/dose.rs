@@ -14,8 +14,8 @@ use serde::Serialize;
 
 use super::outputs::Row;
 use super::{Study, Variant};
+use crate::experiment::Summary;
 use crate::experiment::stats::Interval;
-use crate::experiment::{Summary, decimals};
 use crate::io::write_atomic;
 
 /// One variant's point of the dose–response.
@@ -71,14 +71,6 @@ impl DoseRow {
     }
 }
 
-fn signed(d: &Interval) -> String {
-    if d.n < 2 {
-        return format!("{:+.4} (one seed)", d.mean);
-    }
-    let p = decimals(d);
-    format!("{:+.p$} [{:+.p$}, {:+.p$}]", d.mean, d.low, d.high)
-}
-
 /// The dose table of `study.md`.
 pub fn markdown(study: &Study, rows: &[Row]) -> String {
     let Some(dose) = &study.dose else { return String::new() };
@@ -104,7 +96,7 @@ pub fn markdown(study: &Study, rows: &[Row]) -> String {
             if r.on_grid { " •" } else { "" },
             r.x,
             r.series,
-            signed(&r.benefit),
+            super::outputs::signed(&r.benefit),
             r.alpha_gap.map_or_else(|| "—".to_string(), |g| format!("{g:.4}")),
             shown(r.predicted)
         )
@@ -112,15 +104,6 @@ pub fn markdown(study: &Study, rows: &[Row]) -> String {
     }
     s
 }
-
-const PALETTE: [RGBColor; 6] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-];
 
 /// `dose.svg`: the benefit against the dose (log scale), one line per series with its 95% band,
 /// and a dashed zero line.
@@ -170,7 +153,9 @@ pub fn write_figure(dir: &Path, study: &Study, rows: &[Row]) -> anyhow::Result<(
             BLACK.stroke_width(1),
         ))?;
         for (i, value) in series.iter().enumerate() {
-            let color = PALETTE[i % PALETTE.len()];
+            // The curves' palette, less its black (eNAC's).
+            let palette = &crate::experiment::outputs::COLORS[1..];
+            let color = palette[i % palette.len()];
             let mut line: Vec<&DoseRow> = points.iter().copied().filter(|r| r.series == *value).collect();
             line.sort_by(|a, b| a.x.total_cmp(&b.x));
             let band: Vec<(f64, f64)> = line

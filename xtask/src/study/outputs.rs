@@ -160,7 +160,8 @@ pub fn judge(rows: &mut [Row], margin: Option<f64>) {
     }
 }
 
-fn fmt(d: &Interval) -> String {
+/// A signed difference with its interval, to the decimals its width asks for.
+pub(super) fn signed(d: &Interval) -> String {
     if d.n < 2 {
         return format!("{:+.4} (one seed)", d.mean);
     }
@@ -230,13 +231,13 @@ pub fn markdown(study: &Study, rows: &[Row], quick: bool) -> String {
             "| `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             r.variant,
             fmt_spread(&r.learning_trajectories, 0),
-            fmt(&r.jumpstart),
-            fmt(&r.beyond_own_alpha.initial),
-            fmt(&r.beyond_random_basis.initial),
-            fmt(&r.final_vs_enac),
-            fmt(&r.beyond_own_alpha.r#final),
-            fmt(&r.beyond_random_basis.r#final),
-            fmt(&r.area_vs_enac),
+            signed(&r.jumpstart),
+            signed(&r.beyond_own_alpha.initial),
+            signed(&r.beyond_random_basis.initial),
+            signed(&r.final_vs_enac),
+            signed(&r.beyond_own_alpha.r#final),
+            signed(&r.beyond_random_basis.r#final),
+            signed(&r.area_vs_enac),
             fmt_plain(&r.final_performance, 4),
             fmt_plain(
                 &Interval {
