@@ -13,7 +13,10 @@ too: four-way (transfer, negative, equivalent within the study's margin, inconcl
 tests Holm-adjusted over the study's family (SPEC.md §5, "Verdicts"). A share (episodes in bounds) gets
 Wilson's score interval on the effective number of episodes, n_eff = p(1 − p)/v with v the
 variance of the mean over seeds, at most the episodes counted, with the same t quantile; every
-share's interval must lie within [0, 1]. Exits 1 on any disagreement.
+share's interval must lie within [0, 1]. A run's diagnostics (SPEC.md §6) are recomputed from
+learned.json and curves_by_task.csv: every task's ‖α − θ‖²_Γ and ĝᵀ(θ − α) from its Γ(t), ĝ(t),
+α(t) and start, and their means, the noise and the gap to standard eNAC's end over seeds (a gap
+to an optimum, on lq, is left to scripts/check_lq.py's closed form). Exits 1 on any disagreement.
 """
 
 import csv
@@ -276,6 +279,62 @@ def check_run(folder, checker):
         checker.equal(what, w["verdict"], want["verdict"])
         for key in ("p_zero", "p_zero_holm", "p_equivalence", "p_equivalence_holm"):
             near(checker, f"{what} {key}", w[key], want[key], 1e-6)
+    check_diagnostics(folder, summary, checker)
+
+
+def fraction_name(fraction):
+    percent = f"{fraction * 100:.6f}".rstrip("0").rstrip(".")
+    return f"pgella_{percent}"
+
+
+def check_diagnostics(folder, summary, checker):
+    """learned.json's per-task projection and first-order terms from its Γ(t), ĝ(t), α(t) and
+    starts, and summary.json's diagnostics from them and the curves (SPEC.md §6)."""
+    written = summary.get("diagnostics")
+    if written is None:
+        return
+    learned = json.loads((Path(folder) / "learned.json").read_text())
+    enac_end = {}
+    with open(Path(folder) / "curves_by_task.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            if row["curve"] == "pg":
+                key = (int(row["seed"]), int(row["task"]))
+                it = int(row["iteration"])
+                if key not in enac_end or it > enac_end[key][0]:
+                    enac_end[key] = (it, float(row["avg_reward"]))
+
+    def terms(snapshot, seed, diagnostics):
+        quad, linear = [], []
+        for task, diag in zip(snapshot["tasks"], diagnostics["tasks"]):
+            alpha, theta = seed["own_alpha"][task["task"]], task["theta"]
+            e = [a - b for a, b in zip(alpha, theta)]
+            gamma = diag["hessian"]
+            q = sum(e[r] * gamma[r][c] * e[c] for r in range(len(e)) for c in range(len(e)))
+            g = sum(gi * (b - a) for gi, a, b in zip(diag["gradient"], alpha, theta))
+            checker.close(f"{folder}: seed {seed['seed_index']} task {task['task']} projection", task["projection"], q)
+            checker.close(f"{folder}: seed {seed['seed_index']} task {task['task']} first_order", task["first_order"], g)
+            quad.append(q)
+            linear.append(g)
+        return sum(quad) / len(quad), sum(linear) / len(linear)
+
+    per_seed = defaultdict(list)
+    for seed in learned["seeds"]:
+        diagnostics = seed["diagnostics"]
+        top = next(f for f in seed["fractions"] if fraction_name(f["fraction"]) == summary["transfer_curve"])
+        projection, first_order = terms(top, seed, diagnostics)
+        random_projection, random_first_order = terms(seed["random_basis"], seed, diagnostics)
+        noise = [t["alpha_noise"] for t in diagnostics["tasks"] if t["alpha_noise"] is not None]
+        per_seed["alpha_noise"].append(sum(noise) / len(noise))
+        per_seed["projection"].append(projection)
+        per_seed["first_order"].append(first_order)
+        per_seed["random_projection"].append(random_projection)
+        per_seed["random_first_order"].append(random_first_order)
+        if written["gap_reference"] == "enac_end":
+            gaps = [enac_end[(seed["seed_index"], t["task"])][1] - t["value"] for t in diagnostics["tasks"]]
+            per_seed["gap"].append(sum(gaps) / len(gaps))
+            per_seed["noise_share"].append(per_seed["alpha_noise"][-1] / per_seed["gap"][-1])
+    for key, values in per_seed.items():
+        checker.interval(f"{folder}: diagnostics {key}", written[key], interval(values))
 
 
 def check_study(folder, checker):

@@ -6,6 +6,7 @@ mod cli;
 mod experiment;
 mod fewshot;
 mod io;
+mod phase;
 mod reproduce;
 mod simulate;
 mod study;
@@ -29,6 +30,8 @@ enum Command {
     BenchReport(bench_report::BenchReportArgs),
     /// After a run: does its learned basis help held-out tasks, each given one session?
     Fewshot(fewshot::FewShotArgs),
+    /// After runs: place them on the diagram of where transfer can appear (the noise of α(t) against its gap).
+    Phase(phase::PhaseArgs),
     /// Run an experiment (a domain, or all) and write curves, a figure and a report.
     Reproduce(reproduce::ReproduceArgs),
     /// Choose the step size (line search) and k (cross-validation) for a domain.
@@ -46,6 +49,7 @@ fn main() -> anyhow::Result<()> {
         Command::Baseline(args) => baseline::run(&args),
         Command::BenchReport(args) => bench_report::run(&args),
         Command::Fewshot(args) => fewshot::run(&args),
+        Command::Phase(args) => phase::run(&args),
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Study(args) => study::run(&args),

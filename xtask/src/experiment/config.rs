@@ -263,6 +263,12 @@ pub struct EvaluationSection {
     /// the experiment's fingerprint when false.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub exact: bool,
+    /// Every basis's `s(t)` fitted again, when the basis is taken, to each task's `α(t)`,
+    /// `Γ(t)` against that basis (the final `L` for the fraction 1), instead of the `s(t)` of
+    /// the task's last session: tells a stale `s(t)` from what projecting onto `L` loses.
+    /// Optional (default false), and left out of the experiment's fingerprint when false.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub refit_s: bool,
 }
 
 /// The most rounds of the learning phase a config may ask for.

@@ -5,6 +5,9 @@
 
 pub mod claim;
 pub mod config;
+pub mod diagnostics;
+#[cfg(test)]
+mod diagnostics_tests;
 pub mod earlier;
 #[cfg(test)]
 mod lq_tests;
@@ -57,7 +60,8 @@ pub fn run_experiment(
         return Ok(None);
     };
     progress.finish();
-    let summary = outputs::summarize(experiment, &curves, &learning);
+    let mut summary = outputs::summarize(experiment, &curves, &learning);
+    summary.diagnostics = outputs::summarize_diagnostics(experiment, &curves, &learned);
     outputs::write_curves(out, &curves)?;
     outputs::write_curves_by_task(out, &curves)?;
     outputs::write_learned(out, experiment, &learned)?;

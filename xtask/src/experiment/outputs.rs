@@ -8,6 +8,7 @@ use plotters::prelude::*;
 use serde::Serialize;
 
 use super::config::{AlphaKind, Experiment, SpaceKind, fraction_names};
+use super::diagnostics::{self, Diagnostics};
 use super::protocol::{
     BasisSnapshot, Curve, Learned, LearningSummary, OWN_ALPHA, RANDOM_BASIS_CURVE, Timing, curve_names,
 };
@@ -72,6 +73,8 @@ pub struct Summary {
     /// from eNAC (initial, final) and, with the controls, beyond own α and beyond a random basis
     /// (initial, final), Holm-adjusted over these, against the experiment's `[verdict]` margin.
     pub verdicts: Vec<NamedVerdict>,
+    /// What explains them (SPEC.md §6, "Diagnostics"), when every seed's state has them.
+    pub diagnostics: Option<diagnostics::RunSummary>,
 }
 
 /// One difference's four-way verdict.
@@ -173,6 +176,7 @@ pub fn summarize(experiment: &Experiment, curves: &[Curve], learning: &[Learning
         .map(|((name, _), judged)| NamedVerdict { difference: (*name).to_string(), judged })
         .collect();
     Summary {
+        diagnostics: None,
         curves: summaries.collect(),
         paired,
         transfer,
@@ -218,23 +222,48 @@ fn rows(basis: &[f64], d: usize) -> Vec<Vec<f64>> {
 }
 
 /// One snapshot's basis and, per task, `s(t)` (null if not observed) and the `θ(t)` eNAC
-/// starts from.
-fn snapshot_json(snapshot: &BasisSnapshot, initial: &[Vec<f64>]) -> serde_json::Value {
-    let d = initial.first().map_or(0, Vec::len);
+/// starts from; with the seed's diagnostics, also `‖α(t) − θ(t)‖²_Γ(t)` (`projection`) and
+/// `ĝ(t)ᵀ(θ(t) − α(t))` (`first_order`) against the final `α(t)`, `Γ(t)` and `ĝ(t)`.
+fn snapshot_json(snapshot: &BasisSnapshot, l: &Learned) -> serde_json::Value {
+    let d = l.initial.first().map_or(0, Vec::len);
     let tasks: Vec<serde_json::Value> = snapshot
         .coefficients
         .iter()
-        .zip(initial)
+        .zip(&l.initial)
         .enumerate()
         .map(|(t, (s, init))| {
-            let theta = s.as_ref().map_or_else(
+            let theta: Vec<f64> = s.as_ref().map_or_else(
                 || init.clone(),
                 |s| (0..d).map(|i| (0..s.len()).map(|j| snapshot.basis[i + j * d] * s[j]).sum()).collect(),
             );
-            serde_json::json!({ "task": t, "observed": s.is_some(), "s": s, "theta": theta })
+            let mut task = serde_json::json!({ "task": t, "observed": s.is_some(), "s": s, "theta": theta });
+            if let Some(diagnostics) = &l.snapshots.diagnostics {
+                let alpha = &l.snapshots.own_alpha[t];
+                task["projection"] = diagnostics::projection(alpha, &diagnostics.hessians[t], &theta).into();
+                task["first_order"] =
+                    diagnostics::first_order(&diagnostics.gradients[t], alpha, &theta).into();
+            }
+            task
         })
         .collect();
     serde_json::json!({ "fraction": snapshot.fraction, "basis": rows(&snapshot.basis, d), "tasks": tasks })
+}
+
+/// A seed's diagnostics per task: `Γ(t)` (`d` rows of `d`), `ĝ(t)`, `J(α(t))` and the noise
+/// of `α(t)` (null where a repeat diverged).
+fn diagnostics_json(diagnostics: &Diagnostics, d: usize) -> serde_json::Value {
+    let tasks: Vec<serde_json::Value> = (0..diagnostics.gradients.len())
+        .map(|t| {
+            serde_json::json!({
+                "task": t,
+                "hessian": rows(&diagnostics.hessians[t], d),
+                "gradient": diagnostics.gradients[t],
+                "value": diagnostics.values[t],
+                "alpha_noise": diagnostics.noise[t],
+            })
+        })
+        .collect();
+    serde_json::json!({ "repeats": diagnostics::REPEATS, "tasks": tasks })
 }
 
 /// Writes `learned.json`: per seed, the basis `L` and every task's `s(t)` and `θ(t) = L s(t)`
@@ -252,9 +281,9 @@ pub fn write_learned(
             let mut seed = serde_json::json!({
                 "seed_index": index,
                 "seed": l.seed,
-                "fractions": l.snapshots.bases.iter().map(|b| snapshot_json(b, &l.initial)).collect::<Vec<_>>(),
+                "fractions": l.snapshots.bases.iter().map(|b| snapshot_json(b, l)).collect::<Vec<_>>(),
                 "own_alpha": l.snapshots.own_alpha,
-                "random_basis": snapshot_json(&l.snapshots.random, &l.initial),
+                "random_basis": snapshot_json(&l.snapshots.random, l),
                 "initial_theta": l.initial,
                 "tasks": l.tasks.iter().enumerate().map(|(t, task)| serde_json::json!({
                     "task": t,
@@ -263,6 +292,9 @@ pub fn write_learned(
                     "goal": dynamics::Environment::goal(task),
                 })).collect::<Vec<_>>(),
             });
+            if let Some(diagnostics) = &l.snapshots.diagnostics {
+                seed["diagnostics"] = diagnostics_json(diagnostics, experiment.dim());
+            }
             // The planted span of the run, where its tasks share one (`lq`: `U_j` by rows).
             if let Some(family) = experiment.ranges().family(l.seed)? {
                 seed["family"] = serde_json::to_value(family)?;
@@ -271,17 +303,60 @@ pub fn write_learned(
         })
         .collect::<anyhow::Result<_>>()?;
     let json = serde_json::json!({
-        "format": "pg-ella-rs learned.json 1",
+        "format": "pg-ella-rs learned.json 2",
         "domain": experiment.domain.name(),
         "d": experiment.dim(),
         "k": experiment.learning.k,
-        "layout": "θ = vec(Θ) of d = n·m entries, column-major: action j's n feature weights are θ[j·n .. (j+1)·n], features [x − g, 1]; basis: d rows of k columns (L[i][j]); s: k coefficients, null for a task not observed at that fraction; theta: the policy eNAC starts from on that task, L s(t), or initial_theta for a task not observed; own_alpha: α(t) per task as the final learner holds it; random_basis: the control's random L with s fitted by the same lasso; tasks: each task's seed for the config's ranges (cargo xtask simulate <domain> --policy learned.json --task T rebuilds it and runs θ(t)), its system parameters and goal",
+        "layout": "θ = vec(Θ) of d = n·m entries, column-major: action j's n feature weights are θ[j·n .. (j+1)·n], features [x − g, 1]; basis: d rows of k columns (L[i][j]); s: k coefficients, null for a task not observed at that fraction; theta: the policy eNAC starts from on that task, L s(t), or initial_theta for a task not observed; own_alpha: α(t) per task as the final learner holds it; random_basis: the control's random L with s fitted by the same lasso; tasks: each task's seed for the config's ranges (cargo xtask simulate <domain> --policy learned.json --task T rebuilds it and runs θ(t)), its system parameters and goal; diagnostics (SPEC.md §6): per task Γ(t) (d rows of d), ĝ(t) (the gradient of the measured average reward at α(t)), value J(α(t)) and alpha_noise (what the spread of α(t) over repeated productions costs in J); per task of each fraction and of random_basis, projection ‖α(t) − θ‖²_Γ(t) and first_order ĝ(t)ᵀ(θ − α(t)) for its θ",
         "seeds": seeds,
     });
     write_atomic(
         &dir.join("learned.json"),
         named_base(experiment, &serde_json::to_string_pretty(&json)?).as_bytes(),
     )
+}
+
+/// The run's diagnostics over seeds (`None` if a seed's state predates them).
+pub fn summarize_diagnostics(
+    experiment: &Experiment,
+    curves: &[Curve],
+    learned: &[Learned],
+) -> Option<diagnostics::RunSummary> {
+    let transfer = largest_fraction_curve(experiment);
+    let seeds: Option<Vec<diagnostics::SeedInputs<'_>>> = learned
+        .iter()
+        .enumerate()
+        .map(|(seed, l)| {
+            let pg = curves.iter().find(|c| c.seed == seed && c.name == curve_names(experiment)[0])?;
+            let at = fraction_names(&experiment.evaluation.fractions).iter().position(|n| *n == transfer)?;
+            let reference = l
+                .tasks
+                .iter()
+                .zip(&pg.by_task)
+                .map(|(task, values)| match (experiment.evaluation.exact, task) {
+                    (true, dynamics::AnyTask::Lq(lq)) => lq.expected_average_reward_of(
+                        &lq.system.theta_star(),
+                        &experiment.policy.sigma,
+                        experiment.evaluation.horizon,
+                    ),
+                    _ => values[values.len() - 1],
+                })
+                .collect();
+            Some(diagnostics::SeedInputs {
+                diagnostics: l.snapshots.diagnostics.as_ref()?,
+                alpha: &l.snapshots.own_alpha,
+                reference,
+                transfer_start: l.snapshots.bases[at].parameters(&l.initial),
+                random_start: l.snapshots.random.parameters(&l.initial),
+            })
+        })
+        .collect();
+    let reference = if experiment.evaluation.exact && experiment.domain == dynamics::Domain::Lq {
+        "optimum"
+    } else {
+        "enac_end"
+    };
+    seeds.filter(|s| !s.is_empty()).map(|s| diagnostics::summarize(&s, reference))
 }
 
 /// Writes `summary.json`.
@@ -303,6 +378,7 @@ pub fn write_summary(
         "in_bounds": summary.in_bounds,
         "verdicts": summary.verdicts,
         "verdict_margin": experiment.verdict,
+        "diagnostics": summary.diagnostics,
         "learning_phase": {
             "trajectories": summary.learning_trajectories,
             "sessions": summary.learning_sessions,
@@ -653,6 +729,59 @@ pub fn decimals(d: &Interval) -> usize {
     (1.0 - half.log10().floor()).clamp(4.0, 8.0) as usize
 }
 
+/// An interval with signs, at the precision its width asks for.
+fn fmt_signed(d: &Interval) -> String {
+    if d.n < 2 {
+        return format!("{:+.4} (one seed)", d.mean);
+    }
+    let p = decimals(d);
+    format!("{:+.p$} [{:+.p$}, {:+.p$}]", d.mean, d.low, d.high)
+}
+
+/// The report's diagnostics table (SPEC.md §6, "Diagnostics").
+fn write_diagnostics(s: &mut String, d: &diagnostics::RunSummary, summary: &Summary) {
+    let reference = match d.gap_reference {
+        "optimum" => "its optimum (closed form)",
+        _ => "standard eNAC's final value (a lower bound on the gap to the optimum)",
+    };
+    writeln!(
+        s,
+        "\n## Diagnostics\n\nWhat explains the verdicts (SPEC.md §6, \"Diagnostics\"): per task, from the final learner's `α(t)`, `Γ(t)` and the gradient `ĝ(t)` of the measured reward at `α(t)`; the mean over tasks per seed, then the mean and 95% interval over seeds. `θ` is the start of `{}` (or of the random basis).\n",
+        summary.transfer_curve
+    )
+    .unwrap();
+    writeln!(s, "| diagnostic | value |\n| --- | --- |").unwrap();
+    let rows = [
+        ("noise of `α(t)`: what removing its spread alone could gain", &d.alpha_noise),
+        (&*format!("gap of `α(t)` to {reference}"), &d.gap),
+        ("noise share (noise over gap, per seed)", &d.noise_share),
+        ("first-order term `ĝᵀ(θ − α)`", &d.first_order),
+        ("`‖α − θ‖²_Γ`", &d.projection),
+        ("first-order term, random basis", &d.random_first_order),
+        ("`‖α − θ‖²_Γ`, random basis", &d.random_projection),
+    ];
+    for (what, value) in rows {
+        writeln!(s, "| {what} | {} |", fmt_signed(value)).unwrap();
+    }
+    if let Some(own) = summary.transfer.first() {
+        writeln!(
+            s,
+            "| measured: `{}` minus `own_alpha`, initial | {} |",
+            summary.transfer_curve,
+            fmt_signed(&own.initial)
+        )
+        .unwrap();
+    }
+    if d.tasks_without_noise > 0 {
+        writeln!(
+            s,
+            "\n{} tasks have no noise estimate: a repeat of their `α(t)` diverged.",
+            d.tasks_without_noise
+        )
+        .unwrap();
+    }
+}
+
 /// The report's text.
 /// The texts of the outputs are written for the paper's base learner, eNAC; this names the
 /// configured one in them (`base.estimator`), so that a REINFORCE run's report, figure and
@@ -823,6 +952,9 @@ fn report_for_enac(experiment: &Experiment, summary: &Summary, timing: &Timing, 
             j.p_equivalence_holm.map_or_else(|| "—".to_string(), |p| format!("{p:.3}"))
         )
         .unwrap();
+    }
+    if let Some(d) = &summary.diagnostics {
+        write_diagnostics(&mut s, d, summary);
     }
     writeln!(s, "\n## Can the domain tell learners apart?\n").unwrap();
     let gain = pg.r#final.mean - pg.initial.mean;

@@ -24,6 +24,7 @@ use super::config::{
     AlphaKind, BaseSection, Experiment, FirstVisitKind, InitialPolicy, SpaceKind, ValidExperiment,
     fraction_names,
 };
+use super::diagnostics::{self, Diagnostics, Production};
 use super::progress::Progress;
 use super::state::{self, load, save};
 
@@ -76,7 +77,7 @@ pub fn curve_names(experiment: &Experiment) -> Vec<String> {
 }
 
 /// The policy template of a task: features `[x − g, 1]`, the exploration `sigma`, `θ = 0`.
-fn template(sigma: &[f64], task: &AnyTask) -> anyhow::Result<LinearGaussianPolicy> {
+pub(crate) fn template(sigma: &[f64], task: &AnyTask) -> anyhow::Result<LinearGaussianPolicy> {
     Ok(LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, task.state_dim(), sigma.to_vec())?)
 }
 
@@ -139,7 +140,7 @@ impl BasisSnapshot {
     }
 
     /// `θ(t) = L s(t)` per task, and `initial[t]` for a task not observed.
-    fn parameters(&self, initial: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    pub fn parameters(&self, initial: &[Vec<f64>]) -> Vec<Vec<f64>> {
         let d = initial.first().map_or(0, Vec::len);
         self.coefficients
             .iter()
@@ -255,6 +256,22 @@ pub struct Snapshots {
     /// Trajectories the learning phase sampled, the training of `alpha = "trained"` included.
     pub trajectories: u64,
     time: UnitTime,
+    /// What explains the verdicts: per task `Γ(t)`, `ĝ(t)`, `J(α(t))` and `α(t)`'s noise.
+    /// Absent from state written before diagnostics existed; [`run_shard`] then computes the
+    /// learning phase again, checks it gives the saved result, and adds them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diagnostics: Option<Diagnostics>,
+}
+
+impl Snapshots {
+    /// Whether two learning phases learned the same (their diagnostics and times aside).
+    fn same_learning(&self, other: &Self) -> bool {
+        self.bases == other.bases
+            && self.own_alpha == other.own_alpha
+            && self.random == other.random
+            && self.sessions == other.sessions
+            && self.trajectories == other.trajectories
+    }
 }
 
 /// Each task's trained policy and training rate (`alpha = "trained"`).
@@ -489,7 +506,8 @@ pub fn run_shard(
         let snapshots = claim::exclusive(
             &locks.join(format!("seed{seed_index}-learning.lock")),
             true,
-            || load::<Snapshots>(&done, resume, fingerprint),
+            // A saved phase without diagnostics is not done: `learning_phase` adds them.
+            || Ok(load::<Snapshots>(&done, resume, fingerprint)?.filter(|s| s.diagnostics.is_some())),
             || learning_phase(&phase),
         )?
         .expect("waited for");
@@ -618,14 +636,7 @@ fn pretrain(phase: &Phase<'_>) -> anyhow::Result<Pretraining> {
         .map(|(t, task)| -> anyhow::Result<(Vec<f64>, f64)> {
             let mut best: Option<(f64, Vec<f64>, f64)> = None;
             for &rate in &learning.training_rates {
-                let step = match learning.training_max_step {
-                    None => StepRule::Fixed { size: rate },
-                    Some(max_norm) => StepRule::FixedClipped { size: rate, max_norm },
-                };
-                let pg = PolicyGradient {
-                    step,
-                    ..experiment.base.learner(learning.training_trajectories, learning.training_horizon)
-                };
+                let pg = training_learner(experiment, rate);
                 let mut policy = template.clone();
                 policy.theta.clone_from(&phase.initial[t]);
                 let mut batch = pg.batch();
@@ -666,20 +677,82 @@ fn pretrain(phase: &Phase<'_>) -> anyhow::Result<Pretraining> {
     Ok(result)
 }
 
-/// The basis, and every task's coefficients, as the learner holds them now.
-fn snapshot(learner: &Learner, fraction: f64, tasks: usize) -> BasisSnapshot {
-    let basis = linalg_kron::column_major(learner.basis());
-    let coefficients =
-        (0..tasks).map(|t| learner.task(&format!("task{t}")).map(|s| s.coefficients.clone())).collect();
-    BasisSnapshot { fraction, basis, coefficients }
+/// The base learner of `alpha = "trained"`'s training at `rate`.
+fn training_learner(experiment: &Experiment, rate: f64) -> PolicyGradient<AnyEstimator> {
+    let learning = &experiment.learning;
+    let step = match learning.training_max_step {
+        None => StepRule::Fixed { size: rate },
+        Some(max_norm) => StepRule::FixedClipped { size: rate, max_norm },
+    };
+    PolicyGradient {
+        step,
+        ..experiment.base.learner(learning.training_trajectories, learning.training_horizon)
+    }
 }
 
+/// The basis, and every task's coefficients, as the learner holds them now: the `s(t)` of each
+/// task's last session, or with `refit` (`evaluation.refit_s`) `s(t)` fitted again to its
+/// `α(t)`, `Γ(t)` against this basis, by the learner's own lasso.
+fn snapshot(learner: &Learner, fraction: f64, tasks: usize, refit: bool) -> anyhow::Result<BasisSnapshot> {
+    let basis = linalg_kron::column_major(learner.basis());
+    let mu = learner.config().get().mu;
+    let options = learner.config().get().lasso_options();
+    let d = learner.dim();
+    let coefficients = (0..tasks)
+        .map(|t| {
+            let Some(state) = learner.task(&format!("task{t}")) else { return Ok(None) };
+            if !refit {
+                return Ok(Some(state.coefficients.clone()));
+            }
+            fit_coefficients(
+                learner.basis(),
+                &state.alpha,
+                faer::MatRef::from_column_major_slice(&state.hessian, d, d),
+                mu,
+                Some(&state.coefficients),
+                &options,
+            )
+            .map(Some)
+            .with_context(|| format!("refitting task {t}'s s(t) against the basis (evaluation.refit_s)"))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    Ok(BasisSnapshot { fraction, basis, coefficients })
+}
+
+/// A seed's learning phase, from its saved result if there is one. A saved result of state
+/// written before diagnostics existed is computed again (from the saved pre-training, if any),
+/// checked to be the same learning bit for bit, and saved with its diagnostics and its first
+/// computation's time.
 fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
-    let (experiment, tasks, seed) = (phase.experiment, phase.tasks, phase.seed);
     let done_path = with_suffix(&phase.prefix, ".json");
-    if let Some(s) = load::<Snapshots>(&done_path, phase.resume, phase.fingerprint)? {
-        return Ok(s);
+    let earlier = load::<Snapshots>(&done_path, phase.resume, phase.fingerprint)?;
+    if let Some(s) = earlier.as_ref().filter(|s| s.diagnostics.is_some()) {
+        return Ok(s.clone());
     }
+    if earlier.is_some() {
+        phase.progress.log(&format!(
+            "{}: saved before diagnostics existed; computing the learning phase again for them",
+            done_path.display()
+        ));
+    }
+    let mut snapshots = compute_learning_phase(phase)?;
+    if let Some(earlier) = earlier {
+        if !earlier.same_learning(&snapshots) {
+            bail!(
+                "{}: the learning phase computed again for its diagnostics differs from the saved one; the code no longer reproduces this run (remove the folder, or run it with the version that wrote it)",
+                done_path.display()
+            );
+        }
+        snapshots.time = earlier.time;
+    }
+    save(&done_path, phase.fingerprint, &snapshots)?;
+    let _ = std::fs::remove_file(with_suffix(&phase.prefix, ".ckpt"));
+    let _ = std::fs::remove_file(with_suffix(&phase.prefix, "-progress.json"));
+    Ok(snapshots)
+}
+
+fn compute_learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
+    let (experiment, tasks, seed) = (phase.experiment, phase.tasks, phase.seed);
     let learning = &experiment.learning;
     let pretraining = match learning.alpha {
         AlphaKind::OneStep => None,
@@ -761,7 +834,7 @@ fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
         for &(fraction, needed) in &thresholds {
             let reached = if needed == tasks.len() { start == order.len() } else { observed >= needed };
             if reached && !bases.iter().any(|b: &BasisSnapshot| b.fraction == fraction) {
-                bases.push(snapshot(&learner, fraction, tasks.len()));
+                bases.push(snapshot(&learner, fraction, tasks.len(), experiment.evaluation.refit_s)?);
             }
         }
         progress.advance(1);
@@ -806,18 +879,39 @@ fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
     }
     let trajectories = (order.len() * learning.inner_steps * learning.trajectories) as u64
         + pretraining.as_ref().map_or(0, |p| p.trajectories);
-    let snapshots = Snapshots {
+    progress.phase("diagnostics: Γ(t), ĝ(t) and the noise of α(t)", tasks.len() as u64);
+    let production = match &pretraining {
+        None => Production::Session { base: &visit_base, inner_steps: learning.inner_steps },
+        Some(p) => Production::Training {
+            learners: p.rates.iter().map(|&rate| training_learner(experiment, rate)).collect(),
+            initial: phase.initial,
+            iterations: learning.training_iterations,
+        },
+    };
+    let hessians = (0..tasks.len())
+        .map(|t| learner.task(&format!("task{t}")).map(|s| s.hessian.clone()))
+        .collect::<Option<_>>()
+        .context("every task is observed by the end")?;
+    let inputs = diagnostics::Inputs {
+        experiment,
+        tasks,
+        seed,
+        template: &template,
+        alpha: &own_alpha,
+        hessians,
+        measurement: mix(seed, EVALUATION, 0),
+        progress,
+    };
+    let diagnostics = diagnostics::measure(inputs, &production)?;
+    Ok(Snapshots {
         bases: ordered,
         own_alpha,
         random: BasisSnapshot { fraction: 1.0, basis: basis_r, coefficients: coefficients_r },
         sessions: order.len(),
         trajectories,
         time: unit_time(seconds() + pretraining.as_ref().map_or(0.0, |p| p.seconds)),
-    };
-    save(&done_path, phase.fingerprint, &snapshots)?;
-    let _ = std::fs::remove_file(&checkpoint);
-    let _ = std::fs::remove_file(&progress_path);
-    Ok(snapshots)
+        diagnostics: Some(diagnostics),
+    })
 }
 
 fn with_suffix(prefix: &Path, suffix: &str) -> PathBuf {

@@ -36,6 +36,10 @@ pub struct DoseRow {
     /// On `lq` with `k ≥ k*`: the benefit if all of `α`'s gap were isotropic noise that a
     /// `k`-dimensional basis removes but for the share `(k + k(d − k)/T)/d`.
     pub predicted: Option<f64>,
+    /// The measured noise of `α(t)` (SPEC.md §6, "Diagnostics"), mean over seeds.
+    pub alpha_noise: Option<f64>,
+    /// `predicted` with that noise in place of the whole gap.
+    pub predicted_from_noise: Option<f64>,
 }
 
 /// `J*` of an `lq` experiment, `−(Σσ² + p w²)`, and its planted rank; `None` elsewhere.
@@ -52,13 +56,12 @@ impl DoseRow {
         let own = summary.curves.iter().find(|c| c.curve == crate::experiment::protocol::OWN_ALPHA)?;
         let e = &variant.experiment;
         let alpha_gap = optimum(variant).map(|(best, _)| best - own.initial.mean);
-        let predicted = optimum(variant).and_then(|(_, rank)| {
+        let removed = optimum(variant).and_then(|(_, rank)| {
             let (k, d, t) = (e.learning.k as f64, e.dim() as f64, e.tasks as f64);
-            (e.learning.k >= rank).then(|| {
-                let kept = (k + k * (d - k) / t) / d;
-                (1.0 - kept) * alpha_gap.unwrap_or(0.0)
-            })
+            (e.learning.k >= rank).then(|| 1.0 - (k + k * (d - k) / t) / d)
         });
+        let predicted = removed.map(|r| r * alpha_gap.unwrap_or(0.0));
+        let alpha_noise = summary.diagnostics.as_ref().map(|d| d.alpha_noise.mean);
         Some(Self {
             variant: variant.name.clone(),
             x: point.x,
@@ -67,6 +70,8 @@ impl DoseRow {
             benefit: summary.transfer.first()?.initial,
             alpha_gap,
             predicted,
+            alpha_noise,
+            predicted_from_noise: removed.zip(alpha_noise).map(|(r, n)| r * n),
         })
     }
 }
@@ -81,24 +86,28 @@ pub fn markdown(study: &Study, rows: &[Row]) -> String {
          per seed; mean and 95% interval), against `{}`, one line per `{}` in `dose.svg` (the variants marked •; the \
          others are arms of their own). On `lq` the optimum is known: the gap is J* − J(α), own α's distance to it, and the \
          prediction is the benefit if all of that gap were isotropic noise, of which a basis of k ≥ k* columns keeps \
-         the share (k + k(d − k)/T)/d.\n",
+         the share (k + k(d − k)/T)/d. α's noise is measured (SPEC.md §6, \"Diagnostics\"): what the spread of α(t) \
+         over repeated productions costs in J, the part of the gap a basis can remove; the last column is the \
+         prediction with it in place of the whole gap.\n",
         dose.x, dose.series
     )
     .unwrap();
-    writeln!(s, "| variant | `{}` | `{}` | beyond own α (initial) | own α's gap | predicted |\n| --- | --- | --- | --- | --- | --- |", dose.x, dose.series)
+    writeln!(s, "| variant | `{}` | `{}` | beyond own α (initial) | own α's gap | predicted | α's noise | predicted from the noise |\n| --- | --- | --- | --- | --- | --- | --- | --- |", dose.x, dose.series)
         .unwrap();
     let shown = |v: Option<f64>| v.map_or_else(|| "—".to_string(), |v| format!("{v:+.4}"));
     for r in rows.iter().filter_map(|r| r.dose.as_ref()) {
         writeln!(
             s,
-            "| `{}`{} | {} | {} | {} | {} | {} |",
+            "| `{}`{} | {} | {} | {} | {} | {} | {} | {} |",
             r.variant,
             if r.on_grid { " •" } else { "" },
             r.x,
             r.series,
             super::outputs::signed(&r.benefit),
             r.alpha_gap.map_or_else(|| "—".to_string(), |g| format!("{g:.4}")),
-            shown(r.predicted)
+            shown(r.predicted),
+            r.alpha_noise.map_or_else(|| "—".to_string(), |g| format!("{g:.4}")),
+            shown(r.predicted_from_noise)
         )
         .unwrap();
     }
