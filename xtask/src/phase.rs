@@ -108,6 +108,11 @@ pub fn run(args: &PhaseArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// A value at three significant digits, in scientific notation when small.
+fn num(v: f64) -> String {
+    if v != 0.0 && v.abs() < 1e-3 { format!("{v:.2e}") } else { format!("{v:.4}") }
+}
+
 fn table(points: &[Point]) -> String {
     let mut s = String::new();
     writeln!(s, "| run | gap of α(t) | noise of α(t) | noise share | first-order term | measured beyond own α (initial) |").unwrap();
@@ -115,17 +120,17 @@ fn table(points: &[Point]) -> String {
     for p in points {
         writeln!(
             s,
-            "| `{}` | {:.4} [{:.4}, {:.4}] | {:.5} [{:.5}, {:.5}] | {:.4} | {:+.5} | {} |",
+            "| `{}` | {} [{}, {}] | {} [{}, {}] | {} | {} | {} |",
             p.label,
-            p.gap[0],
-            p.gap[1],
-            p.gap[2],
-            p.noise[0],
-            p.noise[1],
-            p.noise[2],
-            p.share,
-            p.first_order,
-            p.measured.map_or_else(|| "—".to_string(), |m| format!("{m:+.5}"))
+            num(p.gap[0]),
+            num(p.gap[1]),
+            num(p.gap[2]),
+            num(p.noise[0]),
+            num(p.noise[1]),
+            num(p.noise[2]),
+            num(p.share),
+            num(p.first_order),
+            p.measured.map_or_else(|| "—".to_string(), num)
         )
         .unwrap();
     }

@@ -271,6 +271,12 @@ pub struct EvaluationSection {
     pub refit_s: bool,
 }
 
+/// The experiment's optional keys (dotted): each has a default and is left out of the
+/// fingerprint at it, so an experiment file may omit it and a study may still set it. A test
+/// holds this list to the keys the serialized experiment drops at their defaults.
+pub const OPTIONAL_KEYS: [&str; 4] =
+    ["base.estimator", "learning.training_max_step", "evaluation.exact", "evaluation.refit_s"];
+
 /// The most rounds of the learning phase a config may ask for.
 pub const MAX_PASSES: usize = 1000;
 

@@ -114,3 +114,35 @@ fn a_runs_tasks_lie_in_the_span_its_learned_json_records() {
     let (other_seed, _, _) = seed_tasks(&other, 0).unwrap();
     assert_ne!(other.ranges().family(other_seed).unwrap(), Some(family));
 }
+
+/// The dotted keys of a serialized experiment's tables (not `ranges`, which is the domain's).
+fn keys(value: &serde_json::Value, prefix: &str, out: &mut Vec<String>) {
+    if let serde_json::Value::Object(map) = value {
+        for (k, v) in map {
+            let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+            if v.is_object() && key != "ranges" {
+                keys(v, &key, out);
+            } else {
+                out.push(key);
+            }
+        }
+    }
+}
+
+/// `OPTIONAL_KEYS` is exactly the keys the serialized experiment drops at their defaults: an
+/// `lq` experiment with every option set serializes them all, and the SM file without them.
+#[test]
+fn the_optional_keys_are_the_ones_left_out_at_their_defaults() {
+    let mut all: Experiment = lq().into_inner();
+    all.base.estimator = super::config::EstimatorKind::Reinforce;
+    all.evaluation.refit_s = true;
+    let mut with = Vec::new();
+    keys(&serde_json::to_value(&all).unwrap(), "", &mut with);
+    let mut without = Vec::new();
+    keys(&serde_json::to_value(&*ValidExperiment::parse(&sm_text()).unwrap()).unwrap(), "", &mut without);
+    let mut dropped: Vec<String> = with.into_iter().filter(|k| !without.contains(k)).collect();
+    dropped.sort();
+    let mut listed: Vec<String> = super::config::OPTIONAL_KEYS.iter().map(|k| (*k).to_string()).collect();
+    listed.sort();
+    assert_eq!(dropped, listed);
+}

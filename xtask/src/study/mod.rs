@@ -407,8 +407,9 @@ fn read_table(path: &Path) -> anyhow::Result<toml::Table> {
     toml::from_str(&text).with_context(|| format!("in {}", path.display()))
 }
 
-/// Replaces the value at the dotted `key` of `table`. The key must exist (every experiment
-/// key is required, so a missing one is unknown), and the value must have its type: numbers
+/// Replaces the value at the dotted `key` of `table`. The key must exist, or be one of the
+/// experiment's optional keys (`OPTIONAL_KEYS`, added when absent; the experiment's own check
+/// then decides its type); and the value must have the type of the one it replaces: numbers
 /// may stand for each other (the experiment's own types decide), arrays for arrays.
 fn apply(table: &mut toml::Table, key: &str, value: &toml::Value) -> anyhow::Result<()> {
     let parts: Vec<&str> = key.split('.').collect();
@@ -419,6 +420,10 @@ fn apply(table: &mut toml::Table, key: &str, value: &toml::Value) -> anyhow::Res
             Some(toml::Value::Table(t)) => t,
             _ => bail!("unknown key: the experiment has no table `{}`", parts[..=depth].join(".")),
         };
+    }
+    if !at.contains_key(*last) && crate::experiment::config::OPTIONAL_KEYS.contains(&key) {
+        at.insert((*last).to_string(), value.clone());
+        return Ok(());
     }
     let Some(current) = at.get_mut(*last) else {
         bail!("unknown key: the experiment has no key `{key}`");
@@ -565,6 +570,10 @@ mod tests {
         undone.learning.passes = paper.learning.passes;
         undone.base.step_size = paper.base.step_size;
         assert_eq!(&undone, &**paper);
+        // An optional key the base file omits is set all the same.
+        let s =
+            study("[[variants]]\nname = \"refit\"\nwhy = \"w\"\n\"evaluation.refit_s\" = true\n").unwrap();
+        assert!(s.variants[0].experiment.evaluation.refit_s);
     }
 
     #[test]
@@ -583,6 +592,9 @@ mod tests {
             ("seed = 3", "key `seed` = 3"),
             ("tasks = 3", "key `tasks` = 3"),
             ("config = \"experiments/cp.toml\"", "`domain`"),
+            // An optional key the base file omits is added, and checked as the experiment checks it.
+            ("\"evaluation.refit_s\" = 1", "evaluation.refit_s"),
+            ("\"evaluation.exact\" = true", "key `evaluation.exact` = true: only `lq`"),
             ("config = \"experiments/none.toml\"", "none.toml"),
         ];
         for (body, expected) in cases {
