@@ -74,6 +74,11 @@ pub struct RunArgs {
     // A value that starts with `-` (`-1/2`) still reaches the shard syntax and its message.
     #[arg(long, allow_hyphen_values = true)]
     pub shard: Option<Shard>,
+    /// Write the outputs of a run whose shards have saved every unit (the merge step of a job
+    /// array), computing nothing: if any unit is missing, fail naming each one and write
+    /// nothing (rerun the shards that left them, or `--resume` to compute them here).
+    #[arg(long, conflicts_with_all = ["shard", "resume"])]
+    pub merge: bool,
 }
 
 impl RunArgs {

@@ -91,11 +91,14 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             (None, Target::All) => PathBuf::from(RUNS),
             _ => out.clone(),
         };
+        if args.run.merge {
+            earlier::require_complete([(&*experiment, out.as_path())])?;
+        }
         let resume = earlier::resumes(
             &experiment,
             &root,
             &out,
-            (args.run.resume, args.run.shard.is_some()),
+            (args.run.resume || args.run.merge, args.run.shard.is_some()),
             &progress,
         )?;
         match run_experiment(

@@ -98,6 +98,32 @@ fn concurrent_shards_then_resume_write_one_process_curves() {
     }
 }
 
+/// `--merge` writes the outputs only when every unit is saved: after one shard of two it fails,
+/// naming each unit the other shard owns, computes nothing and writes no output; after both,
+/// it writes one process's curves without computing a unit.
+#[test]
+fn merge_fails_naming_the_missing_units_and_writes_only_a_complete_run() {
+    let single = scratch("merge-single");
+    let units = evaluated(&finish(reproduce(&single, &[]).spawn().unwrap()));
+    let half = scratch("merge-half");
+    finish(reproduce(&half, &["--shard", "0/2"]).spawn().unwrap());
+    let failed = reproduce(&half, &["--merge"]).output().unwrap();
+    assert!(!failed.status.success());
+    let message = String::from_utf8_lossy(&failed.stderr);
+    assert!(message.contains("saved results are missing, so nothing was written"), "{message}");
+    let missing = message.lines().filter(|l| l.trim_start().starts_with(&*half.to_string_lossy())).count();
+    // Units are numbered seed by seed, curve by curve; shard 1 of 2 owns the odd ones.
+    assert_eq!(missing, units.len() / 2, "{message}");
+    assert!(evaluated(&failed).is_empty() && !half.join("curves.csv").exists(), "{message}");
+    finish(reproduce(&half, &["--shard", "1/2"]).spawn().unwrap());
+    let merged = finish(reproduce(&half, &["--merge"]).spawn().unwrap());
+    assert!(evaluated(&merged).is_empty(), "the merge computes nothing");
+    assert_eq!(curves(&half), curves(&single));
+    for dir in [single, half] {
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
 #[test]
 fn a_shard_killed_in_the_middle_of_a_unit_and_restarted_changes_nothing() {
     let configs = scratch("configs");

@@ -150,6 +150,32 @@ pub fn examine(experiment: &Experiment, folder: &Path) -> Result<Found, Why> {
     Ok(Found::Complete { saved: expected.len() })
 }
 
+/// For `--merge`: nothing if every folder holds every saved result of its experiment's complete
+/// run; otherwise an error naming each missing one (so the merge of a job array fails, and says
+/// which units its shards left, instead of computing them on one node).
+///
+/// # Errors
+/// The missing units, by file.
+pub fn require_complete<'a>(
+    runs: impl IntoIterator<Item = (&'a Experiment, &'a Path)>,
+) -> anyhow::Result<()> {
+    let (mut missing, mut total) = (Vec::new(), 0);
+    for (experiment, folder) in runs {
+        let expected = expected(experiment, folder);
+        total += expected.len();
+        missing.extend(expected.into_iter().filter(|f| !f.exists()));
+    }
+    if missing.is_empty() {
+        return Ok(());
+    }
+    let list: Vec<String> = missing.iter().map(|f| format!("  {}", f.display())).collect();
+    anyhow::bail!(
+        "--merge: {} of the run's {total} saved results are missing, so nothing was written:\n{}\nRerun the shards that left them (a shard skips the units already saved), or run once with --resume instead of --merge to compute them here",
+        missing.len(),
+        list.join("\n")
+    )
+}
+
 /// The command that invoked this process, as `cargo xtask …`, with `change` applied to its
 /// arguments.
 pub fn command(change: impl FnOnce(&mut Vec<String>)) -> String {

@@ -482,13 +482,20 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
     let file = std::fs::read(&args.file).with_context(|| format!("reading {}", args.file.display()))?;
     // Every variant's folder is examined before anything is written, so that a refused study
     // leaves its folder as it was.
+    if args.run.merge {
+        let folders: Vec<PathBuf> = study.variants.iter().map(|v| out.join(&v.name)).collect();
+        earlier::require_complete(
+            study.variants.iter().map(|v| &*v.experiment).zip(folders.iter().map(PathBuf::as_path)),
+        )?;
+    }
     let checking = Progress::new();
     let resume = study
         .variants
         .iter()
         .map(|v| {
             let sharded = args.run.shard.is_some();
-            earlier::resumes(&v.experiment, &out, &out.join(&v.name), (args.run.resume, sharded), &checking)
+            let resume = args.run.resume || args.run.merge;
+            earlier::resumes(&v.experiment, &out, &out.join(&v.name), (resume, sharded), &checking)
         })
         .collect::<Result<Vec<bool>, _>>()?;
     checking.finish();
@@ -674,6 +681,7 @@ mod tests {
             threads: None,
             resume: false,
             shard: None,
+            merge: false,
         };
         let out = dir.join("out");
         run(&StudyArgs { file: file.clone(), run: run_args, out: Some(out.clone()) }).unwrap();
