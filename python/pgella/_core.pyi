@@ -7,6 +7,9 @@ import numpy as np
 import numpy.typing as npt
 
 F64 = npt.NDArray[np.float64]
+# Array arguments are read as ``numpy.asarray(value, dtype=float64)`` reads them: lists, integer
+# and float32 arrays are accepted.
+Arr = npt.ArrayLike
 
 class PgellaError(ValueError):
     """An error reported by the Rust core, with its message."""
@@ -16,7 +19,7 @@ class Env:
 
     def __init__(self, domain: str, task_seed: int = 0, horizon: int = 150) -> None: ...
     def reset(self, seed: int) -> F64: ...
-    def step(self, action: F64) -> tuple[F64, float, bool, bool]: ...
+    def step(self, action: Arr) -> tuple[F64, float, bool, bool]: ...
     @property
     def state_dim(self) -> int: ...
     @property
@@ -43,8 +46,8 @@ class Env:
 def rollout(
     domain: str,
     task_seed: int,
-    theta: F64,
-    sigma: F64,
+    theta: Arr,
+    sigma: Arr,
     trajectories: int,
     horizon: int = 150,
     seed: int = 0,
@@ -56,12 +59,12 @@ def rollout(
 
 def estimate(
     method: str,
-    theta: F64,
-    sigma: F64,
-    goal: F64,
-    states: Sequence[F64],
-    actions: Sequence[F64],
-    rewards: Sequence[F64],
+    theta: Arr,
+    sigma: Arr,
+    goal: Arr,
+    states: Sequence[Arr],
+    actions: Sequence[Arr],
+    rewards: Sequence[Arr],
     terminated: Sequence[bool],
     horizon: int,
     worst_reward: float,
@@ -74,17 +77,17 @@ class Learner:
     """The PG-ELLA learner (Algorithm 1)."""
 
     def __init__(self, d: int, k: int, mu: float, lam: float, seed: int = 0, hessian_ridge: float = 1e-6) -> None: ...
-    def update(self, key: str, alpha: F64, gamma: F64) -> tuple[bool, float]: ...
+    def update(self, key: str, alpha: Arr, gamma: Arr) -> tuple[bool, float]: ...
     def session_from_trajectories(
         self,
         key: str,
-        states: Sequence[F64],
-        actions: Sequence[F64],
-        rewards: Sequence[F64],
+        states: Sequence[Arr],
+        actions: Sequence[Arr],
+        rewards: Sequence[Arr],
         terminated: Sequence[bool],
-        theta: F64,
-        sigma: F64,
-        goal: F64,
+        theta: Arr,
+        sigma: Arr,
+        goal: Arr,
         horizon: int,
         worst_reward: float,
         gamma: float = 0.99,
@@ -105,10 +108,10 @@ class Learner:
 
 def sample_task(domain: str, seed: int) -> str: ...
 def domains() -> list[str]: ...
-def lasso_design(x: F64, y: F64, mu: float, tolerance: float = 1e-12, max_iterations: int = 10000) -> F64:
+def lasso_design(x: Arr, y: Arr, mu: float, tolerance: float = 1e-12, max_iterations: int = 10000) -> F64:
     """``min ‖y − Xw‖²/(2n) + μ‖w‖₁`` (scikit-learn's ``Lasso(alpha=μ, fit_intercept=False)``)."""
 def lasso_gram(
-    q: F64, c: F64, mu: float, y_sq: float, tolerance: float = 1e-12, max_iterations: int = 10000
+    q: Arr, c: Arr, mu: float, y_sq: float, tolerance: float = 1e-12, max_iterations: int = 10000
 ) -> F64:
     """``min wᵀQw − 2cᵀw + ‖y‖² + μ‖w‖₁``; with ``Q = XᵀX/n``, ``c = Xᵀy/n`` and ``2μ`` it is
     ``lasso_design(X, y, μ)``."""

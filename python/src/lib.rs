@@ -1,12 +1,15 @@
 //! `pgella._core`: the Rust core of the `pgella` Python package.
 //!
-//! Every function validates its arguments and returns a Rust error as a Python exception
-//! (`pgella.PgellaError`, a `ValueError`) with the Rust message; nothing here unwraps on user
-//! input. Arrays are float64 NumPy arrays. The Python side (`pgella/__init__.py`,
+//! Every function converts its arguments in `convert`, in the order of its signature, so that
+//! a bad one is named, and returns a Rust error as a Python exception (`pgella.PgellaError`, a
+//! `ValueError`) with the Rust message; nothing here unwraps on user input. Arrays are read as
+//! NumPy reads them into float64; outputs are float64 NumPy arrays. The Python side (`pgella/__init__.py`,
 //! `pgella/envs.py`) adds the gymnasium wrapper and documentation.
 
+mod convert;
+
 use dynamics::{AnyTask, Domain, Environment, Episode};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods};
 use pyo3::create_exception;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -23,33 +26,8 @@ fn error(e: impl std::fmt::Display) -> PyErr {
     PgellaError::new_err(e.to_string())
 }
 
-fn parse_domain(name: &str) -> PyResult<Domain> {
-    name.parse::<Domain>().map_err(error)
-}
-
-/// A 1-D array as a contiguous vector, or an error naming the argument.
-fn vector(name: &str, array: &PyReadonlyArray1<'_, f64>) -> PyResult<Vec<f64>> {
-    let v = array.as_array().to_vec();
-    if v.iter().any(|x| !x.is_finite()) {
-        return Err(error(format!("`{name}` has a non-finite entry")));
-    }
-    Ok(v)
-}
-
-/// A 2-D array, column-major (the workspace's layout), with its shape.
-fn column_major(name: &str, array: &PyReadonlyArray2<'_, f64>) -> PyResult<(Vec<f64>, usize, usize)> {
-    let a = array.as_array();
-    let (rows, cols) = a.dim();
-    let mut out = Vec::with_capacity(rows * cols);
-    for j in 0..cols {
-        for i in 0..rows {
-            out.push(a[(i, j)]);
-        }
-    }
-    if out.iter().any(|x| !x.is_finite()) {
-        return Err(error(format!("`{name}` has a non-finite entry")));
-    }
-    Ok((out, rows, cols))
+fn parse_domain(value: &Bound<'_, PyAny>) -> PyResult<Domain> {
+    convert::text("domain", value)?.parse::<Domain>().map_err(error)
 }
 
 /// The paper's policy over `[x − g, 1]` for `p` states, with `θ` (column-major `vec(Θ)`) and `σ`.
@@ -69,6 +47,30 @@ fn policy(p: usize, theta: Vec<f64>, sigma: Vec<f64>) -> PyResult<LinearGaussian
     Ok(policy)
 }
 
+/// The policy over `[x − g, 1]` of `goal`'s `p` states with `theta` and `sigma`, for logged
+/// states of `width` components: `goal` must have one entry per state component and `sigma` at
+/// least one (an action needs one deviation); then `theta` must have `(p + 1)·m` entries.
+fn policy_for(
+    goal: &[f64],
+    theta: Vec<f64>,
+    sigma: Vec<f64>,
+    width: Option<usize>,
+) -> PyResult<LinearGaussianPolicy> {
+    if goal.is_empty() {
+        return Err(error("`goal` is empty: a policy needs at least one state"));
+    }
+    if let Some(width) = width.filter(|&w| w != goal.len()) {
+        return Err(error(format!(
+            "`goal` has {} entries; the logged states (`states[0]`) have {width} components, one goal entry each",
+            goal.len()
+        )));
+    }
+    if sigma.is_empty() {
+        return Err(error("`sigma` is empty: one standard deviation per action, at least one"));
+    }
+    policy(goal.len(), theta, sigma)
+}
+
 /// One task of a domain, stepped by hand: `reset(seed)` and `step(action)` as gymnasium's
 /// (without `info`; `pgella.envs.make` adds it and the spaces).
 #[pyclass(module = "pgella._core")]
@@ -82,27 +84,38 @@ impl Env {
     /// Task `task_seed` of `domain` (`sm`, `cp`, `3cp`, `quad`, `linear`, `lq`), drawn from the
     /// paper's ranges, with episodes of `horizon` steps.
     #[new]
-    #[pyo3(signature = (domain, task_seed = 0, horizon = 150))]
-    fn new(domain: &str, task_seed: u64, horizon: usize) -> PyResult<Self> {
+    #[pyo3(signature = (domain, task_seed = None, horizon = None), text_signature = "(domain, task_seed=0, horizon=150)")]
+    fn new(
+        domain: &Bound<'_, PyAny>,
+        task_seed: Option<&Bound<'_, PyAny>>,
+        horizon: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let domain = parse_domain(domain)?;
+        let task_seed = convert::or(task_seed, 0, |v| convert::seed("task_seed", v))?;
+        let horizon = convert::or(horizon, 150, |v| convert::count("horizon", v))?;
         if horizon == 0 {
             return Err(error("`horizon` must be at least 1"));
         }
-        let task = parse_domain(domain)?.sample(task_seed);
+        let task = domain.sample(task_seed);
         Ok(Self { episode: Episode::new(task, horizon), task_seed })
     }
 
     /// Starts an episode: `x₀` from the task's initial distribution with the stream of `seed`.
-    fn reset<'py>(&mut self, py: Python<'py>, seed: u64) -> Bound<'py, PyArray1<f64>> {
-        self.episode.reset(seed).to_vec().into_pyarray(py)
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        Ok(self.episode.reset(convert::seed("seed", seed)?).to_vec().into_pyarray(py))
     }
 
     /// One step: `(observation, reward, terminated, truncated)`.
     fn step<'py>(
         &mut self,
         py: Python<'py>,
-        action: PyReadonlyArray1<'py, f64>,
+        action: &Bound<'py, PyAny>,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64, bool, bool)> {
-        let action = action.as_array().to_vec();
+        let action = convert::vector("action", action)?;
         let t = self.episode.step(&action).map_err(error)?;
         Ok((t.observation.to_vec().into_pyarray(py), t.reward, t.terminated.is_some(), t.truncated))
     }
@@ -167,29 +180,38 @@ impl Env {
 /// `N` trajectories of the linear-Gaussian policy `a = Θᵀ[x − g, 1] + ε` on task `task_seed` of
 /// `domain`, at Rust speed (in lockstep, on all cores, the same bits on any).
 #[pyfunction]
-#[pyo3(signature = (domain, task_seed, theta, sigma, trajectories, horizon = 150, seed = 0, iteration = 0, gamma = 0.99))]
+#[pyo3(signature = (domain, task_seed, theta, sigma, trajectories, horizon = None, seed = None, iteration = None, gamma = None), text_signature = "(domain, task_seed, theta, sigma, trajectories, horizon=150, seed=0, iteration=0, gamma=0.99)")]
 #[allow(clippy::too_many_arguments)]
 fn rollout<'py>(
     py: Python<'py>,
-    domain: &str,
-    task_seed: u64,
-    theta: PyReadonlyArray1<'py, f64>,
-    sigma: PyReadonlyArray1<'py, f64>,
-    trajectories: usize,
-    horizon: usize,
-    seed: u64,
-    iteration: u64,
-    gamma: f64,
+    domain: &Bound<'py, PyAny>,
+    task_seed: &Bound<'py, PyAny>,
+    theta: &Bound<'py, PyAny>,
+    sigma: &Bound<'py, PyAny>,
+    trajectories: &Bound<'py, PyAny>,
+    horizon: Option<&Bound<'py, PyAny>>,
+    seed: Option<&Bound<'py, PyAny>>,
+    iteration: Option<&Bound<'py, PyAny>>,
+    gamma: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let domain_name = convert::text("domain", domain)?;
+    let domain = parse_domain(domain)?;
+    let task_seed = convert::seed("task_seed", task_seed)?;
+    let (theta, sigma) = (convert::vector("theta", theta)?, convert::vector("sigma", sigma)?);
+    let trajectories = convert::count("trajectories", trajectories)?;
+    let horizon = convert::or(horizon, 150, |v| convert::count("horizon", v))?;
+    let seed = convert::or(seed, 0, |v| convert::seed("seed", v))?;
+    let iteration = convert::or(iteration, 0, |v| convert::seed("iteration", v))?;
+    let gamma = convert::or(gamma, 0.99, |v| convert::real("gamma", v))?;
     if trajectories == 0 || horizon == 0 {
         return Err(error("`trajectories` and `horizon` must be at least 1"));
     }
-    if !(gamma.is_finite() && gamma > 0.0 && gamma <= 1.0) {
+    if !(gamma > 0.0 && gamma <= 1.0) {
         return Err(error(format!("`gamma` = {gamma}: the discount must lie in (0, 1]")));
     }
-    let task = parse_domain(domain)?.sample(task_seed);
+    let task = domain.sample(task_seed);
+    let domain = domain_name;
     let (p, m) = (task.state_dim(), task.action_dim());
-    let (theta, sigma) = (vector("theta", &theta)?, vector("sigma", &sigma)?);
     if sigma.len() != m {
         return Err(error(format!(
             "`sigma` has {} entries; `{domain}` has {m} action{}, one standard deviation each",
@@ -232,14 +254,20 @@ fn rollout<'py>(
     Ok(out)
 }
 
-/// The trajectories of lists of per-trajectory arrays: states `(T_i, p)`, actions `(T_i, m)`,
-/// rewards `(T_i,)`, and whether each left the domain at its last step.
+/// The logged trajectories of `states` (each `(T_i, p)`), `actions` (`(T_i, m)`), `rewards`
+/// (`(T_i,)`) and `terminated` (whether each left the domain at its last step), converted in
+/// that order.
 fn trajectories(
-    states: &[PyReadonlyArray2<'_, f64>],
-    actions: &[PyReadonlyArray2<'_, f64>],
-    rewards: &[PyReadonlyArray1<'_, f64>],
-    terminated: &[bool],
-) -> PyResult<Vec<Trajectory>> {
+    states: &Bound<'_, PyAny>,
+    actions: &Bound<'_, PyAny>,
+    rewards: &Bound<'_, PyAny>,
+    terminated: &Bound<'_, PyAny>,
+) -> PyResult<(Vec<Trajectory>, Option<usize>)> {
+    let states = convert::matrices("states", states)?;
+    let width = states.first().map(|(_, _, cols)| *cols);
+    let actions = convert::matrices("actions", actions)?;
+    let rewards = convert::vectors("rewards", rewards)?;
+    let terminated = convert::flags("terminated", terminated)?;
     let count = states.len();
     if actions.len() != count || rewards.len() != count || terminated.len() != count {
         return Err(error(format!(
@@ -250,15 +278,19 @@ fn trajectories(
             terminated.len()
         )));
     }
-    let row_major = |a: &PyReadonlyArray2<'_, f64>| -> Vec<f64> { a.as_array().iter().copied().collect() };
-    Ok((0..count)
-        .map(|i| Trajectory {
-            states: row_major(&states[i]),
-            actions: row_major(&actions[i]),
-            rewards: rewards[i].as_array().to_vec(),
-            terminated: terminated[i],
+    let logged = states
+        .into_iter()
+        .zip(actions)
+        .zip(rewards)
+        .zip(terminated)
+        .map(|((((states, ..), (actions, ..)), rewards), terminated)| Trajectory {
+            states,
+            actions,
+            rewards,
+            terminated,
         })
-        .collect())
+        .collect();
+    Ok((logged, width))
 }
 
 /// An estimate's direction and Fisher matrix, as arrays.
@@ -267,29 +299,35 @@ type DirectionAndFisher<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f
 /// A policy-gradient estimate from logged trajectories (eNAC or REINFORCE): the direction, and
 /// the Fisher `F̂` (`d × d`).
 #[pyfunction]
-#[pyo3(signature = (method, theta, sigma, goal, states, actions, rewards, terminated, horizon, worst_reward, gamma = 0.99, ridge = 1e-6))]
+#[pyo3(signature = (method, theta, sigma, goal, states, actions, rewards, terminated, horizon, worst_reward, gamma = None, ridge = None), text_signature = "(method, theta, sigma, goal, states, actions, rewards, terminated, horizon, worst_reward, gamma=0.99, ridge=1e-6)")]
 #[allow(clippy::too_many_arguments)]
 fn estimate<'py>(
     py: Python<'py>,
-    method: &str,
-    theta: PyReadonlyArray1<'py, f64>,
-    sigma: PyReadonlyArray1<'py, f64>,
-    goal: PyReadonlyArray1<'py, f64>,
-    states: Vec<PyReadonlyArray2<'py, f64>>,
-    actions: Vec<PyReadonlyArray2<'py, f64>>,
-    rewards: Vec<PyReadonlyArray1<'py, f64>>,
-    terminated: Vec<bool>,
-    horizon: usize,
-    worst_reward: f64,
-    gamma: f64,
-    ridge: f64,
+    method: &Bound<'py, PyAny>,
+    theta: &Bound<'py, PyAny>,
+    sigma: &Bound<'py, PyAny>,
+    goal: &Bound<'py, PyAny>,
+    states: &Bound<'py, PyAny>,
+    actions: &Bound<'py, PyAny>,
+    rewards: &Bound<'py, PyAny>,
+    terminated: &Bound<'py, PyAny>,
+    horizon: &Bound<'py, PyAny>,
+    worst_reward: &Bound<'py, PyAny>,
+    gamma: Option<&Bound<'py, PyAny>>,
+    ridge: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<DirectionAndFisher<'py>> {
-    let goal = vector("goal", &goal)?;
-    let policy = policy(goal.len(), vector("theta", &theta)?, vector("sigma", &sigma)?)?;
-    let logged = trajectories(&states, &actions, &rewards, &terminated)?;
+    let method = convert::text("method", method)?;
+    let (theta, sigma) = (convert::vector("theta", theta)?, convert::vector("sigma", sigma)?);
+    let goal = convert::vector("goal", goal)?;
+    let (logged, width) = trajectories(states, actions, rewards, terminated)?;
+    let horizon = convert::count("horizon", horizon)?;
+    let worst_reward = convert::real("worst_reward", worst_reward)?;
+    let gamma = convert::or(gamma, 0.99, |v| convert::real("gamma", v))?;
+    let ridge = convert::or(ridge, 1e-6, |v| convert::real("ridge", v))?;
+    let policy = policy_for(&goal, theta, sigma, width)?;
     let batch =
         Batch::from_trajectories(&policy, &goal, &logged, horizon, gamma, worst_reward).map_err(error)?;
-    let estimate = match method {
+    let estimate = match method.as_str() {
         "enac" => Enac { ridge }.estimate(&batch, &policy),
         "reinforce" => Reinforce.estimate(&batch, &policy),
         other => return Err(error(format!("unknown method `{other}`: expected `enac` or `reinforce`"))),
@@ -315,8 +353,19 @@ impl Learner {
     /// A learner of `d` policy parameters with `k` latent components, sparsity `mu`, basis ridge
     /// `lam`, and the seed of its random re-initializations.
     #[new]
-    #[pyo3(signature = (d, k, mu, lam, seed = 0, hessian_ridge = 1e-6))]
-    fn new(d: usize, k: usize, mu: f64, lam: f64, seed: u64, hessian_ridge: f64) -> PyResult<Self> {
+    #[pyo3(signature = (d, k, mu, lam, seed = None, hessian_ridge = None), text_signature = "(d, k, mu, lam, seed=0, hessian_ridge=1e-6)")]
+    fn new(
+        d: &Bound<'_, PyAny>,
+        k: &Bound<'_, PyAny>,
+        mu: &Bound<'_, PyAny>,
+        lam: &Bound<'_, PyAny>,
+        seed: Option<&Bound<'_, PyAny>>,
+        hessian_ridge: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Self> {
+        let (d, k) = (convert::count("d", d)?, convert::count("k", k)?);
+        let (mu, lam) = (convert::real("mu", mu)?, convert::real("lam", lam)?);
+        let seed = convert::or(seed, 0, |v| convert::seed("seed", v))?;
+        let hessian_ridge = convert::or(hessian_ridge, 1e-6, |v| convert::real("hessian_ridge", v))?;
         let config = pgella::Config::new(k, mu, lam).with_seed(seed).with_hessian_ridge(hessian_ridge);
         let inner = pgella::Learner::new(config.check().map_err(error)?, d).map_err(error)?;
         Ok(Self { inner })
@@ -326,54 +375,63 @@ impl Learner {
     /// task was new and the basis change `‖ΔL‖_F`.
     fn update(
         &mut self,
-        key: &str,
-        alpha: PyReadonlyArray1<'_, f64>,
-        gamma: PyReadonlyArray2<'_, f64>,
+        key: &Bound<'_, PyAny>,
+        alpha: &Bound<'_, PyAny>,
+        gamma: &Bound<'_, PyAny>,
     ) -> PyResult<(bool, f64)> {
-        let alpha = vector("alpha", &alpha)?;
-        let (gamma, rows, cols) = column_major("gamma", &gamma)?;
+        let key = convert::text("key", key)?;
+        let alpha = convert::vector("alpha", alpha)?;
+        let (gamma, rows, cols) = convert::column_major("gamma", gamma)?;
         let gamma = faer::MatRef::from_column_major_slice(&gamma, rows, cols);
-        let report = self.inner.update(key, &alpha, gamma).map_err(error)?;
+        let report = self.inner.update(&key, &alpha, gamma).map_err(error)?;
         Ok((report.new_task, report.basis_change))
     }
 
     /// One session from logged trajectories sampled with `theta` (`[x − g, 1]` features,
     /// exploration `sigma`) on task `key`: one eNAC step (KL-bounded, `epsilon`) gives `α(t)`,
     /// the same batch gives `Γ(t)`. Returns the mean average reward of the batch.
-    #[pyo3(signature = (key, states, actions, rewards, terminated, theta, sigma, goal, horizon, worst_reward, gamma = 0.99, epsilon = 0.01, ridge = 1e-6))]
+    #[pyo3(signature = (key, states, actions, rewards, terminated, theta, sigma, goal, horizon, worst_reward, gamma = None, epsilon = None, ridge = None), text_signature = "($self, key, states, actions, rewards, terminated, theta, sigma, goal, horizon, worst_reward, gamma=0.99, epsilon=0.01, ridge=1e-6)")]
     #[allow(clippy::too_many_arguments)]
     fn session_from_trajectories(
         &mut self,
-        key: &str,
-        states: Vec<PyReadonlyArray2<'_, f64>>,
-        actions: Vec<PyReadonlyArray2<'_, f64>>,
-        rewards: Vec<PyReadonlyArray1<'_, f64>>,
-        terminated: Vec<bool>,
-        theta: PyReadonlyArray1<'_, f64>,
-        sigma: PyReadonlyArray1<'_, f64>,
-        goal: PyReadonlyArray1<'_, f64>,
-        horizon: usize,
-        worst_reward: f64,
-        gamma: f64,
-        epsilon: f64,
-        ridge: f64,
+        key: &Bound<'_, PyAny>,
+        states: &Bound<'_, PyAny>,
+        actions: &Bound<'_, PyAny>,
+        rewards: &Bound<'_, PyAny>,
+        terminated: &Bound<'_, PyAny>,
+        theta: &Bound<'_, PyAny>,
+        sigma: &Bound<'_, PyAny>,
+        goal: &Bound<'_, PyAny>,
+        horizon: &Bound<'_, PyAny>,
+        worst_reward: &Bound<'_, PyAny>,
+        gamma: Option<&Bound<'_, PyAny>>,
+        epsilon: Option<&Bound<'_, PyAny>>,
+        ridge: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<f64> {
-        let goal = vector("goal", &goal)?;
-        let sampling = policy(goal.len(), vector("theta", &theta)?, vector("sigma", &sigma)?)?;
-        let logged = trajectories(&states, &actions, &rewards, &terminated)?;
+        let key = convert::text("key", key)?;
+        let (logged, width) = trajectories(states, actions, rewards, terminated)?;
+        let (theta, sigma) = (convert::vector("theta", theta)?, convert::vector("sigma", sigma)?);
+        let goal = convert::vector("goal", goal)?;
+        let horizon = convert::count("horizon", horizon)?;
+        let worst_reward = convert::real("worst_reward", worst_reward)?;
+        let gamma = convert::or(gamma, 0.99, |v| convert::real("gamma", v))?;
+        let epsilon = convert::or(epsilon, 0.01, |v| convert::real("epsilon", v))?;
+        let ridge = convert::or(ridge, 1e-6, |v| convert::real("ridge", v))?;
+        let sampling = policy_for(&goal, theta, sigma, width)?;
         let batch = Batch::from_trajectories(&sampling, &goal, &logged, horizon, gamma, worst_reward)
             .map_err(error)?;
         let base = PolicyGradient::new(Enac { ridge }, logged.len(), horizon)
             .with_step(StepRule::KlBounded { epsilon })
             .with_gamma(gamma);
-        let report = self.inner.session_from_batch(key, &batch, &sampling, &base).map_err(error)?;
+        let report = self.inner.session_from_batch(&key, &batch, &sampling, &base).map_err(error)?;
         Ok(report.sampled_reward.unwrap_or(f64::NAN))
     }
 
     /// `θ(t) = L s(t)` of an observed task; `KeyError` for a task never seen.
-    fn policy<'py>(&self, py: Python<'py>, key: &str) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn policy<'py>(&self, py: Python<'py>, key: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let key = convert::text("key", key)?;
         self.inner
-            .policy(key)
+            .policy(&key)
             .map(|theta| theta.into_pyarray(py))
             .ok_or_else(|| pyo3::exceptions::PyKeyError::new_err(format!("task `{key}` was never observed")))
     }
@@ -394,9 +452,14 @@ impl Learner {
     }
 
     /// A task's coefficients `s(t)`; `KeyError` for a task never seen.
-    fn coefficients<'py>(&self, py: Python<'py>, key: &str) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    fn coefficients<'py>(
+        &self,
+        py: Python<'py>,
+        key: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let key = convert::text("key", key)?;
         self.inner
-            .task(key)
+            .task(&key)
             .map(|t| t.coefficients.clone().into_pyarray(py))
             .ok_or_else(|| pyo3::exceptions::PyKeyError::new_err(format!("task `{key}` was never observed")))
     }
@@ -408,21 +471,21 @@ impl Learner {
     }
 
     /// Writes a checkpoint (JSON with its CRC-32 inside) to `path`, atomically.
-    fn save(&mut self, path: std::path::PathBuf) -> PyResult<()> {
-        self.inner.checkpoint(&path).map_err(error)
+    fn save(&mut self, path: &Bound<'_, PyAny>) -> PyResult<()> {
+        self.inner.checkpoint(&convert::path("path", path)?).map_err(error)
     }
 
     /// The learner a checkpoint holds.
     #[staticmethod]
-    fn load(path: std::path::PathBuf) -> PyResult<Self> {
-        Ok(Self { inner: pgella::Learner::restore(&path).map_err(error)? })
+    fn load(path: &Bound<'_, PyAny>) -> PyResult<Self> {
+        Ok(Self { inner: pgella::Learner::restore(&convert::path("path", path)?).map_err(error)? })
     }
 }
 
 /// A task's system parameters (JSON text) for `domain` and `seed`, drawn from the paper's ranges.
 #[pyfunction]
-fn sample_task(domain: &str, seed: u64) -> PyResult<String> {
-    let task = parse_domain(domain)?.sample(seed);
+fn sample_task(domain: &Bound<'_, PyAny>, seed: &Bound<'_, PyAny>) -> PyResult<String> {
+    let task = parse_domain(domain)?.sample(convert::seed("seed", seed)?);
     serde_json::to_string(&task.parameters()).map_err(error)
 }
 
@@ -435,17 +498,20 @@ fn domains() -> Vec<&'static str> {
 /// The lasso `min ½‖y − Xw‖² / n + μ‖w‖₁` (scikit-learn's `Lasso(alpha=μ)`) by coordinate
 /// descent: the coefficients.
 #[pyfunction]
-#[pyo3(signature = (x, y, mu, tolerance = 1e-12, max_iterations = 10_000))]
+#[pyo3(signature = (x, y, mu, tolerance = None, max_iterations = None), text_signature = "(x, y, mu, tolerance=1e-12, max_iterations=10000)")]
 fn lasso_design<'py>(
     py: Python<'py>,
-    x: PyReadonlyArray2<'py, f64>,
-    y: PyReadonlyArray1<'py, f64>,
-    mu: f64,
-    tolerance: f64,
-    max_iterations: usize,
+    x: &Bound<'py, PyAny>,
+    y: &Bound<'py, PyAny>,
+    mu: &Bound<'py, PyAny>,
+    tolerance: Option<&Bound<'py, PyAny>>,
+    max_iterations: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let (x, n, p) = column_major("x", &x)?;
-    let y = vector("y", &y)?;
+    let (x, n, p) = convert::column_major("x", x)?;
+    let y = convert::vector("y", y)?;
+    let mu = convert::real("mu", mu)?;
+    let tolerance = convert::or(tolerance, 1e-12, |v| convert::real("tolerance", v))?;
+    let max_iterations = convert::or(max_iterations, 10_000, |v| convert::count("max_iterations", v))?;
     let problem = lasso::ElasticNet::new(&x, n, p, &y, mu, 1.0).map_err(error)?;
     let solution = problem.solve(&lasso::Options::new(tolerance, max_iterations)).map_err(error)?;
     Ok(solution.coefficients.into_pyarray(py))
@@ -456,18 +522,21 @@ fn lasso_design<'py>(
 /// `Q = XᵀX/n`, `c = Xᵀy/n` and penalty `2μ` it is `lasso_design(X, y, μ)`. `y_sq` is required:
 /// the solver's stopping rule is relative to the objective at `w = 0`, which it sets.
 #[pyfunction]
-#[pyo3(signature = (q, c, mu, y_sq, tolerance = 1e-12, max_iterations = 10_000))]
+#[pyo3(signature = (q, c, mu, y_sq, tolerance = None, max_iterations = None), text_signature = "(q, c, mu, y_sq, tolerance=1e-12, max_iterations=10000)")]
 fn lasso_gram<'py>(
     py: Python<'py>,
-    q: PyReadonlyArray2<'py, f64>,
-    c: PyReadonlyArray1<'py, f64>,
-    mu: f64,
-    y_sq: f64,
-    tolerance: f64,
-    max_iterations: usize,
+    q: &Bound<'py, PyAny>,
+    c: &Bound<'py, PyAny>,
+    mu: &Bound<'py, PyAny>,
+    y_sq: &Bound<'py, PyAny>,
+    tolerance: Option<&Bound<'py, PyAny>>,
+    max_iterations: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-    let (q, rows, cols) = column_major("q", &q)?;
-    let c = vector("c", &c)?;
+    let (q, rows, cols) = convert::column_major("q", q)?;
+    let c = convert::vector("c", c)?;
+    let (mu, y_sq) = (convert::real("mu", mu)?, convert::real("y_sq", y_sq)?);
+    let tolerance = convert::or(tolerance, 1e-12, |v| convert::real("tolerance", v))?;
+    let max_iterations = convert::or(max_iterations, 10_000, |v| convert::count("max_iterations", v))?;
     if rows != c.len() || cols != c.len() {
         return Err(error(format!(
             "`q` is {rows}×{cols}; with `c` of length {} it must be {0}×{0}",
