@@ -11,7 +11,7 @@ pub enum Error {
     #[error("regularization λ must be finite and > 0, got {0}")]
     InvalidLambda(f64),
     /// An input has a NaN or infinite entry.
-    #[error("{what} has a non-finite entry at index {index}: {value}")]
+    #[error("{what} has a non-finite entry at index {index}: {value:e}")]
     NonFinite {
         /// Which input (`"s"`, `"gamma"`, `"alpha"`), product (`"gamma * alpha"`, …) or
         /// output (`"basis"`).

@@ -25,12 +25,15 @@ pub enum Error {
         what: String,
     },
     /// The basis system rejected the session.
-    #[error("task `{task}`: basis update failed: {source}")]
+    #[error("task `{task}`: basis update failed: {source}{cause}")]
     Basis {
         /// The task key.
         task: String,
         /// The cause.
         source: linalg_kron::Error,
+        /// The input whose scale made it fail, where that is the reason (empty otherwise): `"; Γ's
+        /// largest entry is 1e300 …"`.
+        cause: String,
     },
     /// The basis system could not be set up (before any task).
     #[error("basis system: {0}")]

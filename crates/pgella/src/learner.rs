@@ -102,21 +102,20 @@ pub fn fit_coefficients(
         .coefficients)
 }
 
-/// Where an input's scale is what a lasso failure comes from, the words that say so: `Γ` or `α`
-/// with an entry beyond `1e100` (whose products `αᵀΓα` leave what f64 can certify a gap in), or a
-/// `Γ` whose largest entry is below `1e-100`.
-fn scale_cause(gamma: MatRef<'_, f64>, alpha: &[f64]) -> String {
+/// Where an input's scale is what a failure comes from, the words that say so: `Γ` or `α` with
+/// an entry beyond `1e100` (whose products `αᵀΓα` and `(s sᵀ) ⊗ Γ` leave f64: the lasso cannot
+/// certify its gap, the basis system's sums overflow), or a `Γ` whose largest entry is below
+/// `1e-100`. `consequence` says what fails at that scale.
+fn scale_cause(gamma: MatRef<'_, f64>, alpha: &[f64], consequence: &str) -> String {
     let largest = |values: &mut dyn Iterator<Item = f64>| values.fold(0.0f64, |m, v| m.max(v.abs()));
     let g = largest(&mut (0..gamma.ncols()).flat_map(|j| (0..gamma.nrows()).map(move |i| gamma[(i, j)])));
     let a = largest(&mut alpha.iter().copied());
     if g > 1e100 || (g > 0.0 && g < 1e-100) {
         format!(
-            "; Γ's largest entry is {g:e} (α's {a:e}): at that scale the duality gap cannot be certified in f64; rescale Γ (the rewards, or the Hessian's form)"
+            "; Γ's largest entry is {g:e} (α's {a:e}): at that scale {consequence} in f64; rescale Γ (the rewards, or the Hessian's form)"
         )
     } else if a > 1e100 {
-        format!(
-            "; α's largest entry is {a:e}: at that scale the duality gap cannot be certified in f64; rescale α"
-        )
+        format!("; α's largest entry is {a:e}: at that scale {consequence} in f64; rescale α")
     } else {
         String::new()
     }
@@ -231,8 +230,10 @@ impl Learner {
     /// `self.system` is touched before the last, infallible lines; [`Learner::update`] restores
     /// it on error.
     fn algorithm_1(&mut self, key: &str, alpha: &[f64], gamma: MatRef<'_, f64>) -> Result<SessionReport> {
+        const BASIS: &str = "the basis system's sums overflow";
         let c = *self.config.get();
-        let fail_basis = |source| Error::Basis { task: key.into(), source };
+        let fail_basis =
+            |source| Error::Basis { task: key.into(), source, cause: scale_cause(gamma, alpha, BASIS) };
         // Validates α and Γ (finite, Γ symmetric PSD) before anything changes.
         let probe = Contribution::new(&vec![0.0; c.k], gamma, alpha).map_err(fail_basis)?;
         let gamma = probe.hessian();
@@ -252,8 +253,13 @@ impl Learner {
 
         // s(t) ← argmin_s μ‖s‖₁ + (α − Ls)ᵀΓ(α − Ls), a Gram-form lasso.
         let warm = previous.map(|p| p.coefficients.as_slice());
-        let s = fit_coefficients(basis.as_ref(), alpha, gamma, c.mu, warm, &c.lasso_options())
-            .map_err(|source| Error::Lasso { task: key.into(), source, cause: scale_cause(gamma, alpha) })?;
+        let s = fit_coefficients(basis.as_ref(), alpha, gamma, c.mu, warm, &c.lasso_options()).map_err(
+            |source| Error::Lasso {
+                task: key.into(),
+                source,
+                cause: scale_cause(gamma, alpha, "the duality gap cannot be certified"),
+            },
+        )?;
 
         // A ← A + (s sᵀ) ⊗ Γ, b ← b + s ⊗ Γα, vec(L) ← (A/T + λI)⁻¹ b/T.
         let contribution = Contribution::new(&s, gamma, alpha).map_err(fail_basis)?;

@@ -310,6 +310,28 @@ fn a_lasso_that_fails_on_an_inputs_scale_names_the_input() {
     learner.update("t", &alpha, plain.as_ref()).unwrap();
 }
 
+/// Where the lasso copes with a huge Γ (one column, `s` small) but the basis system's sums
+/// `(s sᵀ) ⊗ Γ` overflow, the failure names Γ's scale too, not the sums alone; the learner is
+/// unchanged, and takes the same task at an ordinary scale.
+#[test]
+fn a_basis_update_that_overflows_on_an_inputs_scale_names_the_input() {
+    let mut learner = learner(3, 1, 0.1, 0.1);
+    let plain = Mat::<f64>::identity(3, 3);
+    learner.update("warm", &[1.0, 1.0, 1.0], plain.as_ref()).unwrap();
+    let basis = linalg_kron::column_major(learner.basis());
+    let huge = Mat::from_fn(3, 3, |i, j| if i == j { 1e300 } else { 0.0 });
+    let message = learner.update("t", &[1.0, 1.0, 1.0], huge.as_ref()).unwrap_err().to_string();
+    assert!(message.contains("basis update failed"), "{message}");
+    assert!(
+        message.contains("Γ's largest entry is 1e300")
+            && message.contains("the basis system's sums overflow"),
+        "{message}"
+    );
+    assert_eq!(linalg_kron::column_major(learner.basis()), basis);
+    assert_eq!(learner.task_count(), 1);
+    learner.update("t", &[1.0, 1.0, 1.0], plain.as_ref()).unwrap();
+}
+
 #[test]
 fn configuration_errors_name_the_field() {
     let err = |c: Config| c.check().unwrap_err().to_string();
