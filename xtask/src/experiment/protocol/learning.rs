@@ -1,0 +1,446 @@
+//! A seed's learning phase (paper Algorithm 1 over the session order), its snapshots of the
+//! basis, the controls' own α(t) and random basis, and its diagnostics.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use dynamics::AnyTask;
+use pgella::{Learner, fit_coefficients};
+use policy_gradient::{AnyEstimator, PolicyGradient, StepRule, Stream};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::super::config::{AlphaKind, Experiment, FirstVisitKind, SpaceKind, ValidExperiment};
+use super::super::diagnostics::{self, Diagnostics, Production};
+use super::super::progress::Progress;
+use super::super::state::{self, load, save};
+use super::tasks::{random_basis, session_order, template};
+use super::{EVALUATION, LEARNING, PRETRAINING, Start, UnitTime, mix, unit_time, with_suffix};
+
+/// `θ = L s` for a basis `L` (`d × k`, column-major) and coefficients `s`, summed in the
+/// learner's order (the same bits as `Learner::policy`).
+pub(crate) fn combine(basis: &[f64], s: &[f64], d: usize) -> Vec<f64> {
+    (0..d).map(|i| (0..s.len()).map(|j| basis[i + j * d] * s[j]).sum()).collect()
+}
+
+/// A basis and every task's coefficients on it (`None`: the task was not observed yet).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BasisSnapshot {
+    /// The fraction of tasks observed when it was taken (1 for the random basis).
+    pub fraction: f64,
+    /// `L`, `d × k`, column-major.
+    pub basis: Vec<f64>,
+    /// `s(t)` per task.
+    pub coefficients: Vec<Option<Vec<f64>>>,
+}
+
+impl BasisSnapshot {
+    fn k(&self) -> usize {
+        self.coefficients.iter().flatten().next().map_or(0, Vec::len)
+    }
+
+    /// `θ(t) = L s(t)` per task, and `initial[t]` for a task not observed.
+    pub fn parameters(&self, initial: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        let d = initial.first().map_or(0, Vec::len);
+        self.coefficients
+            .iter()
+            .zip(initial)
+            .map(|(s, init)| match s {
+                Some(s) => combine(&self.basis, s, d),
+                None => init.clone(),
+            })
+            .collect()
+    }
+
+    /// The start of eNAC in this basis's coefficients: `s(t)`, or `s = 0` for a task not
+    /// observed (the paper's "the recent L with a zero initialization of s(t)").
+    fn coefficient_start(&self) -> Start {
+        let k = self.k();
+        Start::Coefficients {
+            basis: self.basis.clone(),
+            coefficients: self
+                .coefficients
+                .iter()
+                .map(|s| s.clone().unwrap_or_else(|| vec![0.0; k]))
+                .collect(),
+        }
+    }
+
+    pub(crate) fn start(&self, space: SpaceKind, initial: &[Vec<f64>]) -> Start {
+        match space {
+            SpaceKind::Parameters => Start::Parameters(self.parameters(initial)),
+            SpaceKind::Coefficients => self.coefficient_start(),
+        }
+    }
+}
+
+/// The learning phase's result: the basis and coefficients at each fraction, what the final
+/// learner holds of each task, and the random basis of the control.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Snapshots {
+    /// One per fraction, in the experiment's order.
+    pub bases: Vec<BasisSnapshot>,
+    /// `α(t)` of every task as the final learner holds it.
+    pub own_alpha: Vec<Vec<f64>>,
+    /// The random basis `L_r` with each task's `s_r(t)` fitted to its `α(t)`, `Γ(t)`.
+    pub random: BasisSnapshot,
+    /// Learning sessions.
+    pub sessions: usize,
+    /// Trajectories the learning phase sampled, the training of `alpha = "trained"` included.
+    pub trajectories: u64,
+    pub(crate) time: UnitTime,
+    /// What explains the verdicts: per task `Γ(t)`, `ĝ(t)`, `J(α(t))` and `α(t)`'s noise.
+    /// Absent from state written before diagnostics existed; [`run_shard`] then computes the
+    /// learning phase again, checks it gives the saved result, and adds them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diagnostics: Option<Diagnostics>,
+}
+
+impl Snapshots {
+    /// Whether two learning phases learned the same (their diagnostics and times aside).
+    fn same_learning(&self, other: &Self) -> bool {
+        self.bases == other.bases
+            && self.own_alpha == other.own_alpha
+            && self.random == other.random
+            && self.sessions == other.sessions
+            && self.trajectories == other.trajectories
+    }
+}
+
+/// Each task's trained policy and training rate (`alpha = "trained"`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct Pretraining {
+    pub(crate) policies: Vec<Vec<f64>>,
+    pub(crate) rates: Vec<f64>,
+    pub(crate) trajectories: u64,
+    pub(crate) seconds: f64,
+}
+
+/// Progress of a learning phase, saved beside the learner's checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct LearningProgress {
+    pub(crate) done: usize,
+    /// CRC-32 of the learner's checkpoint written with this progress.
+    pub(crate) checkpoint_crc32: u32,
+    pub(crate) bases: Vec<BasisSnapshot>,
+    /// Wall time spent on the sessions done so far.
+    pub(crate) seconds: f64,
+}
+
+/// The setup shared by a seed's learning phase: the experiment, the tasks and their default
+/// initial policies, the seed, and where its state lives.
+pub(crate) struct Phase<'a> {
+    pub(crate) experiment: &'a ValidExperiment,
+    pub(crate) tasks: &'a [AnyTask],
+    pub(crate) initial: &'a [Vec<f64>],
+    pub(crate) seed: u64,
+    pub(crate) prefix: PathBuf,
+    pub(crate) fingerprint: u64,
+    pub(crate) resume: bool,
+    pub(crate) progress: &'a Progress,
+}
+
+/// `alpha = "trained"`, as the first author's code does it: for every task and every candidate
+/// rate, `training_iterations` eNAC iterations with that fixed step from the task's default
+/// initial policy (every rate on the same random streams); the task keeps the rate with the
+/// best mean sampled reward over the iterations, and the policy that rate reached.
+pub(crate) fn pretrain(phase: &Phase<'_>) -> anyhow::Result<Pretraining> {
+    let path = with_suffix(&phase.prefix, "-pretraining.json");
+    if let Some(p) = load::<Pretraining>(&path, phase.resume, phase.fingerprint)? {
+        return Ok(p);
+    }
+    let experiment = phase.experiment;
+    let learning = &experiment.learning;
+    let clock = Instant::now();
+    let template = template(&experiment.policy.sigma, &phase.tasks[0])?;
+    phase.progress.phase("training every task's policy (alpha = trained)", phase.tasks.len() as u64);
+    let trained: Vec<(Vec<f64>, f64)> = phase
+        .tasks
+        .par_iter()
+        .enumerate()
+        .map(|(t, task)| -> anyhow::Result<(Vec<f64>, f64)> {
+            let mut best: Option<(f64, Vec<f64>, f64)> = None;
+            for &rate in &learning.training_rates {
+                let pg = training_learner(experiment, rate);
+                let mut policy = template.clone();
+                policy.theta.clone_from(&phase.initial[t]);
+                let mut batch = pg.batch();
+                let mut total = 0.0;
+                let mut failed = false;
+                for it in 0..learning.training_iterations {
+                    let stream = Stream {
+                        seed: mix(phase.seed, PRETRAINING, 0),
+                        task: t as u64,
+                        iteration: it as u64,
+                    };
+                    match pg.iterate(task, &mut policy, stream, &mut batch) {
+                        Ok(iteration) => total += iteration.average_reward,
+                        Err(_) => {
+                            failed = true;
+                            break;
+                        }
+                    }
+                }
+                let score = total / learning.training_iterations as f64;
+                if !failed && best.as_ref().is_none_or(|b| score > b.0) {
+                    best = Some((score, policy.theta, rate));
+                }
+            }
+            phase.progress.advance(1);
+            let (_, theta, rate) =
+                best.with_context(|| format!("task {t}: training failed at every rate"))?;
+            Ok((theta, rate))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let (policies, rates) = trained.into_iter().unzip();
+    let trajectories = (phase.tasks.len()
+        * learning.training_rates.len()
+        * learning.training_iterations
+        * learning.training_trajectories) as u64;
+    let result = Pretraining { policies, rates, trajectories, seconds: clock.elapsed().as_secs_f64() };
+    save(&path, phase.fingerprint, &result)?;
+    Ok(result)
+}
+
+/// The base learner of `alpha = "trained"`'s training at `rate`.
+pub(crate) fn training_learner(experiment: &Experiment, rate: f64) -> PolicyGradient<AnyEstimator> {
+    let learning = &experiment.learning;
+    let step = match learning.training_max_step {
+        None => StepRule::Fixed { size: rate },
+        Some(max_norm) => StepRule::FixedClipped { size: rate, max_norm },
+    };
+    PolicyGradient {
+        step,
+        ..experiment.base.learner(learning.training_trajectories, learning.training_horizon)
+    }
+}
+
+/// The basis, and every task's coefficients, as the learner holds them now: the `s(t)` of each
+/// task's last session, or with `refit` (`evaluation.refit_s`) `s(t)` fitted again to its
+/// `α(t)`, `Γ(t)` against this basis, by the learner's own lasso.
+pub(crate) fn snapshot(
+    learner: &Learner,
+    fraction: f64,
+    tasks: usize,
+    refit: bool,
+) -> anyhow::Result<BasisSnapshot> {
+    let basis = linalg_kron::column_major(learner.basis());
+    let mu = learner.config().get().mu;
+    let options = learner.config().get().lasso_options();
+    let d = learner.dim();
+    let coefficients = (0..tasks)
+        .map(|t| {
+            let Some(state) = learner.task(&format!("task{t}")) else { return Ok(None) };
+            if !refit {
+                return Ok(Some(state.coefficients.clone()));
+            }
+            fit_coefficients(
+                learner.basis(),
+                &state.alpha,
+                faer::MatRef::from_column_major_slice(&state.hessian, d, d),
+                mu,
+                Some(&state.coefficients),
+                &options,
+            )
+            .map(Some)
+            .with_context(|| format!("refitting task {t}'s s(t) against the basis (evaluation.refit_s)"))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    Ok(BasisSnapshot { fraction, basis, coefficients })
+}
+
+/// A seed's learning phase, from its saved result if there is one. A saved result of state
+/// written before diagnostics existed is computed again (from the saved pre-training, if any),
+/// checked to be the same learning bit for bit, and saved with its diagnostics and its first
+/// computation's time.
+pub(crate) fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
+    let done_path = with_suffix(&phase.prefix, ".json");
+    let earlier = load::<Snapshots>(&done_path, phase.resume, phase.fingerprint)?;
+    if let Some(s) = earlier.as_ref().filter(|s| s.diagnostics.is_some()) {
+        return Ok(s.clone());
+    }
+    if earlier.is_some() {
+        phase.progress.log(&format!(
+            "{}: saved before diagnostics existed; computing the learning phase again for them",
+            done_path.display()
+        ));
+    }
+    let mut snapshots = compute_learning_phase(phase)?;
+    if let Some(earlier) = earlier {
+        if !earlier.same_learning(&snapshots) {
+            bail!(
+                "{}: the learning phase computed again for its diagnostics differs from the saved one; the code no longer reproduces this run (remove the folder, or run it with the version that wrote it)",
+                done_path.display()
+            );
+        }
+        snapshots.time = earlier.time;
+    }
+    save(&done_path, phase.fingerprint, &snapshots)?;
+    let _ = std::fs::remove_file(with_suffix(&phase.prefix, ".ckpt"));
+    let _ = std::fs::remove_file(with_suffix(&phase.prefix, "-progress.json"));
+    Ok(snapshots)
+}
+
+pub(crate) fn compute_learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
+    let (experiment, tasks, seed) = (phase.experiment, phase.tasks, phase.seed);
+    let learning = &experiment.learning;
+    let pretraining = match learning.alpha {
+        AlphaKind::OneStep => None,
+        AlphaKind::Trained => Some(pretrain(phase)?),
+    };
+    let config = experiment.pgella_config(mix(seed, LEARNING, 0))?;
+    let base = experiment.base.learner(learning.trajectories, learning.horizon);
+    // Per task: the base learner of its sessions and its first visit's sampling policy.
+    let visit_base: Vec<PolicyGradient<AnyEstimator>> = match &pretraining {
+        None => vec![base.clone(); tasks.len()],
+        Some(p) => p
+            .rates
+            .iter()
+            .map(|rate| PolicyGradient {
+                step: match learning.training_max_step {
+                    None => StepRule::Fixed { size: learning.visit_rate * rate },
+                    // A session's step is a fraction of a training step, and so is its limit.
+                    Some(max) => StepRule::FixedClipped {
+                        size: learning.visit_rate * rate,
+                        max_norm: learning.visit_rate * max,
+                    },
+                },
+                ..base.clone()
+            })
+            .collect(),
+    };
+    let first_policies: &[Vec<f64>] = pretraining.as_ref().map_or(phase.initial, |p| &p.policies);
+    let template = template(&experiment.policy.sigma, &tasks[0])?;
+    let order = session_order(tasks.len(), seed, learning.passes);
+    // A fraction of all tasks is taken at the end of the phase (after every pass); the others
+    // when their share of tasks has first been observed.
+    let thresholds: Vec<(f64, usize)> = experiment
+        .evaluation
+        .fractions
+        .iter()
+        .map(|&f| (f, ((f * tasks.len() as f64).ceil() as usize).clamp(1, tasks.len())))
+        .collect();
+
+    let checkpoint = with_suffix(&phase.prefix, ".ckpt");
+    let progress_path = with_suffix(&phase.prefix, "-progress.json");
+    // The learner's checkpoint and the progress file are written one after the other; resume
+    // from them only if they describe the same session (an interruption between the two
+    // writes leaves them apart, and then the phase restarts, which gives the same result).
+    let saved = match load::<LearningProgress>(&progress_path, phase.resume, phase.fingerprint)? {
+        Some(p) if checkpoint.exists() => {
+            if state::file_crc(&checkpoint)? != p.checkpoint_crc32 {
+                bail!(
+                    "{} is not the checkpoint {} was written with (copied from another run?); remove both or rerun without --resume",
+                    checkpoint.display(),
+                    progress_path.display()
+                );
+            }
+            let learner = Learner::restore(&checkpoint)?;
+            (usize::try_from(learner.sessions()).ok() == Some(p.done))
+                .then_some((learner, p.done, p.bases, p.seconds))
+        }
+        _ => None,
+    };
+    let clock = Instant::now();
+    let (mut learner, mut start, mut bases, earlier) = match saved {
+        Some(s) => s,
+        None => (Learner::new(config, experiment.dim())?, 0, Vec::new(), 0.0),
+    };
+    let seconds = || earlier + clock.elapsed().as_secs_f64();
+    let progress = phase.progress;
+    progress.phase(&format!("learning phase: {} sessions", order.len()), order.len() as u64);
+    progress.advance(start as u64);
+    while start < order.len() {
+        let t = order[start];
+        let key = format!("task{t}");
+        let first_visit_is_given =
+            learning.alpha == AlphaKind::Trained || learning.first_visit == FirstVisitKind::Initial;
+        let init = first_visit_is_given.then_some(first_policies[t].as_slice());
+        learner
+            .session(&key, &tasks[t], &visit_base[t], &template, init)
+            .with_context(|| format!("learning session {start}"))?;
+        start += 1;
+        let observed = learner.task_count();
+        for &(fraction, needed) in &thresholds {
+            let reached = if needed == tasks.len() { start == order.len() } else { observed >= needed };
+            if reached && !bases.iter().any(|b: &BasisSnapshot| b.fraction == fraction) {
+                bases.push(snapshot(&learner, fraction, tasks.len(), experiment.evaluation.refit_s)?);
+            }
+        }
+        progress.advance(1);
+        if start % 10 == 0 && start < order.len() {
+            learner.checkpoint(&checkpoint)?;
+            save(
+                &progress_path,
+                phase.fingerprint,
+                &LearningProgress {
+                    done: start,
+                    checkpoint_crc32: state::file_crc(&checkpoint)?,
+                    bases: bases.clone(),
+                    seconds: seconds(),
+                },
+            )?;
+        }
+    }
+    let mut ordered = Vec::new();
+    for &f in &experiment.evaluation.fractions {
+        let basis = bases.iter().find(|b| b.fraction == f).context("a fraction was never reached")?;
+        ordered.push(basis.clone());
+    }
+    // The controls: each task's own α(t), and a random basis fitted to the same α(t), Γ(t).
+    let d = experiment.dim();
+    let k = learning.k;
+    let mut own_alpha = Vec::with_capacity(tasks.len());
+    let basis_r = random_basis(d, k, seed);
+    let mut coefficients_r = Vec::with_capacity(tasks.len());
+    for t in 0..tasks.len() {
+        let state = learner.task(&format!("task{t}")).context("every task is observed by the end")?;
+        own_alpha.push(state.alpha.clone());
+        let s = fit_coefficients(
+            faer::MatRef::from_column_major_slice(&basis_r, d, k),
+            &state.alpha,
+            faer::MatRef::from_column_major_slice(&state.hessian, d, d),
+            learning.mu,
+            None,
+            &learner.config().get().lasso_options(),
+        )
+        .with_context(|| format!("fitting task {t} to the random basis"))?;
+        coefficients_r.push(Some(s));
+    }
+    let trajectories = (order.len() * learning.inner_steps * learning.trajectories) as u64
+        + pretraining.as_ref().map_or(0, |p| p.trajectories);
+    progress.phase("diagnostics: Γ(t), ĝ(t) and the noise of α(t)", tasks.len() as u64);
+    let production = match &pretraining {
+        None => Production::Session { base: &visit_base, inner_steps: learning.inner_steps },
+        Some(p) => Production::Training {
+            learners: p.rates.iter().map(|&rate| training_learner(experiment, rate)).collect(),
+            initial: phase.initial,
+            iterations: learning.training_iterations,
+        },
+    };
+    let hessians = (0..tasks.len())
+        .map(|t| learner.task(&format!("task{t}")).map(|s| s.hessian.clone()))
+        .collect::<Option<_>>()
+        .context("every task is observed by the end")?;
+    let inputs = diagnostics::Inputs {
+        experiment,
+        tasks,
+        seed,
+        template: &template,
+        alpha: &own_alpha,
+        hessians,
+        measurement: mix(seed, EVALUATION, 0),
+        progress,
+    };
+    let diagnostics = diagnostics::measure(inputs, &production)?;
+    Ok(Snapshots {
+        bases: ordered,
+        own_alpha,
+        random: BasisSnapshot { fraction: 1.0, basis: basis_r, coefficients: coefficients_r },
+        sessions: order.len(),
+        trajectories,
+        time: unit_time(seconds() + pretraining.as_ref().map_or(0.0, |p| p.seconds)),
+        diagnostics: Some(diagnostics),
+    })
+}
