@@ -1,0 +1,146 @@
+//! The experiment file's checks: every refusal names its key and value.
+
+use super::*;
+use dynamics::AnyTask;
+
+fn sm_with(from: &str, to: &str) -> anyhow::Result<ValidExperiment> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments/sm.toml");
+    let text = std::fs::read_to_string(path).unwrap();
+    assert!(text.contains(from), "{from}");
+    ValidExperiment::parse(&text.replacen(from, to, 1))
+}
+
+#[test]
+fn the_readings_keys_are_validated_with_the_key_and_value() {
+    let error = |from: &str, to: &str| format!("{:#}", sm_with(from, to).unwrap_err());
+    assert!(error("passes = 1", "passes = 0").contains("key `learning.passes` = 0"));
+    assert!(error("passes = 1", "passes = 1001").contains("must be at most 1000"));
+    assert!(error("alpha = \"one_step\"", "alpha = \"learned\"").contains("learned"));
+    assert!(error("space = \"parameters\"", "space = \"coefficient\"").contains("coefficient"));
+    assert!(error("visit_rate = 0.1", "visit_rate = -1").contains("key `learning.visit_rate` = -1"));
+    assert!(
+        error("training_rates = [0.01, 0.03, 0.1, 0.3, 1.0, 3.0]", "training_rates = [0.01, nan]")
+            .contains("key `learning.training_rates[1]` = NaN")
+    );
+    assert!(error("controls = true", "controls = 1").contains("controls"));
+    let trained_with_inner =
+        sm_with("alpha = \"one_step\"", "alpha = \"trained\"\ninner_steps_unused = 0");
+    assert!(format!("{:#}", trained_with_inner.unwrap_err()).contains("inner_steps_unused"));
+    for (from, to) in [("alpha = \"one_step\"", "alpha = \"trained\""), ("passes = 1", "passes = 10")] {
+        sm_with(from, to).unwrap();
+    }
+}
+
+/// A setting changed after the file was read (`--seeds`, a study's `seeds`, `--quick`) is
+/// validated as the file's key is: a valid experiment cannot be made invalid in place.
+#[test]
+fn settings_changed_after_loading_are_validated_like_the_files_keys() {
+    let sm = sm_with("", "").unwrap();
+    let message = format!("{:#}", sm.clone().with_seeds(0).unwrap_err());
+    assert!(message.contains("--seeds") && message.contains("key `seeds` = 0"), "{message}");
+    let message = format!("{:#}", sm.clone().with_seeds(limits::TASKS + 1).unwrap_err());
+    assert!(message.contains("must be at most"), "{message}");
+    assert_eq!(sm.clone().with_seeds(3).unwrap().seeds, 3);
+    assert_eq!(sm.clone().with_seed(7).seed, 7);
+    let quick = sm.quick().unwrap();
+    assert!(quick.tasks <= 6 && quick.seeds <= 2);
+    assert!(quick.evaluation.trajectories > quick.dim(), "eNAC without a ridge needs d + 1");
+    let mut edited = quick.into_inner();
+    edited.learning.k = 0;
+    assert!(format!("{:#}", edited.check().unwrap_err()).contains("key `learning.k` = 0"));
+}
+
+#[test]
+fn sizes_beyond_the_limits_are_refused_before_anything_is_allocated() {
+    let error = |from: &str, to: &str| format!("{:#}", sm_with(from, to).unwrap_err());
+    let pair = "trajectories = 50\nhorizon = 150";
+    assert!(
+        error(pair, "trajectories = 50\nhorizon = 1000000000")
+            .contains("key `learning.horizon` = 1000000000")
+    );
+    assert!(error("k = 3", "k = 100000").contains("key `learning.k` = 100000: must be at most 256"));
+    assert!(error("iterations = 700", "iterations = 100000000").contains("evaluation.iterations"));
+    assert!(error("sigma = [1.0]", "sigma = [1e-200]").contains("key `policy.sigma[0]` = 1e-200"));
+    assert!(error("step_size = 3", "step_size = 1e300").contains("key `base.step_size` = 1e300"));
+    assert!(error("first_visit_scale = 0.1", "first_visit_scale = 1e300").contains("first_visit_scale"));
+    let big = sm_with(pair, "trajectories = 100000\nhorizon = 100000");
+    assert!(format!("{:#}", big.unwrap_err()).contains("a batch may hold at most"));
+}
+
+#[test]
+fn the_ranges_are_validated_with_the_key_and_value() {
+    let error = |from: &str, to: &str| format!("{:#}", sm_with(from, to).unwrap_err());
+    for (to, expected) in [
+        ("dt = 0", "`dt` = 0"),
+        ("dt = -0.05", "`dt` = -0.05"),
+        ("dt = nan", "`dt` = NaN"),
+        ("dt = inf", "`dt` = inf"),
+    ] {
+        let message = error("dt = 0.05", to);
+        assert!(message.contains("in table `ranges`") && message.contains(expected), "{message}");
+    }
+    for (to, expected) in
+        [("m = [0.0, 0.0]", "range `m` = [0, 0]"), ("m = [-1.0, -0.5]", "range `m` = [-1, -0.5]")]
+    {
+        let message = error("m = [0.5, 5.0]", to);
+        assert!(message.contains(expected), "{message}");
+    }
+    assert!(error("k = [1.0, 10.0]", "k = [10.0, 1.0]").contains("the lower end exceeds the upper end"));
+}
+
+#[test]
+fn fractions_that_would_share_a_curve_name_are_refused_and_distinct_ones_are_named_apart() {
+    assert_eq!(
+        fraction_names(&[0.1, 0.3, 0.5, 1.0]),
+        ["pgella_10", "pgella_30", "pgella_50", "pgella_100"]
+    );
+    assert_eq!(fraction_names(&[0.5, 0.504]), ["pgella_50", "pgella_50.4"]);
+    let from = "fractions = [0.1, 0.3, 0.5, 1.0]";
+    let message = format!("{:#}", sm_with(from, "fractions = [1.0, 1.0]").unwrap_err());
+    assert!(message.contains("entries 0 and 1 (1 and 1) both name the curve `pgella_100`"), "{message}");
+    sm_with(from, "fractions = [0.5, 0.504]").unwrap();
+}
+
+/// Every domain of the registry has an experiment file that validates, for its own domain,
+/// with the dimensions the registry gives.
+#[test]
+fn every_domain_has_a_valid_experiment_file() {
+    for domain in Domain::ALL {
+        let experiment = ValidExperiment::load(&super::super::experiment_path(domain)).unwrap();
+        assert_eq!((experiment.domain, experiment.ranges().domain()), (domain, domain));
+        assert_eq!(experiment.policy.sigma.len(), domain.action_dim(), "{domain}");
+        assert_eq!(experiment.dim(), (domain.state_dim() + 1) * domain.action_dim(), "{domain}");
+    }
+}
+
+/// The LQR initial policy is offered where the registry has a linearization, with `Q` of the
+/// domain's size, and refused elsewhere by name.
+#[test]
+fn the_lqr_initial_policy_follows_the_registry() {
+    let error = |from: &str, to: &str| format!("{:#}", sm_with(from, to).unwrap_err());
+    let message = error("initial = \"zero\"", "initial = \"lqr\"");
+    assert!(
+        message.contains("`sm` has no linearization about its goal (only quad and linear do)"),
+        "{message}"
+    );
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments/linear.toml");
+    let text =
+        std::fs::read_to_string(path).unwrap().replacen("initial = \"zero\"", "initial = \"lqr\"", 1);
+    let experiment = ValidExperiment::parse(&text).unwrap();
+    let message = format!(
+        "{:#}",
+        ValidExperiment::parse(&text.replacen("lqr_q = [1.0, 1.0]", "lqr_q = [1.0]", 1)).unwrap_err()
+    );
+    assert!(message.contains("key `policy.lqr_q` has 1 entries: `linear` has 2 states"), "{message}");
+    // On an oscillator the LQR gain stabilizes: the closed loop's trajectories shrink.
+    let task = experiment.ranges().sample(3).unwrap();
+    let theta = crate::experiment::initial_policy(&experiment, &task).unwrap();
+    assert!(theta[..2].iter().all(|v| *v < 0.0) && theta[2] == 0.0, "{theta:?}");
+    let AnyTask::Linear(t) = &task else { unreachable!() };
+    let (mut x, mut scratch) = (vec![1.0, 0.0], dynamics::Environment::scratch(&task));
+    for _ in 0..150 {
+        let u = [theta[0] * x[0] + theta[1] * x[1]];
+        dynamics::Environment::step(t, &mut x, &u, &mut scratch);
+    }
+    assert!(x[0].abs() < 1e-3 && x[1].abs() < 1e-3, "{x:?}");
+}
