@@ -29,8 +29,7 @@ fn overrides_change_exactly_their_keys() {
     undone.base.step_size = paper.base.step_size;
     assert_eq!(&undone, &**paper);
     // An optional key the base file omits is set all the same.
-    let s =
-        study("[[variants]]\nname = \"refit\"\nwhy = \"w\"\n\"evaluation.refit_s\" = true\n").unwrap();
+    let s = study("[[variants]]\nname = \"refit\"\nwhy = \"w\"\n\"evaluation.refit_s\" = true\n").unwrap();
     assert!(s.variants[0].experiment.evaluation.refit_s);
 }
 
@@ -66,9 +65,7 @@ fn bad_overrides_name_the_file_the_variant_the_key_and_the_value() {
 #[test]
 fn the_study_itself_is_validated() {
     let base = "[[variants]]\nname = \"v\"\nwhy = \"w\"\n";
-    assert!(
-        refused(&format!("{base}[[variants]]\nname = \"v\"\nwhy = \"w\"\n")).contains("two variants")
-    );
+    assert!(refused(&format!("{base}[[variants]]\nname = \"v\"\nwhy = \"w\"\n")).contains("two variants"));
     assert!(refused("[[variants]]\nname = \"V W\"\nwhy = \"w\"\n").contains("a name is"));
     assert!(
         refused("[[variants]]\nname = \"v\"\nwhy = \" \"\n")

@@ -23,8 +23,7 @@ fn the_readings_keys_are_validated_with_the_key_and_value() {
             .contains("key `learning.training_rates[1]` = NaN")
     );
     assert!(error("controls = true", "controls = 1").contains("controls"));
-    let trained_with_inner =
-        sm_with("alpha = \"one_step\"", "alpha = \"trained\"\ninner_steps_unused = 0");
+    let trained_with_inner = sm_with("alpha = \"one_step\"", "alpha = \"trained\"\ninner_steps_unused = 0");
     assert!(format!("{:#}", trained_with_inner.unwrap_err()).contains("inner_steps_unused"));
     for (from, to) in [("alpha = \"one_step\"", "alpha = \"trained\""), ("passes = 1", "passes = 10")] {
         sm_with(from, to).unwrap();
@@ -90,10 +89,7 @@ fn the_ranges_are_validated_with_the_key_and_value() {
 
 #[test]
 fn fractions_that_would_share_a_curve_name_are_refused_and_distinct_ones_are_named_apart() {
-    assert_eq!(
-        fraction_names(&[0.1, 0.3, 0.5, 1.0]),
-        ["pgella_10", "pgella_30", "pgella_50", "pgella_100"]
-    );
+    assert_eq!(fraction_names(&[0.1, 0.3, 0.5, 1.0]), ["pgella_10", "pgella_30", "pgella_50", "pgella_100"]);
     assert_eq!(fraction_names(&[0.5, 0.504]), ["pgella_50", "pgella_50.4"]);
     let from = "fractions = [0.1, 0.3, 0.5, 1.0]";
     let message = format!("{:#}", sm_with(from, "fractions = [1.0, 1.0]").unwrap_err());
@@ -124,8 +120,7 @@ fn the_lqr_initial_policy_follows_the_registry() {
         "{message}"
     );
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments/linear.toml");
-    let text =
-        std::fs::read_to_string(path).unwrap().replacen("initial = \"zero\"", "initial = \"lqr\"", 1);
+    let text = std::fs::read_to_string(path).unwrap().replacen("initial = \"zero\"", "initial = \"lqr\"", 1);
     let experiment = ValidExperiment::parse(&text).unwrap();
     let message = format!(
         "{:#}",
