@@ -92,7 +92,7 @@ impl Learner {
             .map_err(|source| Error::Checkpoint { path: path.to_path_buf(), source })
     }
 
-    /// Parses checkpoint bytes (format version 2).
+    /// Parses checkpoint bytes (format version [`FORMAT_VERSION`]).
     ///
     /// # Errors
     /// The [`CheckpointError`] that says what is wrong.

@@ -1,6 +1,6 @@
 //! A batch of trajectory summaries, its settings and sums, and logged trajectories read into one.
 
-use super::engine::{Record, Sums};
+use super::engine::{Record, RolloutSpec, Sums};
 use super::summarize::summarize;
 use crate::policy::{FeatureMap, LinearGaussianPolicy};
 
@@ -123,6 +123,16 @@ pub struct Batch {
 }
 
 impl Batch {
+    /// The settings every trajectory of a rollout into this batch shares, with `env` and
+    /// `policy`.
+    pub(crate) fn spec<'a, E: ?Sized, F>(
+        &self,
+        env: &'a E,
+        policy: &'a LinearGaussianPolicy<F>,
+    ) -> RolloutSpec<'a, E, F> {
+        RolloutSpec { env, policy, horizon: self.horizon, gamma: self.gamma, summaries: self.summaries }
+    }
+
     /// An empty batch for `count` trajectories of `horizon` steps.
     pub fn new(count: usize, horizon: usize, gamma: f64) -> Self {
         Self {

@@ -106,17 +106,43 @@ pub(crate) fn dots<const K: usize>(a: &[f64], b: [&[f64]; K]) -> [f64; K] {
     })
 }
 
+/// What every trajectory of a rollout shares: the environment, the policy, and the batch's
+/// settings (horizon, discount, which sums to keep), apart from the output buffers.
+pub(crate) struct RolloutSpec<'a, E: ?Sized, F> {
+    pub(crate) env: &'a E,
+    pub(crate) policy: &'a LinearGaussianPolicy<F>,
+    pub(crate) horizon: usize,
+    pub(crate) gamma: f64,
+    pub(crate) summaries: Summaries,
+}
+
+impl<E: ?Sized, F> Clone for RolloutSpec<'_, E, F> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<E: ?Sized, F> Copy for RolloutSpec<'_, E, F> {}
+
+/// Where a trajectory stands when it is continued: the step it is at, its discount and its
+/// sums so far.
+#[derive(Clone, Copy)]
+pub(crate) struct Partial {
+    pub(crate) step: usize,
+    pub(crate) discount: f64,
+    pub(crate) sums: Sums,
+}
+
 /// The lockstep part of [`rollout`] on `N` lanes; returns the lane-steps simulated.
 pub(crate) fn lockstep<const N: usize, E: Environment + ?Sized, F: FeatureMap>(
-    env: &E,
-    policy: &LinearGaussianPolicy<F>,
+    spec: RolloutSpec<'_, E, F>,
     stream: Stream,
-    what: (usize, f64, Summaries),
     trajectories: &mut [TrajectorySummary],
 ) -> usize
 where
     Lanes<N>: Width,
 {
+    let (env, policy) = (spec.env, spec.policy);
     // Each chunk streams its trajectories through one vector of lanes; a chunk is split off
     // for another thread only where both keep at least two trajectories per lane, and chunks
     // are whole multiples of the lanes, so that the lanes stay busy (the bits of a trajectory
@@ -124,11 +150,11 @@ where
     let count = trajectories.len();
     let chunks = rayon::current_num_threads().min(count / (2 * N)).max(1);
     let size = count.div_ceil(chunks).next_multiple_of(N).max(N);
-    let scratch = || Scratch::<_, N>::new(env, policy.n, what.0, true);
+    let scratch = || Scratch::<_, N>::new(env, policy.n, spec.horizon, true);
     trajectories
         .par_chunks_mut(size)
         .enumerate()
-        .map_init(scratch, |s, (chunk, out)| run_lanes(env, policy, stream, chunk * size, what, s, out))
+        .map_init(scratch, |s, (chunk, out)| run_lanes(spec, stream, chunk * size, s, out))
         .sum()
 }
 
@@ -206,19 +232,17 @@ pub(crate) const TAIL: usize = 2;
 /// started. Each trajectory has its own random stream, step count and discount, so its numbers
 /// do not depend on the lane, the chunk or the step at which it started. Returns the
 /// lane-steps simulated.
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn run_lanes<const N: usize, E: Environment + ?Sized, F: FeatureMap>(
-    env: &E,
-    policy: &LinearGaussianPolicy<F>,
+    spec: RolloutSpec<'_, E, F>,
     stream: Stream,
     first: usize,
-    (horizon, gamma, summaries): (usize, f64, Summaries),
     s: &mut Scratch<E::Scratch, N>,
     out: &mut [TrajectorySummary],
 ) -> usize
 where
     Lanes<N>: Width,
 {
+    let RolloutSpec { env, policy, horizon, gamma, summaries } = spec;
     let (n, m, p) = (policy.n, policy.m, s.x.len());
     if horizon == 0 {
         // No step to take: every summary is empty, as on the portable path.
@@ -275,9 +299,8 @@ where
                 for i in 0..p {
                     s.x[i] = s.lx[i].0[l];
                 }
-                let from = (step[l], discount[l], sums[l]);
-                let what = (horizon, gamma, summaries);
-                lane_steps += steps_from(env, policy, &mut rngs[l], what, from, s, l, &mut out[index], None);
+                let from = Partial { step: step[l], discount: discount[l], sums: sums[l] };
+                lane_steps += steps_from(spec, &mut rngs[l], from, s, l, &mut out[index], None);
             }
             break;
         }
@@ -335,41 +358,38 @@ where
     lane_steps
 }
 
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn run_trajectory<const N: usize, E: Environment + ?Sized, F: FeatureMap>(
-    env: &E,
-    policy: &LinearGaussianPolicy<F>,
+    spec: RolloutSpec<'_, E, F>,
     rng: &mut ChaCha8Rng,
-    (horizon, gamma, summaries): (usize, f64, Summaries),
     s: &mut Scratch<E::Scratch, N>,
     out: &mut TrajectorySummary,
     recorded: Option<&mut Trajectory>,
 ) {
+    let env = spec.env;
     let p = s.x.len();
     for v in &mut s.noise[..p] {
         *v = StandardNormal.sample(rng);
     }
     env.reset(&s.noise[..p], &mut s.x);
-    let from = (0, 1.0, Sums::ZERO);
-    steps_from(env, policy, rng, (horizon, gamma, summaries), from, s, 0, out, recorded);
+    let from = Partial { step: 0, discount: 1.0, sums: Sums::ZERO };
+    steps_from(spec, rng, from, s, 0, out, recorded);
 }
 
 /// A trajectory from step `first` (its discount and sums so far, its state in `s.x`, its record
 /// `s.records[record]` filled up to `first`) to its end, one step at a time, and its summary
 /// into `out`; returns the steps taken here. A trajectory that a lane began ends here with the
 /// same bits.
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn steps_from<const N: usize, E: Environment + ?Sized, F: FeatureMap>(
-    env: &E,
-    policy: &LinearGaussianPolicy<F>,
+    spec: RolloutSpec<'_, E, F>,
     rng: &mut ChaCha8Rng,
-    (horizon, gamma, summaries): (usize, f64, Summaries),
-    (first, mut discount, mut sums): (usize, f64, Sums),
+    from: Partial,
     s: &mut Scratch<E::Scratch, N>,
     record: usize,
     out: &mut TrajectorySummary,
     mut recorded: Option<&mut Trajectory>,
 ) -> usize {
+    let RolloutSpec { env, policy, horizon, gamma, summaries } = spec;
+    let Partial { step: first, mut discount, mut sums } = from;
     let (n, m) = (policy.n, policy.m);
     let record = &mut s.records[record];
     for h in first..horizon {

@@ -57,20 +57,19 @@ pub fn rollout<E: Environment + ?Sized, F: FeatureMap>(
     let (n, d) = (policy.n, policy.dim());
     check_sizes(count, batch.horizon, d, n, policy.m)?;
     batch.trajectories.resize_with(count, || TrajectorySummary::new(d, n));
-    let (horizon, gamma, summaries) = (batch.horizon, batch.gamma, batch.summaries);
-    let what = (horizon, gamma, summaries);
+    let spec = batch.spec(env, policy);
     batch.lane_steps = 0;
     // Lanes draw no process noise: an environment with any steps one trajectory at a time.
     if batch.lockstep && env.lockstep() && env.disturbance_dim() == 0 {
         batch.lane_steps = match env.lanes() {
-            16 => lockstep::<16, _, _>(env, policy, stream, what, &mut batch.trajectories),
-            _ => lockstep::<8, _, _>(env, policy, stream, what, &mut batch.trajectories),
+            16 => lockstep::<16, _, _>(spec, stream, &mut batch.trajectories),
+            _ => lockstep::<8, _, _>(spec, stream, &mut batch.trajectories),
         };
     } else {
-        let scratch = || Scratch::<_, 1>::new(env, n, horizon, false);
+        let scratch = || Scratch::<_, 1>::new(env, n, spec.horizon, false);
         batch.trajectories.par_iter_mut().enumerate().for_each_init(scratch, |s, (index, summary)| {
             let mut rng = stream.trajectory_rng(index as u64);
-            run_trajectory(env, policy, &mut rng, (horizon, gamma, summaries), s, summary, None);
+            run_trajectory(spec, &mut rng, s, summary, None);
         });
     }
     Ok(())
@@ -91,7 +90,8 @@ pub fn rollout_recorded<E: Environment + ?Sized, F: FeatureMap>(
 ) -> crate::Result<Vec<Trajectory>> {
     check_fit(env, policy)?;
     let (n, d) = (policy.n, policy.dim());
-    let (horizon, gamma, summaries) = (batch.horizon, batch.gamma, batch.summaries);
+    let spec = batch.spec(env, policy);
+    let horizon = spec.horizon;
     check_sizes(count, horizon, d, n, policy.m)?;
     // The records: every step's state and action, for every trajectory.
     bounded("trajectories × horizon × (p + m + 1)", &[count, horizon, env.state_dim() + policy.m + 1])?;
@@ -102,7 +102,7 @@ pub fn rollout_recorded<E: Environment + ?Sized, F: FeatureMap>(
         scratch,
         |s, (index, (summary, trajectory))| {
             let mut rng = stream.trajectory_rng(index as u64);
-            run_trajectory(env, policy, &mut rng, (horizon, gamma, summaries), s, summary, Some(trajectory));
+            run_trajectory(spec, &mut rng, s, summary, Some(trajectory));
         },
     );
     Ok(recorded)
