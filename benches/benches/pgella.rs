@@ -83,7 +83,7 @@ fn bench_domain_sessions(c: &mut Criterion) {
         policy.theta = learner.policy("t0").expect("t0 was observed");
         rollout(&tasks[0], &policy, Stream { seed: 9, task: 0, iteration: 0 }, trajectories, &mut batch)
             .unwrap();
-        let estimate = base.estimator.estimate(&batch, &policy).unwrap();
+        let estimate = base.estimator.estimate(&batch).unwrap();
         let gamma = hessian(&batch, &policy, HessianForm::Fisher, 1e-6).unwrap();
         let mut alpha = policy.theta.clone();
         for (a, s) in alpha.iter_mut().zip(base.step.step(&estimate).unwrap()) {

@@ -100,10 +100,10 @@ fn bench_estimators(c: &mut Criterion) {
         let mut batch = Batch::new(TRAJECTORIES, HORIZON, 0.99);
         rollout(&task, &policy, Stream { seed: 1, task: 0, iteration: 0 }, TRAJECTORIES, &mut batch).unwrap();
         group.bench_function(BenchmarkId::new("enac", domain.name()), |b| {
-            b.iter(|| std::hint::black_box(Enac { ridge: 1e-6 }.estimate(&batch, &policy).unwrap()));
+            b.iter(|| std::hint::black_box(Enac { ridge: 1e-6 }.estimate(&batch).unwrap()));
         });
         group.bench_function(BenchmarkId::new("reinforce", domain.name()), |b| {
-            b.iter(|| std::hint::black_box(Reinforce.estimate(&batch, &policy).unwrap()));
+            b.iter(|| std::hint::black_box(Reinforce.estimate(&batch).unwrap()));
         });
     }
     group.finish();

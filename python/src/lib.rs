@@ -328,8 +328,8 @@ fn estimate<'py>(
     let batch =
         Batch::from_trajectories(&policy, &goal, &logged, horizon, gamma, worst_reward).map_err(error)?;
     let estimate = match method.as_str() {
-        "enac" => Enac { ridge }.estimate(&batch, &policy),
-        "reinforce" => Reinforce.estimate(&batch, &policy),
+        "enac" => Enac { ridge }.estimate(&batch),
+        "reinforce" => Reinforce.estimate(&batch),
         other => return Err(error(format!("unknown method `{other}`: expected `enac` or `reinforce`"))),
     }
     .map_err(error)?;

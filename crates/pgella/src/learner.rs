@@ -392,7 +392,7 @@ impl Learner {
     ) -> Result<SessionReport> {
         let c = *self.config.get();
         let fail = |source| Error::BaseLearner { task: key.into(), source };
-        let estimate = base.estimator.estimate(batch, sampling).map_err(fail)?;
+        let estimate = base.estimator.estimate(batch).map_err(fail)?;
         let delta = base.step.step(&estimate).map_err(fail)?;
         let alpha: Vec<f64> = sampling.theta.iter().zip(&delta).map(|(t, d)| t + d).collect();
         let gamma = hessian(batch, sampling, c.hessian, c.hessian_ridge).map_err(fail)?;

@@ -24,25 +24,32 @@ pub struct Estimate {
 
 /// A policy-gradient estimator PG-ELLA can be generic over.
 pub trait Estimator: Send + Sync {
-    /// Estimates a step direction from `batch`, sampled with `policy`.
+    /// Estimates a step direction from `batch`, of the `d` parameters its trajectories' score
+    /// sums have (the sampling policy's, or in coefficient space the basis's `k`).
     ///
     /// # Errors
-    /// [`Error`] for an empty batch, non-finite summaries, or too few trajectories.
-    fn estimate<F: FeatureMap>(&self, batch: &Batch, policy: &LinearGaussianPolicy<F>) -> Result<Estimate>;
+    /// [`Error`] for an empty batch, summaries of unequal sizes, non-finite summaries, or too
+    /// few trajectories.
+    fn estimate(&self, batch: &Batch) -> Result<Estimate>;
 }
 
-fn check_batch<F: FeatureMap>(batch: &Batch, policy: &LinearGaussianPolicy<F>) -> Result<()> {
+/// Checks `batch` and returns its parameter count `d`: the length of its first trajectory's
+/// score sums, which every trajectory's must have.
+fn check_batch(batch: &Batch) -> Result<usize> {
     if batch.is_empty() {
         return Err(Error::EmptyBatch);
     }
     if batch.horizon == 0 {
         return Err(Error::Dimension { what: "the batch's horizon", got: 0, expected: 1 });
     }
-    let d = policy.dim();
+    let d = batch.trajectories[0].score_sum.len();
+    if d == 0 {
+        return Err(Error::Dimension { what: "a trajectory's score sum", got: 0, expected: 1 });
+    }
     for t in &batch.trajectories {
-        // Summaries from another policy (or hand-built ones of the wrong size) are refused
-        // here, before any index into them. (The feature sums are checked where they are used,
-        // in `hessian`: the coefficient-space estimate passes a proxy policy of `k` parameters.)
+        // Summaries of unequal sizes (hand-built, or mixed from two policies) are refused here,
+        // before any index into them. (The feature sums are checked where they are used, in
+        // `hessian`.)
         for (what, got, expected) in [
             ("a trajectory's score sum", t.score_sum.len(), d),
             ("a trajectory's discounted score sum", t.discounted_score_sum.len(), d),
@@ -63,7 +70,7 @@ fn check_batch<F: FeatureMap>(batch: &Batch, policy: &LinearGaussianPolicy<F>) -
             return Err(Error::NonFinite { trajectory, what: "features" });
         }
     }
-    Ok(())
+    Ok(d)
 }
 
 /// `F = (1/N) Σ_i ψ_i ψ_iᵀ`, accumulated in trajectory order. Entry `(r, c)` adds
@@ -95,9 +102,8 @@ fn fisher_of(scores: &[&[f64]], d: usize) -> Mat<f64> {
 pub struct Reinforce;
 
 impl Estimator for Reinforce {
-    fn estimate<F: FeatureMap>(&self, batch: &Batch, policy: &LinearGaussianPolicy<F>) -> Result<Estimate> {
-        check_batch(batch, policy)?;
-        let d = policy.dim();
+    fn estimate(&self, batch: &Batch) -> Result<Estimate> {
+        let d = check_batch(batch)?;
         let count = batch.len() as f64;
         let mut baseline = vec![0.0; d];
         let mut direction = vec![0.0; d];
@@ -133,10 +139,10 @@ pub enum AnyEstimator {
 }
 
 impl Estimator for AnyEstimator {
-    fn estimate<F: FeatureMap>(&self, batch: &Batch, policy: &LinearGaussianPolicy<F>) -> Result<Estimate> {
+    fn estimate(&self, batch: &Batch) -> Result<Estimate> {
         match self {
-            Self::Enac(e) => e.estimate(batch, policy),
-            Self::Reinforce(r) => r.estimate(batch, policy),
+            Self::Enac(e) => e.estimate(batch),
+            Self::Reinforce(r) => r.estimate(batch),
         }
     }
 }
@@ -156,9 +162,8 @@ pub struct Enac {
 }
 
 impl Estimator for Enac {
-    fn estimate<F: FeatureMap>(&self, batch: &Batch, policy: &LinearGaussianPolicy<F>) -> Result<Estimate> {
-        check_batch(batch, policy)?;
-        let d = policy.dim();
+    fn estimate(&self, batch: &Batch) -> Result<Estimate> {
+        let d = check_batch(batch)?;
         let count = batch.len();
         if !(self.ridge.is_finite() && self.ridge >= 0.0) {
             return Err(Error::InvalidEstimator { what: "eNAC ridge", value: self.ridge });
@@ -234,7 +239,10 @@ pub fn hessian<F: FeatureMap>(
     form: HessianForm,
     ridge: f64,
 ) -> Result<Mat<f64>> {
-    check_batch(batch, policy)?;
+    let d = check_batch(batch)?;
+    if d != policy.dim() {
+        return Err(Error::Dimension { what: "a trajectory's score sum", got: d, expected: policy.dim() });
+    }
     let n = policy.n;
     if let Some(t) = batch.trajectories.iter().find(|t| t.feature_outer.len() != n * n) {
         return Err(Error::Dimension {

@@ -108,7 +108,7 @@ impl<E: Estimator> PolicyGradient<E> {
     ) -> Result<Iteration> {
         policy.check()?;
         rollout(env, policy, stream, self.trajectories, batch)?;
-        let estimate = self.estimator.estimate(batch, policy)?;
+        let estimate = self.estimator.estimate(batch)?;
         let delta = self.step.step(&estimate)?;
         for (t, dt) in policy.theta.iter_mut().zip(&delta) {
             *t += dt;
@@ -181,16 +181,8 @@ impl<E: Estimator> PolicyGradient<E> {
             p.steps = t.steps;
             p.terminated = t.terminated;
         }
-        // The estimators read only the parameter count of the sampling policy; in coefficient
-        // space that is k.
-        let proxy = LinearGaussianPolicy {
-            features: policy.features.clone(),
-            n: k,
-            m: 1,
-            theta: coefficients.to_vec(),
-            sigma: vec![1.0],
-        };
-        let estimate = self.estimator.estimate(projected, &proxy)?;
+        // The projected scores have k entries, so the estimate is in the coefficients.
+        let estimate = self.estimator.estimate(projected)?;
         let delta = self.step.step(&estimate)?;
         for (s, ds) in coefficients.iter_mut().zip(&delta) {
             *s += ds;

@@ -225,7 +225,7 @@ fn recorded_trajectories_rebuild_the_batch_and_the_estimate() {
         let rebuilt =
             Batch::from_trajectories(&policy, task.goal(), &recorded, HORIZON, 0.99, task.worst_reward())
                 .unwrap();
-        assert_same_enac(&direct, &rebuilt, &policy, domain);
+        assert_same_enac(&direct, &rebuilt, domain);
         for (s, r) in direct.trajectories.iter().zip(&rebuilt.trajectories) {
             assert_eq!(
                 (s.discounted_return, s.average_reward, s.steps),
@@ -281,7 +281,7 @@ fn partial_summaries_keep_the_bits_of_what_they_hold() {
                 hessian(&batch, &policy, HessianForm::Fisher, 0.0),
                 Err(policy_gradient::Error::Dimension { .. })
             ));
-            let estimate = Enac { ridge: 1e-6 }.estimate(&batch, &policy);
+            let estimate = Enac { ridge: 1e-6 }.estimate(&batch);
             assert_eq!(estimate.is_err(), summaries == Summaries::Rewards, "{summaries:?}");
         }
     }
@@ -378,24 +378,17 @@ fn a_custom_feature_map_is_bit_identical_in_lockstep_and_rebuilds_from_logs() {
         let rebuilt =
             Batch::from_trajectories(&policy, task.goal(), &recorded, HORIZON, 0.99, task.worst_reward())
                 .unwrap();
-        assert_same_enac(&reference, &rebuilt, &policy, domain);
+        assert_same_enac(&reference, &rebuilt, domain);
     }
 }
 
 /// eNAC gives the same direction from a direct rollout and from its recorded trajectories, to
 /// 1e-9 of its largest entry (`from_trajectories` forms ψ from the actions, the rollout from
 /// its noise, so the two differ by rounding only).
-fn assert_same_enac<F: FeatureMap>(
-    direct: &Batch,
-    rebuilt: &Batch,
-    policy: &LinearGaussianPolicy<F>,
-    domain: Domain,
-) {
+fn assert_same_enac(direct: &Batch, rebuilt: &Batch, domain: Domain) {
     use policy_gradient::{Enac, Estimator};
-    let (a, b) = (
-        Enac { ridge: 1e-6 }.estimate(direct, policy).unwrap(),
-        Enac { ridge: 1e-6 }.estimate(rebuilt, policy).unwrap(),
-    );
+    let (a, b) =
+        (Enac { ridge: 1e-6 }.estimate(direct).unwrap(), Enac { ridge: 1e-6 }.estimate(rebuilt).unwrap());
     let scale = a.direction.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
     for (x, y) in a.direction.iter().zip(&b.direction) {
         assert!((x - y).abs() <= 1e-9 * scale, "{domain}: {x} against {y}");

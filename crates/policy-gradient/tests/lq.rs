@@ -215,7 +215,7 @@ fn enac_equals_its_closed_form_target_in_magnitude_with_and_without_discount() {
             let horizon = 15;
             let pol = policy(&env, &k, sigma.clone());
             let batch = sample(&env, &pol, 20_000, horizon, gamma, 17);
-            let w = Enac::default().estimate(&batch, &pol).unwrap().direction;
+            let w = Enac::default().estimate(&batch).unwrap().direction;
             let want = enac_target(&env, &k, &sigma, gamma, horizon);
             let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
             let error: Vec<f64> = w.iter().zip(&want).map(|(a, b)| a - b).collect();
@@ -283,7 +283,7 @@ fn reinforce_z(env: &Lq, k: &Mat<f64>, sigma: &[f64], gamma: f64, seed: u64) -> 
     let horizon = 15;
     let pol = policy(env, k, sigma.to_vec());
     let batch = sample(env, &pol, 20_000, horizon, gamma, seed);
-    let est = Reinforce.estimate(&batch, &pol).unwrap();
+    let est = Reinforce.estimate(&batch).unwrap();
     let (_, grad, _) = closed_form(env, k, sigma, gamma, horizon);
     let mut worst = 0.0f64;
     for j in 0..grad.len() {
@@ -351,7 +351,7 @@ fn enac_points_along_the_exact_natural_gradient() {
         let horizon = 15;
         let pol = policy(&env, &k, sigma.clone());
         let batch = sample(&env, &pol, 20_000, horizon, 1.0, 7);
-        let w = Enac::default().estimate(&batch, &pol).unwrap().direction;
+        let w = Enac::default().estimate(&batch).unwrap().direction;
         let (_, grad, sum_x) = closed_form(&env, &k, &sigma, 1.0, horizon);
         // Exact natural gradient F⁻¹∇J with F = blockdiag_j(Σ_t X_t/σ_j²).
         let natural = natural_gradient(&grad, &sum_x, &sigma);
@@ -374,7 +374,7 @@ fn fisher_and_hessian_estimates_match_sum_of_state_second_moments() {
     let (_, _, sum_x) = closed_form(&env, &k, &sigma, 1.0, horizon);
     let (p, m) = (2, 2);
     let gamma_hat = hessian(&batch, &pol, HessianForm::Fisher, 0.0).unwrap();
-    let fisher_hat = Enac::default().estimate(&batch, &pol).unwrap().fisher;
+    let fisher_hat = Enac::default().estimate(&batch).unwrap().fisher;
     let critical = z_critical(2 * p * p * m + 1);
     for j in 0..m {
         let s2 = sigma[j] * sigma[j];
@@ -514,7 +514,7 @@ fn the_gradient_vanishes_at_the_lqr_optimum() {
     assert!(grad.iter().all(|g| g.abs() < 1e-9), "closed-form gradient at the optimum: {grad:?}");
     let pol = policy(&env, &k, sigma);
     let batch = sample(&env, &pol, 20_000, 40, gamma, 3);
-    let est = Reinforce.estimate(&batch, &pol).unwrap();
+    let est = Reinforce.estimate(&batch).unwrap();
     // Over 40 steps the truncation changes J by 0.8^40 ≈ 1e-4 relative: well inside the noise.
     for j in 0..2 {
         let samples: Vec<f64> = batch
@@ -536,7 +536,7 @@ fn enac_least_squares_equals_the_closed_form_of_peters_and_schaal() {
     let env = vector_system();
     let pol = policy(&env, &faer::mat![[-0.2, 0.1], [0.0, -0.4]], vec![0.3, 0.2]);
     let batch = sample(&env, &pol, 200, 15, 0.95, 5);
-    let w = Enac::default().estimate(&batch, &pol).unwrap().direction;
+    let w = Enac::default().estimate(&batch).unwrap().direction;
     // Table 4: F = ΣΨΨᵀ, g = ΣΨR, ψ̄ = ΣΨ, R̄ = ΣR, b = (R̄ − ψ̄ᵀF⁻¹g)/(N − ψ̄ᵀF⁻¹ψ̄), w = F⁻¹(g − ψ̄b).
     let d = pol.dim();
     let mut f = Mat::<f64>::zeros(d, d);
@@ -615,16 +615,13 @@ fn bad_input_is_a_typed_error() {
     let pol = policy(&env, &faer::mat![[-0.2, 0.1], [0.0, -0.4]], vec![0.3, 0.2]);
     let batch = sample(&env, &pol, 4, 10, 1.0, 1);
     assert_eq!(
-        Enac::default().estimate(&batch, &pol).unwrap_err(),
+        Enac::default().estimate(&batch).unwrap_err(),
         Error::TooFewTrajectories { got: 4, needed: 5 }
     );
-    assert!(Enac { ridge: 1e-3 }.estimate(&batch, &pol).is_ok());
+    assert!(Enac { ridge: 1e-3 }.estimate(&batch).is_ok());
     let mut broken = batch.clone();
     broken.trajectories[2].discounted_return = f64::NAN;
-    assert_eq!(
-        Reinforce.estimate(&broken, &pol).unwrap_err(),
-        Error::NonFinite { trajectory: 2, what: "return" }
-    );
+    assert_eq!(Reinforce.estimate(&broken).unwrap_err(), Error::NonFinite { trajectory: 2, what: "return" });
     let mut positive = batch.clone();
     positive.trajectories[1].average_reward = 0.5;
     assert!(matches!(
@@ -632,7 +629,7 @@ fn bad_input_is_a_typed_error() {
         Err(Error::PositiveReturn { trajectory: 1, .. })
     ));
     assert!(hessian(&batch, &pol, HessianForm::ReturnWeighted, 0.0).is_ok());
-    assert_eq!(Reinforce.estimate(&Batch::new(0, 10, 1.0), &pol).unwrap_err(), Error::EmptyBatch);
+    assert_eq!(Reinforce.estimate(&Batch::new(0, 10, 1.0)).unwrap_err(), Error::EmptyBatch);
     assert!(LinearGaussianPolicy::zeros(Features::GoalRelative, 2, vec![0.0]).is_err());
     // A σ so small that the Fisher's 1/σ² overflows is named as the cause.
     let tiny = LinearGaussianPolicy::zeros(Features::GoalRelative, 2, vec![1e-200]).unwrap_err();
@@ -645,20 +642,23 @@ fn batches_and_policies_of_the_wrong_size_are_typed_errors_not_panics() {
     let env = vector_system();
     let pol = policy(&env, &faer::mat![[-0.2, 0.1], [0.0, -0.4]], vec![0.3, 0.2]);
     let batch = sample(&env, &pol, 10, 5, 1.0, 3);
-    // A sampling policy of another dimension (one action instead of two).
+    // A sampling policy of another dimension (one action instead of two) for the Hessian,
+    // and summaries of unequal sizes (mixed from two policies) for the estimators.
     let other = LinearGaussianPolicy::zeros(Features::GoalRelative, 2, vec![0.3]).unwrap();
-    for result in [
-        Enac { ridge: 1e-3 }.estimate(&batch, &other).map(|_| ()),
-        Reinforce.estimate(&batch, &other).map(|_| ()),
-    ] {
-        assert!(matches!(result, Err(Error::Dimension { got: 4, expected: 2, .. })), "{result:?}");
-    }
     assert!(matches!(hessian(&batch, &other, HessianForm::Fisher, 0.0), Err(Error::Dimension { .. })));
+    // A trajectory summarized for a policy of two parameters, among ones of four.
+    let mut mixed = batch.clone();
+    mixed.trajectories[5].score_sum.truncate(2);
+    mixed.trajectories[5].discounted_score_sum.truncate(2);
+    for result in [Enac { ridge: 1e-3 }.estimate(&mixed).map(|_| ()), Reinforce.estimate(&mixed).map(|_| ())]
+    {
+        assert!(matches!(result, Err(Error::Dimension { got: 2, expected: 4, .. })), "{result:?}");
+    }
     // Score sums cut short, as a hand-built summary might have them.
     let mut short = batch.clone();
     short.trajectories[3].discounted_score_sum.pop();
     assert!(matches!(
-        Enac { ridge: 1e-3 }.estimate(&short, &pol),
+        Enac { ridge: 1e-3 }.estimate(&short),
         Err(Error::Dimension { what: "a trajectory's discounted score sum", got: 3, expected: 4 })
     ));
     // A horizon of zero.
@@ -706,7 +706,7 @@ fn a_bad_ridge_is_an_estimator_setting_error() {
     let mut batch = Batch::new(8, 20, 0.99);
     rollout(&env, &policy, Stream { seed: 1, task: 0, iteration: 0 }, 8, &mut batch).unwrap();
     for ridge in [-1.0, f64::NAN, f64::INFINITY] {
-        let error = Enac { ridge }.estimate(&batch, &policy).unwrap_err();
+        let error = Enac { ridge }.estimate(&batch).unwrap_err();
         assert!(matches!(error, Error::InvalidEstimator { what: "eNAC ridge", .. }), "{error:?}");
         assert!(error.to_string().contains("eNAC ridge"), "{error}");
         let error = hessian(&batch, &policy, HessianForm::Fisher, ridge).unwrap_err();

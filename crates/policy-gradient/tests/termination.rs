@@ -191,14 +191,7 @@ fn coefficient_space_iterations_are_enac_on_the_projected_scores() {
         t.score_sum = project(&t.score_sum);
         t.discounted_score_sum = project(&t.discounted_score_sum);
     }
-    let proxy = LinearGaussianPolicy {
-        features: Features::GoalRelativeWithBias,
-        n: k,
-        m: 1,
-        theta: before.clone(),
-        sigma: vec![1.0],
-    };
-    let estimate = pg.estimator.estimate(&raw, &proxy).unwrap();
+    let estimate = pg.estimator.estimate(&raw).unwrap();
     let step = pg.step.step(&estimate).unwrap();
     for j in 0..k {
         assert!((s[j] - before[j] - step[j]).abs() <= 1e-12, "coefficient {j}");

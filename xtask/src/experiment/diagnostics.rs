@@ -168,7 +168,7 @@ pub fn gradient_batches(
             for trajectory in &mut batch.trajectories {
                 trajectory.discounted_return = trajectory.average_reward;
             }
-            Ok(Reinforce.estimate(&batch, policy).with_context(|| format!("task {t}: ĝ"))?.direction)
+            Ok(Reinforce.estimate(&batch).with_context(|| format!("task {t}: ĝ"))?.direction)
         })
         .collect()
 }
