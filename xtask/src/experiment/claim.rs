@@ -337,8 +337,7 @@ mod tests {
     use super::*;
 
     fn scratch(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("pgella-claim-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir = super::super::scratch("claim", name);
         std::fs::create_dir_all(&dir).unwrap();
         dir
     }

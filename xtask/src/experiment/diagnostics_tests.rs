@@ -16,9 +16,7 @@ fn quick(domain: Domain) -> ValidExperiment {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("pgella-diagnostics-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    super::scratch("diagnostics", name)
 }
 
 /// `J(α(t))` is measured on the curves' first stream, so it is `own_alpha`'s first value on

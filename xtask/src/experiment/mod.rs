@@ -29,6 +29,15 @@ pub use outputs::{CurveSummary, Summary, decimals, reading_text};
 pub use protocol::Timing;
 pub use protocol::{CurveInputs, Start, evaluate_tasks, experiment_path, initial_policy, mix, seed_tasks};
 
+/// A fresh (removed, not created) scratch folder for a test: `pgella-<module>-<name>-<pid>` in
+/// the system's temporary folder.
+#[cfg(test)]
+pub(crate) fn scratch(module: &str, name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("pgella-{module}-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
 /// Sizes the global thread pool (`None`: all cores). The results do not depend on it.
 pub fn configure_threads(threads: Option<usize>) -> anyhow::Result<()> {
     if let Some(threads) = threads {

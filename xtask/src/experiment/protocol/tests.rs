@@ -16,9 +16,7 @@ fn quick_sm() -> ValidExperiment {
 }
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("pgella-protocol-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
+    super::super::scratch("protocol", name)
 }
 
 /// `learned.json` holds the policies the curves started from, and `curves_by_task.csv`
