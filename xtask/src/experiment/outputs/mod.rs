@@ -330,12 +330,13 @@ pub fn summarize_diagnostics(
     learned: &[Learned],
 ) -> Option<diagnostics::RunSummary> {
     let transfer = largest_fraction_curve(experiment);
+    let at = fraction_names(&experiment.evaluation.fractions).iter().position(|n| *n == transfer)?;
+    let enac = &curve_names(experiment)[0];
     let seeds: Option<Vec<diagnostics::SeedInputs<'_>>> = learned
         .iter()
         .enumerate()
         .map(|(seed, l)| {
-            let pg = curves.iter().find(|c| c.seed == seed && c.name == curve_names(experiment)[0])?;
-            let at = fraction_names(&experiment.evaluation.fractions).iter().position(|n| *n == transfer)?;
+            let pg = curves.iter().find(|c| c.seed == seed && c.name == *enac)?;
             let reference = l
                 .tasks
                 .iter()
