@@ -19,22 +19,9 @@ TASKS, TRAJECTORIES, HORIZON = 10, 50, 150
 
 
 def session(learner, key, task_seed, theta, sigma, seed):
-    env = pgella.envs.make("cp", task_seed=task_seed)
     out = pgella.rollout("cp", task_seed, theta, sigma, TRAJECTORIES, HORIZON, seed=seed)
-    steps = out["steps"]
-    return learner.session_from_trajectories(
-        key,
-        [out["states"][i, : steps[i]] for i in range(TRAJECTORIES)],
-        [out["actions"][i, : steps[i]] for i in range(TRAJECTORIES)],
-        [out["rewards"][i, : steps[i]] for i in range(TRAJECTORIES)],
-        list(out["terminated"]),
-        theta,
-        sigma,
-        env.goal,
-        horizon=HORIZON,
-        worst_reward=env.worst_reward,
-        epsilon=0.03,
-    )
+    # The dict names its policy and worst reward: it goes into the session as it is.
+    return learner.session(key, out, pgella.Enac(step=("kl", 0.03)))
 
 
 def main():

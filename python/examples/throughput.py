@@ -10,16 +10,13 @@ import numpy as np
 
 import pgella
 
-env = pgella.envs.make("linear", task_seed=1)
+enac = pgella.Enac()
 theta, sigma = np.zeros(3), np.array([0.5])
 N, H, iters = 50, 150, 200
 t0 = time.perf_counter()
 for it in range(iters):
     out = pgella.rollout("linear", 1, theta, sigma, N, H, seed=3, iteration=it)
-    steps = out["steps"]
-    d, F = pgella.estimate("enac", theta, sigma, env.goal,
-        [out["states"][i, :steps[i]] for i in range(N)], [out["actions"][i, :steps[i]] for i in range(N)],
-        [out["rewards"][i, :steps[i]] for i in range(N)], list(out["terminated"]), H, env.worst_reward)
+    d = enac.direction(out)
     theta = theta + 0.05 * d / max(np.linalg.norm(d), 1e-12)
 dt = time.perf_counter() - t0
 print(f"{iters*N*H/dt/1e6:.2f} M steps/s (rollout + eNAC from the logged arrays + step, {iters} iterations of {N}x{H})")

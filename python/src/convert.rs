@@ -66,6 +66,16 @@ pub fn real(name: &str, value: &Bound<'_, PyAny>) -> PyResult<f64> {
     }
 }
 
+/// A discount: a finite number in `(0, 1]`.
+pub fn discount(name: &str, value: &Bound<'_, PyAny>) -> PyResult<f64> {
+    let v = real(name, value)?;
+    if v > 0.0 && v <= 1.0 {
+        Ok(v)
+    } else {
+        Err(error(format!("`{name}` = {v}: a discount must lie in (0, 1]")))
+    }
+}
+
 /// A string.
 pub fn text(name: &str, value: &Bound<'_, PyAny>) -> PyResult<String> {
     if !value.is_instance_of::<PyString>() {

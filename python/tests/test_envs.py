@@ -2,7 +2,8 @@
 with the Rust command line on the same seeds."""
 
 import csv
-import shutil
+import os
+import pathlib
 import subprocess
 
 import numpy as np
@@ -69,14 +70,30 @@ def test_leaving_the_bounds_terminates():
     assert np.all(np.abs(obs - env.goal) <= env.bounds)
 
 
-@pytest.mark.skipif(shutil.which("cargo") is None, reason="needs cargo for the Rust side")
+def xtask_binary(root):
+    """The `xtask` binary to compare with: `$PGELLA_XTASK`, else one the workspace already
+    built (release, then debug). Nothing is built here: a test run should not compile the
+    workspace for minutes."""
+    given = os.environ.get("PGELLA_XTASK")
+    if given:
+        return pathlib.Path(given)
+    for profile in ("release", "debug"):
+        path = root / "target" / profile / "xtask"
+        if path.is_file():
+            return path
+    return None
+
+
 @pytest.mark.parametrize("name", ["sm", "cp", "3cp", "quad", "linear", "lq"])
 def test_stepping_agrees_bit_for_bit_with_cargo_xtask_simulate(name, root, tmp_path):
+    xtask = xtask_binary(root)
+    if xtask is None:
+        pytest.skip("no xtask binary: build one (`cargo build --release -p xtask`) or set PGELLA_XTASK")
     seed = 5
     out = tmp_path / f"{name}.csv"
     subprocess.run(
-        ["cargo", "run", "-q", "-p", "xtask", "--", "simulate", name, "--task-seed", str(seed),
-         "--steps", "40", "--actions", "zero", "--out", str(out)],
+        [str(xtask), "simulate", name, "--task-seed", str(seed), "--steps", "40", "--actions", "zero",
+         "--out", str(out)],
         cwd=root, check=True,
     )
     rows = list(csv.DictReader(out.open()))

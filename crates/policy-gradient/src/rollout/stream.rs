@@ -29,12 +29,20 @@ pub fn derive_seed(seed: u64, domain: u64, index: u64) -> u64 {
 }
 
 impl Stream {
-    /// The generator of trajectory `index`.
-    pub fn trajectory_rng(&self, index: u64) -> ChaCha8Rng {
+    /// The seed of trajectory `index`'s generator: [`Stream::trajectory_rng`] is
+    /// `ChaCha8Rng::seed_from_u64` of it. A caller that steps an environment elsewhere (the
+    /// Python package's `collect`) seeds its start and its noise with it to draw the same
+    /// trajectory.
+    pub fn trajectory_seed(&self, index: u64) -> u64 {
         let mut h = splitmix(self.seed);
         for v in [self.task, self.iteration, index] {
             h = splitmix(h ^ v);
         }
-        ChaCha8Rng::seed_from_u64(h)
+        h
+    }
+
+    /// The generator of trajectory `index`.
+    pub fn trajectory_rng(&self, index: u64) -> ChaCha8Rng {
+        ChaCha8Rng::seed_from_u64(self.trajectory_seed(index))
     }
 }
