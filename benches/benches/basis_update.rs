@@ -66,11 +66,11 @@ fn grid() -> Vec<(usize, usize)> {
 
 fn bench_revisit(c: &mut Criterion) {
     for m in [1, 4] {
-        let mut group = c.benchmark_group(format!("basis_update/revisit/m{m}"));
+        let mut group = c.benchmark_group(benches::ids::basis_revisit(m));
         for (d, k) in grid() {
             let (mut system, mut pair) =
                 setup(d, k, m, WARM_TASKS, Structure::ActionBlocks(m), UpdateStrategy::CostModel);
-            group.bench_function(BenchmarkId::from_parameter(format!("d{d}_k{k}")), |b| {
+            group.bench_function(BenchmarkId::from_parameter(benches::ids::basis_cell(d, k)), |b| {
                 b.iter(|| revisit(&mut system, &mut pair));
             });
         }
@@ -88,7 +88,7 @@ fn bench_crossover(c: &mut Criterion) {
         for d in [4, 16] {
             for k in [2, 4, 8, 16, 32] {
                 let (mut system, mut pair) = setup(d, k, 1, WARM_TASKS, Structure::Dense, strategy);
-                group.bench_function(BenchmarkId::from_parameter(format!("d{d}_k{k}")), |b| {
+                group.bench_function(BenchmarkId::from_parameter(benches::ids::basis_cell(d, k)), |b| {
                     b.iter(|| revisit(&mut system, &mut pair));
                 });
             }
@@ -99,11 +99,11 @@ fn bench_crossover(c: &mut Criterion) {
 
 fn bench_dense_refactor(c: &mut Criterion) {
     for m in [1, 4] {
-        let mut group = c.benchmark_group(format!("basis_update/dense_refactor/m{m}"));
+        let mut group = c.benchmark_group(benches::ids::basis_dense(m));
         for (d, k) in grid() {
             let (mut system, mut pair) =
                 setup(d, k, m, WARM_TASKS, Structure::Dense, UpdateStrategy::AlwaysRefactor);
-            group.bench_function(BenchmarkId::from_parameter(format!("d{d}_k{k}")), |b| {
+            group.bench_function(BenchmarkId::from_parameter(benches::ids::basis_cell(d, k)), |b| {
                 b.iter(|| revisit(&mut system, &mut pair));
             });
         }
@@ -120,7 +120,7 @@ fn bench_new_task(c: &mut Criterion) {
             let mut r = rng(99);
             let fresh: Vec<Contribution> = (0..64).map(|_| task(&mut r, d, k, m)).collect();
             let mut next = 0usize;
-            group.bench_function(BenchmarkId::from_parameter(format!("d{d}_k{k}")), |b| {
+            group.bench_function(BenchmarkId::from_parameter(benches::ids::basis_cell(d, k)), |b| {
                 b.iter(|| {
                     system.add(&fresh[next % fresh.len()]).unwrap();
                     next += 1;
@@ -135,7 +135,7 @@ fn bench_new_task(c: &mut Criterion) {
 
 fn bench_tasks(c: &mut Criterion) {
     let (d, k, m) = (16, 8, 1);
-    let mut group = c.benchmark_group("basis_update/tasks");
+    let mut group = c.benchmark_group(benches::ids::BASIS_TASKS);
     for tasks in [10, 100, 1000, 10_000] {
         let (mut system, mut pair) =
             setup(d, k, m, tasks, Structure::ActionBlocks(m), UpdateStrategy::CostModel);
@@ -164,8 +164,8 @@ fn bench_rank_update(c: &mut Criterion) {
     let w: Vec<f64> = half.iter().chain(&half).copied().collect();
     let alpha: Vec<f64> = (0..rank).map(|t| if t < rank / 2 { 1.0 } else { -0.5 }).collect();
     // Each iteration starts from the same factor (copied outside the measurement).
-    let mut group = c.benchmark_group("basis_update/rank_update");
-    group.bench_function(BenchmarkId::from_parameter("faer_N1024_r32"), |b| {
+    let mut group = c.benchmark_group(benches::ids::RANK_UPDATE);
+    group.bench_function(BenchmarkId::from_parameter(benches::ids::RANK_UPDATE_FAER), |b| {
         b.iter_batched_ref(
             || (l.clone(), w.clone(), alpha.clone()),
             |(l, w, alpha)| rank_update_faer(l, w, alpha).unwrap(),
@@ -181,7 +181,7 @@ fn bench_rank_update(c: &mut Criterion) {
         out
     };
     let (lp, wp) = (pad(&l, n), pad(&w, rank));
-    group.bench_function(BenchmarkId::from_parameter("panel_N1024_r32"), |b| {
+    group.bench_function(BenchmarkId::from_parameter(benches::ids::RANK_UPDATE_OWN), |b| {
         b.iter_batched_ref(
             || (lp.clone(), wp.clone(), alpha.clone()),
             |(l, w, alpha)| rank_update(l, w, alpha, n, ld).unwrap(),

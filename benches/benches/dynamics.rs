@@ -3,13 +3,14 @@
 //! innermost loop of every rollout; the 3CP step includes its 10 RK4 substeps.
 
 use benches::criterion_config;
+use benches::ids::{DYNAMICS_STEP, DYNAMICS_STEPS_PER_ITERATION};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use dynamics::{Domain, Environment};
 
-const STEPS: u64 = 1000;
+const STEPS: u64 = DYNAMICS_STEPS_PER_ITERATION as u64;
 
 fn bench_steps(c: &mut Criterion) {
-    let mut group = c.benchmark_group("dynamics/step");
+    let mut group = c.benchmark_group(DYNAMICS_STEP);
     group.throughput(Throughput::Elements(STEPS));
     for domain in Domain::ALL {
         let task = domain.sample(1);

@@ -21,7 +21,7 @@ use rand::RngExt;
 
 fn bench_session(c: &mut Criterion) {
     let (d, k, m) = (8, 4, 2);
-    let mut group = c.benchmark_group("pgella/session");
+    let mut group = c.benchmark_group(benches::ids::PGELLA_SESSION);
     for tasks in [10usize, 100, 1000, 10_000] {
         let mut r = rng(tasks as u64);
         let config = Config::new(k, 1e-3, 1e-3).check().unwrap();
@@ -47,7 +47,7 @@ fn bench_session(c: &mut Criterion) {
 }
 
 fn bench_domain_sessions(c: &mut Criterion) {
-    let mut sessions = c.benchmark_group("pgella/domain_session");
+    let mut sessions = c.benchmark_group(benches::ids::PGELLA_DOMAIN_SESSION);
     let mut updates = Vec::new();
     for domain in Domain::ALL {
         let Settings { trajectories, k, sigma, epsilon } = experiment_settings(domain);
@@ -92,7 +92,7 @@ fn bench_domain_sessions(c: &mut Criterion) {
         updates.push((domain, learner, alpha, gamma, tasks.len()));
     }
     sessions.finish();
-    let mut group = c.benchmark_group("pgella/domain_update");
+    let mut group = c.benchmark_group(benches::ids::PGELLA_DOMAIN_UPDATE);
     for (domain, mut learner, alpha, gamma, tasks) in updates {
         let mut i = 0usize;
         group.bench_function(BenchmarkId::from_parameter(domain.name()), |b| {

@@ -14,22 +14,25 @@
 //! * `estimator/enac/<system>` and `estimator/reinforce/<system>`: one estimate from such a
 //!   batch (eNAC: the column-scaled QR least squares).
 
+use benches::ids::{
+    REFERENCE_SYSTEM, ROLLOUT_HORIZON as HORIZON, ROLLOUT_TRAJECTORIES as TRAJECTORIES, ROLLOUTS_PARALLEL,
+    ROLLOUTS_PORTABLE, ROLLOUTS_REFERENCE, ROLLOUTS_SINGLE,
+};
 use benches::{criterion_config, rollout_workload};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use dynamics::Domain;
 use policy_gradient::{Batch, Enac, Estimator, Reinforce, Stream, rollout};
 
-const TRAJECTORIES: usize = 50;
-const HORIZON: usize = 150;
-
 fn bench_rollouts(c: &mut Criterion) {
     // Inside the pool, as a learner calls its rollouts: no hand-off per batch (module docs).
     let single = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     let all = rayon::ThreadPoolBuilder::new().build().unwrap();
-    for (name, pool, lockstep) in
-        [("single", &single, true), ("parallel", &all, true), ("portable", &single, false)]
-    {
-        let mut group = c.benchmark_group(format!("rollouts/{name}"));
+    for (name, pool, lockstep) in [
+        (ROLLOUTS_SINGLE, &single, true),
+        (ROLLOUTS_PARALLEL, &all, true),
+        (ROLLOUTS_PORTABLE, &single, false),
+    ] {
+        let mut group = c.benchmark_group(name);
         group.throughput(Throughput::Elements((TRAJECTORIES * HORIZON) as u64));
         for domain in Domain::ALL {
             let (task, policy) = rollout_workload(domain);
@@ -68,9 +71,9 @@ fn cart_pole(p: &dynamics::cart_pole::CartPole, x: [f64; 4], u: f64) -> [f64; 4]
 fn bench_reference(c: &mut Criterion) {
     let dynamics::AnyTask::CartPole(task) = Domain::CartPole.sample(1) else { unreachable!() };
     let (p, dt) = (task.system, task.dt);
-    let mut group = c.benchmark_group("rollouts/reference");
+    let mut group = c.benchmark_group(ROLLOUTS_REFERENCE);
     group.throughput(Throughput::Elements((TRAJECTORIES * HORIZON) as u64));
-    group.bench_function("cp", |b| {
+    group.bench_function(REFERENCE_SYSTEM, |b| {
         b.iter(|| {
             let mut total = 0.0;
             for _ in 0..TRAJECTORIES {

@@ -1,6 +1,8 @@
 //! Criterion benchmarks of the workspace (in `benches/`), and the random problem generators
 //! they share. Run them with `cargo bench -p benches`.
 
+pub mod ids;
+
 use std::time::Duration;
 
 use criterion::Criterion;

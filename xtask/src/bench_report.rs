@@ -7,6 +7,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
+use benches::ids;
 
 use crate::io::write_atomic;
 
@@ -93,6 +94,90 @@ fn lane_utilization(system: &str) -> Option<f64> {
     Some(batch.lane_utilization())
 }
 
+/// The instruction set this build targets: its name and its vector width in bits. The
+/// benchmarks that `bench-report` runs are built with the same flags (`.cargo/config.toml`, or
+/// the caller's `RUSTFLAGS`, which `cargo bench` inherits).
+fn instruction_set() -> (&'static str, u32) {
+    if cfg!(target_feature = "avx512f") {
+        ("AVX-512", 512)
+    } else if cfg!(target_feature = "avx2") {
+        ("AVX2", 256)
+    } else if cfg!(target_arch = "x86_64") {
+        ("SSE2", 128)
+    } else {
+        ("other", 128)
+    }
+}
+
+/// The CPU's model name (`/proc/cpuinfo`), or `"unknown"`.
+fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|text| {
+            text.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, name)| name.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// Where the figures were measured: the CPU, the instruction set the build targets and what the
+/// CPU offers, each system's lane count and the registers a lane vector takes, the threads.
+fn machine() -> serde_json::Value {
+    use dynamics::Environment;
+    let (isa, bits) = instruction_set();
+    let compiled: Vec<&str> = [
+        ("avx512f", cfg!(target_feature = "avx512f")),
+        ("avx2", cfg!(target_feature = "avx2")),
+        ("fma", cfg!(target_feature = "fma")),
+        ("sse4.2", cfg!(target_feature = "sse4.2")),
+    ]
+    .into_iter()
+    .filter_map(|(name, on)| on.then_some(name))
+    .collect();
+    #[cfg(target_arch = "x86_64")]
+    let detected = serde_json::json!({
+        "avx512f": std::arch::is_x86_feature_detected!("avx512f"),
+        "avx2": std::arch::is_x86_feature_detected!("avx2"),
+        "fma": std::arch::is_x86_feature_detected!("fma"),
+    });
+    #[cfg(not(target_arch = "x86_64"))]
+    let detected = serde_json::Value::Null;
+    let mut lanes = serde_json::Map::new();
+    let mut registers = serde_json::Map::new();
+    for domain in dynamics::Domain::ALL {
+        let n = domain.sample(1).lanes();
+        lanes.insert(domain.name().into(), serde_json::json!(n));
+        registers.insert(domain.name().into(), serde_json::json!(n * 64 / bits as usize));
+    }
+    let unix_time =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    serde_json::json!({
+        "cpu": cpu_model(),
+        "instruction_set": isa,
+        "vector_bits": bits,
+        "target_features": compiled,
+        "cpu_features_detected": detected,
+        "lanes": lanes,
+        "registers_per_lane_vector": registers,
+        "threads_single": 1,
+        "threads_all_cores": rayon::current_num_threads(),
+        "unix_time": unix_time,
+    })
+}
+
+/// `figures` divided by the reference loop's steps per second, system by system.
+fn ratios(
+    figures: &serde_json::Map<String, serde_json::Value>,
+    reference: Option<f64>,
+) -> serde_json::Map<String, serde_json::Value> {
+    figures
+        .iter()
+        .filter_map(|(system, v)| Some((system.clone(), serde_json::json!(v.as_f64()? / reference?))))
+        .collect()
+}
+
 fn slope(points: &[(f64, f64)]) -> Option<f64> {
     if points.len() < 2 {
         return None;
@@ -114,7 +199,7 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         cmd.current_dir(&root).args(["bench", "-p", "benches", "--benches"]);
         if args.quick {
             // The cells the report's figures use, with criterion's shortest settings.
-            cmd.args(["--", "--warm-up-time", "0.1", "--measurement-time", "0.3", "basis_update/(revisit|dense_refactor)/m./d(4|8|16|32)_k(8|16|32|64)$|basis_update/tasks|basis_update/rank_update|dynamics|lasso|pgella|rollouts|estimator"]);
+            cmd.args(["--", "--warm-up-time", "0.1", "--measurement-time", "0.3", ids::QUICK_FILTER]);
         }
         let status = cmd.status().context("running cargo bench")?;
         anyhow::ensure!(status.success(), "cargo bench failed");
@@ -131,21 +216,25 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
 
     // The revisit update's exponents (the O(k²d³) path: m = 1, the update path chosen by the
     // cost model from k ≥ 32 on; also reported for the always-update crossover group).
-    let k_points: Vec<(f64, f64)> = [8, 16, 32, 64]
+    let k_points: Vec<(f64, f64)> = [8usize, 16, 32, 64]
         .iter()
-        .filter_map(|&k| get(&format!("basis_update/revisit/m1/d16_k{k}")).map(|t| (f64::from(k), t)))
+        .filter_map(|&k| {
+            get(&ids::id(&ids::basis_revisit(1), &ids::basis_cell(16, k))).map(|t| (k as f64, t))
+        })
         .collect();
-    let d_points: Vec<(f64, f64)> = [4, 8, 16, 32]
+    let d_points: Vec<(f64, f64)> = [4usize, 8, 16, 32]
         .iter()
-        .filter_map(|&d| get(&format!("basis_update/revisit/m1/d{d}_k32")).map(|t| (f64::from(d), t)))
+        .filter_map(|&d| {
+            get(&ids::id(&ids::basis_revisit(1), &ids::basis_cell(d, 32))).map(|t| (d as f64, t))
+        })
         .collect();
     let mut speedups = Vec::new();
     for m in [1, 4] {
         for d in [4, 8, 16, 32, 64] {
             for k in [2, 4, 8, 16, 32, 64] {
                 if let (Some(fast), Some(dense)) = (
-                    get(&format!("basis_update/revisit/m{m}/d{d}_k{k}")),
-                    get(&format!("basis_update/dense_refactor/m{m}/d{d}_k{k}")),
+                    get(&ids::id(&ids::basis_revisit(m), &ids::basis_cell(d, k))),
+                    get(&ids::id(&ids::basis_dense(m), &ids::basis_cell(d, k))),
                 ) {
                     speedups.push(serde_json::json!({ "d": d, "k": k, "m": m, "revisit_ns": fast, "dense_ns": dense, "speedup": dense / fast }));
                 }
@@ -153,15 +242,15 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         }
     }
     // Rollout throughput: 50 trajectories of 150 steps per benchmark iteration.
-    let per_batch = 50.0 * 150.0;
+    let per_batch = (ids::ROLLOUT_TRAJECTORIES * ids::ROLLOUT_HORIZON) as f64;
     let (mut steps, mut parallel, mut speedup, mut env_steps) =
         (serde_json::Map::new(), serde_json::Map::new(), serde_json::Map::new(), serde_json::Map::new());
     let (mut portable, mut lockstep_gain, mut utilization) =
         (serde_json::Map::new(), serde_json::Map::new(), serde_json::Map::new());
     for system in dynamics::Domain::ALL.map(dynamics::Domain::name) {
-        let single = get(&format!("rollouts/single/{system}"));
-        let par = get(&format!("rollouts/parallel/{system}"));
-        let one_at_a_time = get(&format!("rollouts/portable/{system}"));
+        let single = get(&ids::id(ids::ROLLOUTS_SINGLE, system));
+        let par = get(&ids::id(ids::ROLLOUTS_PARALLEL, system));
+        let one_at_a_time = get(&ids::id(ids::ROLLOUTS_PORTABLE, system));
         if let Some(t) = single {
             steps.insert(system.into(), serde_json::json!(per_batch / (t * 1e-9)));
         }
@@ -180,28 +269,30 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         if let (Some(a), Some(b)) = (single, par) {
             speedup.insert(system.into(), serde_json::json!(a / b));
         }
-        if let Some(t) = get(&format!("dynamics/step/{system}")) {
-            // Each iteration of that benchmark runs 1000 bare environment steps.
-            env_steps.insert(system.into(), serde_json::json!(1000.0 / (t * 1e-9)));
+        if let Some(t) = get(&ids::id(ids::DYNAMICS_STEP, system)) {
+            let steps = ids::DYNAMICS_STEPS_PER_ITERATION as f64;
+            env_steps.insert(system.into(), serde_json::json!(steps / (t * 1e-9)));
         }
     }
     // One learning session of `reproduce` per system, and its basis/coefficient update alone.
     let mut sessions = serde_json::Map::new();
     for system in dynamics::Domain::ALL.map(dynamics::Domain::name) {
-        if let (Some(all), Some(update)) =
-            (get(&format!("pgella/domain_session/{system}")), get(&format!("pgella/domain_update/{system}")))
-        {
+        if let (Some(all), Some(update)) = (
+            get(&ids::id(ids::PGELLA_DOMAIN_SESSION, system)),
+            get(&ids::id(ids::PGELLA_DOMAIN_UPDATE, system)),
+        ) {
             sessions.insert(
                 system.into(),
                 serde_json::json!({ "session_ns": all, "update_ns": update, "update_share": update / all }),
             );
         }
     }
-    let reference = get("rollouts/reference/cp").map(|t| per_batch / (t * 1e-9));
+    let reference =
+        get(&ids::id(ids::ROLLOUTS_REFERENCE, ids::REFERENCE_SYSTEM)).map(|t| per_batch / (t * 1e-9));
     // The factor's rank update alone, against faer's.
     let rank_update = match (
-        get("basis_update/rank_update/panel_N1024_r32"),
-        get("basis_update/rank_update/faer_N1024_r32"),
+        get(&ids::id(ids::RANK_UPDATE, ids::RANK_UPDATE_OWN)),
+        get(&ids::id(ids::RANK_UPDATE, ids::RANK_UPDATE_FAER)),
     ) {
         (Some(own), Some(faer)) => {
             serde_json::json!({ "n": 1024, "rank": 32, "own_ns": own, "faer_ns": faer, "speedup": faer / own })
@@ -210,10 +301,15 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
     };
     let tasks: BTreeMap<String, f64> = results
         .iter()
-        .filter(|(k, _)| k.starts_with("basis_update/tasks/") || k.starts_with("pgella/session/"))
+        .filter(|(k, _)| {
+            k.starts_with(&format!("{}/", ids::BASIS_TASKS))
+                || k.starts_with(&format!("{}/", ids::PGELLA_SESSION))
+        })
         .map(|(k, v)| (k.clone(), *v))
         .collect();
+    let machine = machine();
     let report = serde_json::json!({
+        "machine": machine,
         "update": {
             "exponent_k": slope(&k_points),
             "exponent_k_cells": "basis_update/revisit/m1/d16_k{8,16,32,64}",
@@ -233,6 +329,12 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
             "lane_utilization": utilization,
             "lane_utilization_batch": "50 trajectories of 150 steps of the zero policy (σ = 0.5) on task 1, inside its bounds",
             "reference_cp_steps_per_sec": reference,
+            "ratio_to_reference": {
+                "single": ratios(&steps, reference),
+                "all_cores": ratios(&parallel, reference),
+                "portable": ratios(&portable, reference),
+                "environment": ratios(&env_steps, reference),
+            },
         },
         "cost_vs_tasks_ns": tasks,
         "session": sessions,
@@ -274,7 +376,16 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         )
         .unwrap();
     }
-    writeln!(md, "\n| system | rollout steps/s, 1 thread | all cores | parallel speedup | one trajectory at a time | lockstep speedup | lane utilization | bare environment steps/s |\n| --- | --- | --- | --- | --- | --- | --- | --- |").unwrap();
+    writeln!(
+        md,
+        "\nmeasured on {}: {} ({}-bit vectors), {} threads for all cores",
+        machine["cpu"].as_str().unwrap_or("unknown"),
+        machine["instruction_set"].as_str().unwrap_or("?"),
+        machine["vector_bits"],
+        machine["threads_all_cores"]
+    )
+    .unwrap();
+    writeln!(md, "\n| system | lanes | rollout steps/s, 1 thread | ÷ reference | all cores | ÷ reference | parallel speedup | one trajectory at a time | lockstep speedup | lane utilization | bare environment steps/s |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |").unwrap();
     for system in dynamics::Domain::ALL.map(dynamics::Domain::name) {
         let f = |m: &serde_json::Map<String, serde_json::Value>| {
             m.get(system).and_then(serde_json::Value::as_f64)
@@ -282,11 +393,18 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         let e = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{:.2}M", v / 1e6));
         let times = |v: Option<f64>| v.map_or("n/a".to_string(), |v| format!("{v:.2}×"));
         let share = f(&utilization).map_or("n/a".to_string(), |v| format!("{:.0}%", 100.0 * v));
+        let ratio = |v: Option<f64>| match (v, reference) {
+            (Some(v), Some(r)) => format!("{:.2}", v / r),
+            _ => "n/a".to_string(),
+        };
         writeln!(
             md,
-            "| {system} | {} | {} | {} | {} | {} | {share} | {} |",
+            "| {system} | {} | {} | {} | {} | {} | {} | {} | {} | {share} | {} |",
+            machine["lanes"][system],
             e(f(&steps)),
+            ratio(f(&steps)),
             e(f(&parallel)),
+            ratio(f(&parallel)),
             times(f(&speedup)),
             e(f(&portable)),
             times(f(&lockstep_gain)),
@@ -326,6 +444,38 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_report_says_where_it_ran() {
+        let m = machine();
+        let (isa, bits) = instruction_set();
+        assert_eq!(m["instruction_set"], isa);
+        assert_eq!(m["vector_bits"], bits);
+        assert!(!m["cpu"].as_str().unwrap().is_empty());
+        for domain in dynamics::Domain::ALL {
+            let lanes = m["lanes"][domain.name()].as_u64().unwrap();
+            assert!(lanes == 8 || lanes == 16, "{}: {lanes} lanes", domain.name());
+            assert_eq!(
+                m["registers_per_lane_vector"][domain.name()].as_u64().unwrap(),
+                lanes * 64 / u64::from(bits)
+            );
+        }
+        if cfg!(target_feature = "avx512f") {
+            assert_eq!(isa, "AVX-512");
+        }
+    }
+
+    #[test]
+    fn every_rollout_figure_has_its_ratio_to_the_reference() {
+        let figures: serde_json::Map<String, serde_json::Value> =
+            [("sm".to_string(), serde_json::json!(30e6)), ("cp".to_string(), serde_json::json!(15e6))]
+                .into_iter()
+                .collect();
+        let r = ratios(&figures, Some(10e6));
+        assert_eq!(r["sm"], 3.0);
+        assert_eq!(r["cp"], 1.5);
+        assert!(ratios(&figures, None).is_empty());
+    }
 
     #[test]
     fn the_target_directory_is_the_one_cargo_uses() {
