@@ -147,9 +147,11 @@ fn machine() -> serde_json::Value {
     let mut lanes = serde_json::Map::new();
     let mut registers = serde_json::Map::new();
     for domain in dynamics::Domain::ALL {
-        let n = domain.sample(1).lanes();
+        // An environment with process noise steps one trajectory at a time.
+        let task = domain.sample(1);
+        let n = if task.disturbance_dim() > 0 { 1 } else { task.lanes() };
         lanes.insert(domain.name().into(), serde_json::json!(n));
-        registers.insert(domain.name().into(), serde_json::json!(n * 64 / bits as usize));
+        registers.insert(domain.name().into(), serde_json::json!((n * 64).div_ceil(bits as usize)));
     }
     let unix_time =
         std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
