@@ -456,10 +456,16 @@ mod tests {
         assert!(!m["cpu"].as_str().unwrap().is_empty());
         for domain in dynamics::Domain::ALL {
             let lanes = m["lanes"][domain.name()].as_u64().unwrap();
-            assert!(lanes == 8 || lanes == 16, "{}: {lanes} lanes", domain.name());
+            // An environment with process noise steps one trajectory at a time.
+            let disturbed = domain.sample(1).disturbance_dim() > 0;
+            assert!(
+                if disturbed { lanes == 1 } else { lanes == 8 || lanes == 16 },
+                "{}: {lanes} lanes",
+                domain.name()
+            );
             assert_eq!(
                 m["registers_per_lane_vector"][domain.name()].as_u64().unwrap(),
-                lanes * 64 / u64::from(bits)
+                (lanes * 64).div_ceil(u64::from(bits))
             );
         }
         if cfg!(target_feature = "avx512f") {
