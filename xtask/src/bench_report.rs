@@ -449,6 +449,7 @@ mod tests {
 
     #[test]
     fn the_report_says_where_it_ran() {
+        use dynamics::Environment;
         let m = machine();
         let (isa, bits) = instruction_set();
         assert_eq!(m["instruction_set"], isa);
