@@ -7,14 +7,15 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use dynamics::AnyTask;
 use pgella::{Learner, fit_coefficients};
-use policy_gradient::{AnyEstimator, PolicyGradient, StepRule, Stream};
+use policy_gradient::{AnyEstimator, LinearGaussianPolicy, PolicyGradient, StepRule, Stream};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::super::config::{AlphaKind, Experiment, FirstVisitKind, SpaceKind, ValidExperiment};
 use super::super::diagnostics::{self, Diagnostics, Production};
 use super::super::progress::Progress;
-use super::super::state::{self, load, save};
+use super::super::state::{load, save};
+use super::checkpoints::Checkpoints;
 use super::tasks::{random_basis, session_order, template};
 use super::{EVALUATION, LEARNING, PRETRAINING, Start, UnitTime, mix, unit_time, with_suffix};
 
@@ -114,17 +115,6 @@ pub(crate) struct Pretraining {
     pub(crate) policies: Vec<Vec<f64>>,
     pub(crate) rates: Vec<f64>,
     pub(crate) trajectories: u64,
-    pub(crate) seconds: f64,
-}
-
-/// Progress of a learning phase, saved beside the learner's checkpoint.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub(crate) struct LearningProgress {
-    pub(crate) done: usize,
-    /// CRC-32 of the learner's checkpoint written with this progress.
-    pub(crate) checkpoint_crc32: u32,
-    pub(crate) bases: Vec<BasisSnapshot>,
-    /// Wall time spent on the sessions done so far.
     pub(crate) seconds: f64,
 }
 
@@ -282,18 +272,72 @@ pub(crate) fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
     Ok(snapshots)
 }
 
-pub(crate) fn compute_learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
-    let (experiment, tasks, seed) = (phase.experiment, phase.tasks, phase.seed);
+/// What the learning loop tells whoever runs it, after each session: the runner saves the
+/// learner there (its checkpoints) and reports progress. The loop itself writes no file.
+pub(crate) trait Observer {
+    /// Session `done` (counted from 1) has updated `learner`; `bases` are the snapshots taken
+    /// so far.
+    fn session_done(
+        &mut self,
+        learner: &mut Learner,
+        done: usize,
+        bases: &[BasisSnapshot],
+    ) -> anyhow::Result<()>;
+}
+
+/// A learning phase's sessions: per task its base learner and the policy its first visit
+/// samples with (where the first visit is given), the session order, and when each fraction's
+/// snapshot is taken.
+pub(crate) struct Schedule<'a> {
+    pub(crate) tasks: &'a [AnyTask],
+    pub(crate) base: Vec<PolicyGradient<AnyEstimator>>,
+    pub(crate) first_visit: Option<&'a [Vec<f64>]>,
+    pub(crate) template: LinearGaussianPolicy,
+    pub(crate) order: Vec<usize>,
+    /// `(fraction, tasks observed)`: a fraction is taken when that many tasks have been
+    /// observed, or, for all of them, at the end of the last pass.
+    pub(crate) thresholds: Vec<(f64, usize)>,
+    pub(crate) refit: bool,
+}
+
+/// Paper Algorithm 1 over the session order, from session `start` on (a resumed learner has
+/// done the ones before): each session samples its task, steps the base learner to `α(t)`,
+/// takes `Γ(t)` and updates the basis; each fraction's snapshot is taken when it is reached,
+/// into `bases`.
+pub(crate) fn learn(
+    schedule: &Schedule<'_>,
+    learner: &mut Learner,
+    start: usize,
+    bases: &mut Vec<BasisSnapshot>,
+    observer: &mut dyn Observer,
+) -> anyhow::Result<()> {
+    let (tasks, order) = (schedule.tasks, &schedule.order);
+    for done in start + 1..=order.len() {
+        let t = order[done - 1];
+        let init = schedule.first_visit.map(|policies| policies[t].as_slice());
+        learner
+            .session(&format!("task{t}"), &tasks[t], &schedule.base[t], &schedule.template, init)
+            .with_context(|| format!("learning session {}", done - 1))?;
+        let observed = learner.task_count();
+        for &(fraction, needed) in &schedule.thresholds {
+            let reached = if needed == tasks.len() { done == order.len() } else { observed >= needed };
+            if reached && !bases.iter().any(|b| b.fraction == fraction) {
+                bases.push(snapshot(learner, fraction, tasks.len(), schedule.refit)?);
+            }
+        }
+        observer.session_done(learner, done, bases)?;
+    }
+    Ok(())
+}
+
+/// The schedule of a seed's learning phase: the sessions' base learners (a fraction of each
+/// task's training rate with `alpha = "trained"`), the first visits, the order, the fractions.
+fn schedule<'a>(phase: &Phase<'a>, pretraining: Option<&'a Pretraining>) -> anyhow::Result<Schedule<'a>> {
+    let (experiment, tasks) = (phase.experiment, phase.tasks);
     let learning = &experiment.learning;
-    let pretraining = match learning.alpha {
-        AlphaKind::OneStep => None,
-        AlphaKind::Trained => Some(pretrain(phase)?),
-    };
-    let config = experiment.pgella_config(mix(seed, LEARNING, 0))?;
     let base = experiment.base.learner(learning.trajectories, learning.horizon);
-    // Per task: the base learner of its sessions and its first visit's sampling policy.
-    let visit_base: Vec<PolicyGradient<AnyEstimator>> = match &pretraining {
-        None => vec![base.clone(); tasks.len()],
+    let visit_base: Vec<PolicyGradient<AnyEstimator>> = match pretraining {
+        None => vec![base; tasks.len()],
         Some(p) => p
             .rates
             .iter()
@@ -310,109 +354,87 @@ pub(crate) fn compute_learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapsh
             })
             .collect(),
     };
-    let first_policies: &[Vec<f64>] = pretraining.as_ref().map_or(phase.initial, |p| &p.policies);
-    let template = template(&experiment.policy.sigma, &tasks[0])?;
-    let order = session_order(tasks.len(), seed, learning.passes);
+    let first_policies: &[Vec<f64>] = pretraining.map_or(phase.initial, |p| &p.policies);
+    let given = learning.alpha == AlphaKind::Trained || learning.first_visit == FirstVisitKind::Initial;
     // A fraction of all tasks is taken at the end of the phase (after every pass); the others
     // when their share of tasks has first been observed.
-    let thresholds: Vec<(f64, usize)> = experiment
+    let thresholds = experiment
         .evaluation
         .fractions
         .iter()
         .map(|&f| (f, ((f * tasks.len() as f64).ceil() as usize).clamp(1, tasks.len())))
         .collect();
+    Ok(Schedule {
+        tasks,
+        base: visit_base,
+        first_visit: given.then_some(first_policies),
+        template: template(&experiment.policy.sigma, &tasks[0])?,
+        order: session_order(tasks.len(), phase.seed, learning.passes),
+        thresholds,
+        refit: experiment.evaluation.refit_s,
+    })
+}
 
-    let checkpoint = with_suffix(&phase.prefix, ".ckpt");
-    let progress_path = with_suffix(&phase.prefix, "-progress.json");
-    // The learner's checkpoint and the progress file are written one after the other; resume
-    // from them only if they describe the same session (an interruption between the two
-    // writes leaves them apart, and then the phase restarts, which gives the same result).
-    let saved = match load::<LearningProgress>(&progress_path, phase.resume, phase.fingerprint)? {
-        Some(p) if checkpoint.exists() => {
-            if state::file_crc(&checkpoint)? != p.checkpoint_crc32 {
-                bail!(
-                    "{} is not the checkpoint {} was written with (copied from another run?); remove both or rerun without --resume",
-                    checkpoint.display(),
-                    progress_path.display()
-                );
-            }
-            let learner = Learner::restore(&checkpoint)?;
-            (usize::try_from(learner.sessions()).ok() == Some(p.done))
-                .then_some((learner, p.done, p.bases, p.seconds))
-        }
-        _ => None,
-    };
-    let clock = Instant::now();
-    let (mut learner, mut start, mut bases, earlier) = match saved {
-        Some(s) => s,
-        None => (Learner::new(config, experiment.dim())?, 0, Vec::new(), 0.0),
-    };
-    let seconds = || earlier + clock.elapsed().as_secs_f64();
-    let progress = phase.progress;
-    progress.phase(&format!("learning phase: {} sessions", order.len()), order.len() as u64);
-    progress.advance(start as u64);
-    while start < order.len() {
-        let t = order[start];
-        let key = format!("task{t}");
-        let first_visit_is_given =
-            learning.alpha == AlphaKind::Trained || learning.first_visit == FirstVisitKind::Initial;
-        let init = first_visit_is_given.then_some(first_policies[t].as_slice());
-        learner
-            .session(&key, &tasks[t], &visit_base[t], &template, init)
-            .with_context(|| format!("learning session {start}"))?;
-        start += 1;
-        let observed = learner.task_count();
-        for &(fraction, needed) in &thresholds {
-            let reached = if needed == tasks.len() { start == order.len() } else { observed >= needed };
-            if reached && !bases.iter().any(|b: &BasisSnapshot| b.fraction == fraction) {
-                bases.push(snapshot(&learner, fraction, tasks.len(), experiment.evaluation.refit_s)?);
-            }
-        }
-        progress.advance(1);
-        if start % 10 == 0 && start < order.len() {
-            learner.checkpoint(&checkpoint)?;
-            save(
-                &progress_path,
-                phase.fingerprint,
-                &LearningProgress {
-                    done: start,
-                    checkpoint_crc32: state::file_crc(&checkpoint)?,
-                    bases: bases.clone(),
-                    seconds: seconds(),
-                },
-            )?;
-        }
-    }
-    let mut ordered = Vec::new();
-    for &f in &experiment.evaluation.fractions {
-        let basis = bases.iter().find(|b| b.fraction == f).context("a fraction was never reached")?;
-        ordered.push(basis.clone());
-    }
-    // The controls: each task's own α(t), and a random basis fitted to the same α(t), Γ(t).
-    let d = experiment.dim();
-    let k = learning.k;
-    let mut own_alpha = Vec::with_capacity(tasks.len());
+/// The controls from the final learner: each task's own `α(t)`, and a random basis of the same
+/// `k` with each task's `s_r(t)` fitted to the same `α(t)`, `Γ(t)`.
+fn controls(
+    learner: &Learner,
+    tasks: usize,
+    k: usize,
+    mu: f64,
+    seed: u64,
+) -> anyhow::Result<(Vec<Vec<f64>>, BasisSnapshot)> {
+    let d = learner.dim();
     let basis_r = random_basis(d, k, seed);
-    let mut coefficients_r = Vec::with_capacity(tasks.len());
-    for t in 0..tasks.len() {
+    let mut own_alpha = Vec::with_capacity(tasks);
+    let mut coefficients_r = Vec::with_capacity(tasks);
+    for t in 0..tasks {
         let state = learner.task(&format!("task{t}")).context("every task is observed by the end")?;
         own_alpha.push(state.alpha.clone());
         let s = fit_coefficients(
             faer::MatRef::from_column_major_slice(&basis_r, d, k),
             &state.alpha,
             faer::MatRef::from_column_major_slice(&state.hessian, d, d),
-            learning.mu,
+            mu,
             None,
             &learner.config().get().lasso_options(),
         )
         .with_context(|| format!("fitting task {t} to the random basis"))?;
         coefficients_r.push(Some(s));
     }
-    let trajectories = (order.len() * learning.inner_steps * learning.trajectories) as u64
+    Ok((own_alpha, BasisSnapshot { fraction: 1.0, basis: basis_r, coefficients: coefficients_r }))
+}
+
+/// A seed's learning phase computed: the pre-training (`alpha = "trained"`), the sessions
+/// (resumed from the runner's checkpoint where there is one), the snapshots in the
+/// experiment's order, the controls and the diagnostics.
+pub(crate) fn compute_learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
+    let (experiment, tasks, seed) = (phase.experiment, phase.tasks, phase.seed);
+    let learning = &experiment.learning;
+    let pretraining = match learning.alpha {
+        AlphaKind::OneStep => None,
+        AlphaKind::Trained => Some(pretrain(phase)?),
+    };
+    let schedule = schedule(phase, pretraining.as_ref())?;
+    let config = experiment.pgella_config(mix(seed, LEARNING, 0))?;
+    let mut runner = Checkpoints::new(phase, schedule.order.len());
+    let (mut learner, start, mut bases) = match runner.resume()? {
+        Some(resumed) => resumed,
+        None => (Learner::new(config, experiment.dim())?, 0, Vec::new()),
+    };
+    learn(&schedule, &mut learner, start, &mut bases, &mut runner)?;
+    let mut ordered = Vec::new();
+    for &f in &experiment.evaluation.fractions {
+        let basis = bases.iter().find(|b| b.fraction == f).context("a fraction was never reached")?;
+        ordered.push(basis.clone());
+    }
+    let (own_alpha, random) = controls(&learner, tasks.len(), learning.k, learning.mu, seed)?;
+    let trajectories = (schedule.order.len() * learning.inner_steps * learning.trajectories) as u64
         + pretraining.as_ref().map_or(0, |p| p.trajectories);
+    let progress = phase.progress;
     progress.phase("diagnostics: Γ(t), ĝ(t) and the noise of α(t)", tasks.len() as u64);
     let production = match &pretraining {
-        None => Production::Session { base: &visit_base, inner_steps: learning.inner_steps },
+        None => Production::Session { base: &schedule.base, inner_steps: learning.inner_steps },
         Some(p) => Production::Training {
             learners: p.rates.iter().map(|&rate| training_learner(experiment, rate)).collect(),
             initial: phase.initial,
@@ -427,7 +449,7 @@ pub(crate) fn compute_learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapsh
         experiment,
         tasks,
         seed,
-        template: &template,
+        template: &schedule.template,
         alpha: &own_alpha,
         hessians,
         measurement: mix(seed, EVALUATION, 0),
@@ -437,10 +459,10 @@ pub(crate) fn compute_learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapsh
     Ok(Snapshots {
         bases: ordered,
         own_alpha,
-        random: BasisSnapshot { fraction: 1.0, basis: basis_r, coefficients: coefficients_r },
-        sessions: order.len(),
+        random,
+        sessions: schedule.order.len(),
         trajectories,
-        time: unit_time(seconds() + pretraining.as_ref().map_or(0.0, |p| p.seconds)),
+        time: unit_time(runner.seconds() + pretraining.as_ref().map_or(0.0, |p| p.seconds)),
         diagnostics: Some(diagnostics),
     })
 }

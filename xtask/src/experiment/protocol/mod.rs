@@ -4,8 +4,11 @@
 //!
 //! This module runs the units (`run_shard`: claims, resume, the shared-curve cache); the
 //! science is in its parts: `tasks` (the tasks, their initial policies, the session order),
-//! `learning` (the learning phase and its snapshots) and `evaluation` (a curve from its inputs).
+//! `learning` (the learning phase, whose loop is `learning::learn`, and its snapshots) and
+//! `evaluation` (a curve from its inputs); `checkpoints` runs the learning loop's bookkeeping
+//! (the learner's checkpoints, the progress file, the resume) as its observer.
 
+mod checkpoints;
 mod evaluation;
 mod learning;
 mod tasks;

@@ -7,7 +7,8 @@ use policy_gradient::{
 
 use super::super::config::AlphaKind;
 use super::super::state;
-use super::learning::{LearningProgress, pretrain};
+use super::checkpoints::LearningProgress;
+use super::learning::pretrain;
 use super::tasks::session_order;
 use super::*;
 
