@@ -7,7 +7,7 @@ use dynamics::Domain;
 
 use crate::cli::{RunArgs, Target};
 use crate::experiment::{
-    ValidExperiment, configure_threads, earlier, outputs, progress, protocol, run_experiment,
+    RunOptions, ValidExperiment, configure_threads, earlier, outputs, progress, protocol, run_experiment,
 };
 
 /// Where runs go by default (ignored by git).
@@ -101,14 +101,9 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
             (args.run.resume || args.run.merge, args.run.shard.is_some()),
             &progress,
         )?;
-        match run_experiment(
-            &experiment,
-            &out,
-            (&name, args.run.quick),
-            (resume, args.run.shard),
-            None,
-            &progress,
-        )? {
+        let options =
+            RunOptions { name: &name, quick: args.run.quick, resume, shard: args.run.shard, shared: None };
+        match run_experiment(&experiment, &out, options, &progress)? {
             Some((summary, timing)) => {
                 println!("{}", outputs::report(&experiment, &summary, &timing, args.run.quick));
                 eprintln!(

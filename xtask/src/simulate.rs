@@ -348,8 +348,13 @@ mod tests {
         let experiment =
             ValidExperiment::load(&experiment_path(Domain::MassSpring)).unwrap().quick().unwrap();
         let progress = crate::experiment::progress::Progress::new();
-        crate::experiment::run_experiment(&experiment, &dir, ("test", true), (false, None), None, &progress)
-            .unwrap();
+        crate::experiment::run_experiment(
+            &experiment,
+            &dir,
+            crate::experiment::RunOptions::test("test"),
+            &progress,
+        )
+        .unwrap();
         let learned = dir.join("learned.json");
         let out = dir.join("trajectory.csv");
         let args = |task: usize, task_seed: Option<u64>, fraction: Option<f64>| SimulateArgs {

@@ -79,24 +79,15 @@ impl Domain {
     }
 
     /// The state dimension `p` of every task of the domain (for `lq`, of its default ranges:
-    /// its `p` is a key of the ranges).
+    /// its `p` is a key of the ranges): the systems' own, read from a task.
     pub fn state_dim(self) -> usize {
-        match self {
-            Self::MassSpring | Self::Linear => 2,
-            Self::CartPole => 4,
-            Self::ThreeLink => 8,
-            Self::Quadrotor => 6,
-            Self::Lq => LqRanges::default().p,
-        }
+        self.sample(0).state_dim()
     }
 
-    /// The action dimension `m` of every task of the domain (for `lq`, of its default ranges).
+    /// The action dimension `m` of every task of the domain (for `lq`, of its default ranges):
+    /// the systems' own, read from a task.
     pub fn action_dim(self) -> usize {
-        match self {
-            Self::Quadrotor => 4,
-            Self::Lq => LqRanges::default().p,
-            Self::MassSpring | Self::CartPole | Self::ThreeLink | Self::Linear => 1,
-        }
+        self.sample(0).action_dim()
     }
 
     /// Whether the domain's tasks have a linearization about their goal

@@ -269,15 +269,24 @@ fn take_over(path: &Path, stale: Option<&Holder>) -> anyhow::Result<()> {
 /// How often a process that needs a unit another process holds looks again.
 const POLL: Duration = Duration::from_millis(200);
 
+/// What [`exclusive`] does when another live process holds the unit's claim.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WhenHeld {
+    /// Wait for it to finish (or for its lock to go stale), then take the value.
+    Wait,
+    /// Return `None` at once, to come back to the unit later.
+    Skip,
+}
+
 /// The value of the unit locked by `lock`: `ready()` if it is already done; otherwise, under
-/// the unit's claim, `compute()`. If another live process holds the claim, waits for it (or for
-/// its lock to go stale) when `wait`, and returns `None` at once otherwise.
+/// the unit's claim, `compute()`. If another live process holds the claim, `when_held` says
+/// whether to wait for it or to return `None` at once.
 ///
 /// # Errors
 /// What `ready` or `compute` return, or a lock file that cannot be created.
 pub fn exclusive<T>(
     lock: &Path,
-    wait: bool,
+    when_held: WhenHeld,
     mut ready: impl FnMut() -> anyhow::Result<Option<T>>,
     compute: impl FnOnce() -> anyhow::Result<T>,
 ) -> anyhow::Result<Option<T>> {
@@ -294,7 +303,7 @@ pub fn exclusive<T>(
             drop(claim);
             return Ok(Some(value));
         }
-        if !wait {
+        if when_held == WhenHeld::Skip {
             return Ok(None);
         }
         std::thread::sleep(POLL);
@@ -401,7 +410,7 @@ mod tests {
         // Held by a live holder: skipped without waiting.
         let other = Holder { token: 3, ..Holder::me().clone() };
         std::fs::write(&path, serde_json::to_string(&other).unwrap()).unwrap();
-        let skipped = exclusive(&path, false, ready, || unreachable!("held elsewhere")).unwrap();
+        let skipped = exclusive(&path, WhenHeld::Skip, ready, || unreachable!("held elsewhere")).unwrap();
         assert_eq!(skipped, None);
         // Waiting: the other holder finishes a moment later.
         let (p, d) = (path.clone(), done.clone());
@@ -410,12 +419,13 @@ mod tests {
             std::fs::write(&d, "theirs").unwrap();
             std::fs::remove_file(&p).unwrap();
         });
-        let waited = exclusive(&path, true, ready, || Ok("mine".to_string())).unwrap();
+        let waited = exclusive(&path, WhenHeld::Wait, ready, || Ok("mine".to_string())).unwrap();
         finisher.join().unwrap();
         assert_eq!(waited.as_deref(), Some("theirs"));
         // Free and not done: computed here.
         std::fs::remove_file(&done).unwrap();
-        let computed = exclusive(&path, false, || Ok(None::<String>), || Ok("mine".to_string())).unwrap();
+        let computed =
+            exclusive(&path, WhenHeld::Skip, || Ok(None::<String>), || Ok("mine".to_string())).unwrap();
         assert_eq!(computed.as_deref(), Some("mine"));
         assert!(!path.exists(), "the claim is released");
     }

@@ -49,18 +49,35 @@ pub fn configure_threads(threads: Option<usize>) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs one validated experiment into `out` (resumable) and writes its `curves.csv`,
-/// `curves_by_task.csv`, `learned.json`, `summary.json`, `figure.svg` and `report.md`; `name`
-/// titles the figure (the paper's protocol, a config, a study's variant); `shared` is a
+/// How one experiment runs: the title of its figure (the paper's protocol, a config, a study's
+/// variant), whether it is a `--quick` run, whether it resumes, the shard it runs, and a
 /// study's folder of curves shared by its variants (see [`protocol::run_shard`]).
+#[derive(Debug, Clone, Copy)]
+pub struct RunOptions<'a> {
+    pub name: &'a str,
+    pub quick: bool,
+    pub resume: bool,
+    pub shard: Option<Shard>,
+    pub shared: Option<&'a Path>,
+}
+
+#[cfg(test)]
+impl<'a> RunOptions<'a> {
+    /// A quick run from scratch, whole, titled `name` (the tests').
+    pub fn test(name: &'a str) -> Self {
+        Self { name, quick: true, resume: false, shard: None, shared: None }
+    }
+}
+
+/// Runs one validated experiment into `out` (resumable) and writes its `curves.csv`,
+/// `curves_by_task.csv`, `learned.json`, `summary.json`, `figure.svg` and `report.md`.
 pub fn run_experiment(
     experiment: &ValidExperiment,
     out: &Path,
-    (name, quick): (&str, bool),
-    (resume, shard): (bool, Option<Shard>),
-    shared: Option<&Path>,
+    options: RunOptions<'_>,
     progress: &progress::Progress,
 ) -> anyhow::Result<Option<(Summary, Timing)>> {
+    let RunOptions { name, quick, resume, shard, shared } = options;
     let _lock = lock(out, shard.is_some())?;
     let Some(protocol::Outcome { curves, timing, learning, learned }) =
         protocol::run_shard(experiment, out, resume, shard, shared, progress)?

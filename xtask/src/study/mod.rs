@@ -47,7 +47,7 @@ use anyhow::{Context, bail};
 
 use crate::experiment::progress::Progress;
 
-use crate::experiment::{ValidExperiment, configure_threads, earlier, run_experiment};
+use crate::experiment::{RunOptions, ValidExperiment, configure_threads, earlier, run_experiment};
 
 /// Arguments of `study`.
 #[derive(Debug, clap::Args)]
@@ -515,14 +515,15 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
             dir.display()
         ));
         let name = format!("study {}, variant {}", study.name, variant.name);
-        if let Some((summary, timing)) = run_experiment(
-            &variant.experiment,
-            &dir,
-            (&name, args.run.quick),
-            (resume, args.run.shard),
-            Some(&out.join(SHARED)),
-            &progress,
-        )? {
+        let shared = out.join(SHARED);
+        let options = RunOptions {
+            name: &name,
+            quick: args.run.quick,
+            resume,
+            shard: args.run.shard,
+            shared: Some(&shared),
+        };
+        if let Some((summary, timing)) = run_experiment(&variant.experiment, &dir, options, &progress)? {
             rows.push(outputs::Row::new(variant, &summary, &timing));
         }
     }

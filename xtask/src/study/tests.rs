@@ -165,7 +165,8 @@ fn curves_with_equal_inputs_are_computed_once_per_study_and_match_a_run_alone() 
     let study = Study::load(&file).unwrap();
     let alone = dir.join("alone");
     let experiment = study.variants[1].experiment.quick().unwrap();
-    run_experiment(&experiment, &alone, ("alone", true), (false, None), None, &Progress::new()).unwrap();
+    run_experiment(&experiment, &alone, crate::experiment::RunOptions::test("alone"), &Progress::new())
+        .unwrap();
     for output in ["curves.csv", "curves_by_task.csv", "learned.json"] {
         let read = |d: &Path| std::fs::read(d.join(output)).unwrap();
         assert!(read(&out.join("passes-2")) == read(&alone), "{output}");

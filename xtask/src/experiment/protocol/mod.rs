@@ -30,7 +30,7 @@ use anyhow::{Context, bail};
 use dynamics::{AnyTask, Domain};
 use serde::{Deserialize, Serialize};
 
-use super::claim::{self, Shard};
+use super::claim::{self, Shard, WhenHeld};
 use super::config::{Experiment, ValidExperiment, fraction_names};
 use super::progress::Progress;
 use super::state::{load, save};
@@ -243,13 +243,13 @@ pub fn run_shard(
     let mut seeds: Vec<Option<SeedRun>> = Vec::with_capacity(experiment.seeds);
     let mut units: Vec<Option<SavedCurve>> = vec![None; experiment.seeds * names.len()];
     let unit_path = |seed_index: usize, name: &str| state.join(format!("seed{seed_index}-{name}.json"));
-    let evaluate = |run: &SeedRun, seed_index: usize, index: usize, wait: bool| {
+    let evaluate = |run: &SeedRun, seed_index: usize, index: usize, when_held: WhenHeld| {
         let name = &names[index];
         let path = unit_path(seed_index, name);
         let lock = locks.join(format!("seed{seed_index}-{name}.lock"));
         claim::exclusive(
             &lock,
-            wait,
+            when_held,
             || load::<SavedCurve>(&path, resume, fingerprint),
             || {
                 let space = experiment.evaluation.space;
@@ -319,7 +319,7 @@ pub fn run_shard(
                         let mut computed = false;
                         let found = claim::exclusive(
                             &shared_locks.join(format!("{key:016x}.lock")),
-                            true,
+                            WhenHeld::Wait,
                             || load::<SavedCurve>(&file, true, key),
                             || {
                                 let saved = compute()?;
@@ -371,7 +371,7 @@ pub fn run_shard(
         };
         let snapshots = claim::exclusive(
             &locks.join(format!("seed{seed_index}-learning.lock")),
-            true,
+            WhenHeld::Wait,
             // A saved phase without diagnostics is not done: `learning_phase` adds them.
             || Ok(load::<Snapshots>(&done, resume, fingerprint)?.filter(|s| s.diagnostics.is_some())),
             || learning_phase(&phase),
@@ -379,7 +379,7 @@ pub fn run_shard(
         .expect("waited for");
         let run = SeedRun { seed, tasks, initial, snapshots };
         for index in mine {
-            units[seed_index * names.len() + index] = evaluate(&run, seed_index, index, false)?;
+            units[seed_index * names.len() + index] = evaluate(&run, seed_index, index, WhenHeld::Skip)?;
         }
         seeds.push(Some(run));
     }
@@ -392,7 +392,7 @@ pub fn run_shard(
             let (seed_index, index) = (unit / names.len(), unit % names.len());
             let run = seeds[seed_index].as_ref().expect("a run without shards prepares every seed");
             progress.log(&format!("waiting for seed{seed_index}-{}, held by another process", names[index]));
-            *slot = evaluate(run, seed_index, index, true)?;
+            *slot = evaluate(run, seed_index, index, WhenHeld::Wait)?;
         }
     }
     let mut curves = Vec::new();
