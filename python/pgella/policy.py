@@ -113,6 +113,8 @@ class LinearGaussianPolicy:
     def phi(self, x) -> np.ndarray:
         """``φ(x)``: the features of one state."""
         x = np.asarray(x, dtype=np.float64).reshape(-1)
+        if self._goal is not None and x.size != self._goal.size:
+            raise fail(f"a state of {x.size} components; the policy's {self._features!r} features take {self._goal.size}")
         if self._features == "goal_bias":
             out = np.empty(self._n)
             np.subtract(x, self._goal, out=out[:-1])  # `x − g` rounds as the Rust side's does

@@ -42,6 +42,8 @@ def test_features_by_name_and_by_callable():
     assert np.array_equal(squares.phi(x), [4, 9]) and squares.mean(x)[0] == 13.0
     with pytest.raises(pgella.PgellaError, match="`features` gave 2 entries"):
         pgella.LinearGaussianPolicy(np.ones(3), [1.0], features=np.square).phi(x)
+    with pytest.raises(pgella.PgellaError, match="a state of 2 components; the policy's 'goal_bias' features take 3"):
+        pgella.LinearGaussianPolicy(np.zeros(4), [1.0]).phi(x)
 
 
 def test_sample_draws_from_a_generator_or_a_stream():
