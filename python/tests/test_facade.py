@@ -346,3 +346,20 @@ def test_the_learners_session_takes_rollouts_dict_as_it_is():
     assert np.array_equal(c.alpha("t"), out["theta"] + delta)
     with pytest.raises(pgella.PgellaError, match="`base` must be"):
         c.session("t", out, "enac")
+
+
+def test_every_policy_of_a_task_is_evaluated_on_the_same_episodes():
+    # The docs promise paired evaluations: the same episode seeds for every policy of a task.
+    env = pgella.envs.make("sm", task_seed=1)
+    model = pgella.PGELLA(k=2, mu=1e-3, lam=1e-5, sigma=1.0, trajectories=5, horizon=50)
+    model.observe(0, env)
+    assert model.evaluate(0, env, 8) == model.evaluate(0, env, 8, policy=model.policy(0))
+    from pgella.facade import _EVALUATE, _task_index
+
+    starts = []
+    for theta in (np.zeros(3), model.policy(0).theta):
+        batch = pgella.collect(env, model.policy(0).with_theta(theta), 8, 50, task=_EVALUATE ^ _task_index("0"))
+        starts.append(batch.states[:, 0])
+    assert np.array_equal(starts[0], starts[1])
+    zero = pgella.collect(env, model.policy(0).with_theta(np.zeros(3)), 8, 50, task=_EVALUATE ^ _task_index("0"))
+    assert model.evaluate(0, env, 8, policy=np.zeros(3)) == float(zero.average_reward.mean())
