@@ -37,7 +37,7 @@ pub fn rollout_workload(
 pub struct Settings {
     /// `learning.trajectories`.
     pub trajectories: usize,
-    /// `learning.k`.
+    /// `pgella.k`.
     pub k: usize,
     /// `policy.sigma`.
     pub sigma: Vec<f64>,

@@ -12,6 +12,7 @@
 //! `evaluation.episodes` Monte Carlo episodes from streams of their own. Writes
 //! `DIR/fewshot.json`.
 
+use records::derive_seed;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
@@ -21,7 +22,7 @@ use faer::Mat;
 use policy_gradient::{Batch, Features, LinearGaussianPolicy, Stream, Summaries, evaluate_detailed, hessian};
 
 use crate::experiment::stats::Interval;
-use crate::experiment::{Experiment, ValidExperiment, initial_policy, mix};
+use crate::experiment::{Experiment, ValidExperiment, initial_policy};
 use crate::io::write_atomic;
 
 /// The streams of the held-out sessions and of their evaluation (apart from every stream a
@@ -74,14 +75,14 @@ fn seed_means(
         template.theta = initial_policy(experiment, &task)?;
         let mut policy = template.clone();
         let mut batch = Batch { summaries: Summaries::Full, ..pg.batch() };
-        let stream = Stream { seed: mix(run_seed, FEWSHOT, 0), task: i as u64, iteration: 0 };
+        let stream = Stream { seed: derive_seed(run_seed, FEWSHOT, 0), task: i as u64, iteration: 0 };
         pg.iterate(&task, &mut policy, stream, &mut batch).with_context(|| format!("held-out task {i}"))?;
-        let gamma = hessian(&batch, &template, learning.hessian, learning.hessian_ridge)?;
+        let gamma = hessian(&batch, &template, experiment.pgella.hessian, experiment.pgella.hessian_ridge)?;
         let s = pgella::fit_coefficients(
             basis.as_ref(),
             &policy.theta,
             gamma.as_ref(),
-            learning.mu,
+            experiment.pgella.mu,
             None,
             &options,
         )
@@ -109,7 +110,8 @@ fn measure(
     }
     let mut policy = template.clone();
     policy.theta = theta.to_vec();
-    let stream = Stream { seed: mix(run_seed, FEWSHOT_EVALUATION, 0), task: index as u64, iteration: 0 };
+    let stream =
+        Stream { seed: derive_seed(run_seed, FEWSHOT_EVALUATION, 0), task: index as u64, iteration: 0 };
     Ok(evaluate_detailed(task, &policy, stream, experiment.evaluation.episodes, horizon)?.average_reward)
 }
 
@@ -172,7 +174,7 @@ mod tests {
     fn lq(mu: f64) -> ValidExperiment {
         let mut e =
             ValidExperiment::load(&crate::experiment::experiment_path(Domain::Lq)).unwrap().into_inner();
-        e.learning.mu = mu;
+        e.pgella.mu = mu;
         e.check().unwrap()
     }
 

@@ -1,4 +1,4 @@
-//! Output files, written atomically with [`pgella::write_atomic`] (the workspace's one atomic
+//! Output files, written atomically with [`records::write_atomic`] (the workspace's one atomic
 //! write: a uniquely named temporary file beside the target, flushed, renamed over it, the
 //! directory synced, and no temporary file left behind on failure).
 
@@ -8,7 +8,7 @@ use anyhow::Context;
 
 /// Writes `bytes` to `path` atomically.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    pgella::write_atomic(path, bytes).with_context(|| format!("writing {}", path.display()))
+    records::write_atomic(path, bytes).with_context(|| format!("writing {}", path.display()))
 }
 
 #[cfg(test)]

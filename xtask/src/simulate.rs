@@ -205,7 +205,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     let action_names = task.action_names();
     let mut termination = None;
     // The CSV streams to disk row by row: a long simulation is never held in memory.
-    pgella::write_atomic_with(&args.out, |csv| {
+    records::write_atomic_with(&args.out, |csv| {
         write!(csv, "h,t")?;
         for name in state_names.iter().chain(&action_names) {
             write!(csv, ",{name}")?;

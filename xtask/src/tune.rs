@@ -2,6 +2,7 @@
 //! trajectories of 150 steps) and for `k` (cross-validation over 10 tasks), printing the values
 //! to put in the experiment file.
 
+use records::derive_seed;
 use std::path::PathBuf;
 
 use anyhow::Context;
@@ -13,9 +14,9 @@ use policy_gradient::{
 };
 use rayon::prelude::*;
 
-use crate::experiment::{ValidExperiment, experiment_path, mix};
+use crate::experiment::{ValidExperiment, experiment_path};
 
-/// The random streams of `tune`, under its own seed `mix(experiment seed, TUNE, 0)` (the tag is
+/// The random streams of `tune`, under its own seed `derive_seed(experiment seed, TUNE, 0)` (the tag is
 /// ASCII "tune"): its task draws, each task's line search, and each fold's learner.
 const TUNE: u64 = 0x7475_6e65;
 const TASK_DRAWS: u64 = 1;
@@ -39,9 +40,10 @@ pub struct TuneArgs {
 pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
     let path = args.config.clone().unwrap_or_else(|| experiment_path(args.domain));
     let experiment = ValidExperiment::load(&path)?;
-    let seed = mix(experiment.seed, TUNE, 0);
-    let tasks: Vec<_> =
-        (0..10).map(|i| experiment.ranges().sample(mix(seed, TASK_DRAWS, i))).collect::<Result<_, _>>()?;
+    let seed = derive_seed(experiment.seed, TUNE, 0);
+    let tasks: Vec<_> = (0..10)
+        .map(|i| experiment.ranges().sample(derive_seed(seed, TASK_DRAWS, i)))
+        .collect::<Result<_, _>>()?;
     let p = dynamics::Environment::state_dim(&tasks[0]);
     let template =
         LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, p, experiment.policy.sigma.clone())?;
@@ -71,7 +73,7 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
                 &candidates,
                 args.iterations,
                 20,
-                mix(seed, LINE_SEARCH, t as u64),
+                derive_seed(seed, LINE_SEARCH, t as u64),
             )
         })
         .collect();
@@ -101,7 +103,8 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
         let folds: anyhow::Result<Vec<f64>> = (0..5usize)
             .into_par_iter()
             .map(|fold| -> anyhow::Result<f64> {
-                let config = experiment.learner_config(k, FirstVisit::Initial, mix(seed, FOLDS, fold as u64));
+                let config =
+                    experiment.learner_config(k, FirstVisit::Initial, derive_seed(seed, FOLDS, fold as u64));
                 let mut learner = Learner::new(config.check()?, template.dim())?;
                 let held = [2 * fold, 2 * fold + 1];
                 for round in 0..3 {

@@ -1,25 +1,33 @@
 //! Checkpoint and resume: the learner's whole state in a versioned file with an integrity
 //! check, written atomically.
 //!
-//! Format (version 3): one JSON object,
-//! `{"crc32": "<8 hex digits>", "format": "pgella-checkpoint", "payload": "<JSON text>", "version": 3}`.
-//! `payload` is the state as JSON text inside a string, and `crc32` is the CRC-32 (IEEE, as
-//! zlib's `crc32`) of that text's UTF-8 bytes, so any language verifies it with a JSON parser
-//! and a CRC-32, and then parses the payload: `config` (the options), `d`, `basis` (`L`,
-//! `d × k`, column-major), `tasks` (by key: `alpha`, `hessian` (`Γ`, `d × d` column-major),
-//! `coefficients` (`s`), `sessions`), `system` (the incremental solver's state) and
-//! `sessions`. Floats are written so that they read back bit for bit, so a resumed run
-//! continues exactly as one that never stopped. Older files are refused with
-//! [`CheckpointError::Older`]: version 1 (a header line `pgella-checkpoint v1 …`), and version
-//! 2 (this document, before `config` held the lasso options `lasso_tolerance` and
-//! `lasso_max_iterations`).
+//! Format (version 4): the workspace's checksummed envelope ([`records::envelope`]), a header
+//! line and the state as JSON,
+//!
+//! ```text
+//! pgella-checkpoint v4 crc32=<8 hex digits> bytes=<n>
+//! {"config": …, "d": …, "basis": …, "tasks": …, "system": …, "sessions": …}
+//! ```
+//!
+//! `crc32` is the CRC-32 (IEEE, as zlib's `crc32`) of the JSON's bytes and `bytes` their
+//! number, so any language verifies a checkpoint with a line split and a CRC-32, and then
+//! parses the JSON: `config` (the options), `d`, `basis` (`L`, `d × k`, column-major), `tasks`
+//! (by key: `alpha`, `hessian` (`Γ`, `d × d` column-major), `coefficients` (`s`), `sessions`),
+//! `system` (the incremental solver's state) and `sessions`. Floats are written so that they
+//! read back bit for bit, so a resumed run continues exactly as one that never stopped.
+//!
+//! Version 3 (one JSON document `{"crc32", "format": "pgella-checkpoint", "payload",
+//! "version": 3}` whose `payload` is the same JSON as text) is still read, to the same learner.
+//! Older files are refused with [`CheckpointError::Older`]: version 1 (a header line
+//! `pgella-checkpoint v1 fnv1a64=…`), and version 2 (version 3's document, before `config`
+//! held the lasso options `lasso_tolerance` and `lasso_max_iterations`).
 
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::Path;
 
 use faer::Mat;
 use linalg_kron::{BasisSystem, Snapshot};
+use records::envelope::{EnvelopeError, Header};
 use serde::{Deserialize, Serialize};
 
 use crate::config::ValidConfig;
@@ -28,7 +36,9 @@ use crate::learner::{Learner, TaskState};
 
 const MAGIC: &str = "pgella-checkpoint";
 /// The checkpoint format version this build writes and the newest it reads.
-pub const FORMAT_VERSION: u32 = 3;
+pub const FORMAT_VERSION: u32 = 4;
+/// The version of the JSON document format, which this build still reads.
+const DOCUMENT_VERSION: u64 = 3;
 
 #[derive(Serialize, Deserialize)]
 struct Payload {
@@ -40,15 +50,8 @@ struct Payload {
     sessions: u64,
 }
 
-/// 64-bit FNV-1a of `bytes`: the workspace's one copy. It keys each task's random streams by
-/// its name, fingerprints a reproduction's configuration, and was the checksum of version 1
-/// checkpoint files. Not a cryptographic hash.
-pub fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3))
-}
-
 impl Learner {
-    /// The checkpoint file's bytes (format version 3, see the module documentation).
+    /// The checkpoint file's bytes (format version 4, see the module documentation).
     pub fn to_checkpoint_bytes(&mut self) -> Vec<u8> {
         let payload = Payload {
             config: self.config,
@@ -58,19 +61,13 @@ impl Learner {
             system: self.system.snapshot(),
             sessions: self.sessions,
         };
-        let json = serde_json::to_string(&payload).expect("the learner's state serializes");
-        let document = serde_json::json!({
-            "format": MAGIC,
-            "version": FORMAT_VERSION,
-            "crc32": format!("{:08x}", crc32fast::hash(json.as_bytes())),
-            "payload": json,
-        });
-        let mut out = serde_json::to_vec_pretty(&document).expect("a JSON document serializes");
-        out.push(b'\n');
-        out
+        let mut json = serde_json::to_string(&payload).expect("the learner's state serializes");
+        // The body ends with a newline, so that the file does.
+        json.push('\n');
+        records::envelope::seal(MAGIC, FORMAT_VERSION, &[], json.as_bytes())
     }
 
-    /// Writes a checkpoint to `path` atomically ([`write_atomic`]), so `path` always holds a
+    /// Writes a checkpoint to `path` atomically ([`records::write_atomic`]), so `path` always holds a
     /// whole checkpoint.
     ///
     /// # Errors
@@ -78,7 +75,7 @@ impl Learner {
     pub fn checkpoint(&mut self, path: &Path) -> Result<()> {
         let bytes = self.to_checkpoint_bytes();
         let io = |source| Error::Io { path: path.to_path_buf(), source };
-        write_atomic(path, &bytes).map_err(io)
+        records::write_atomic(path, &bytes).map_err(io)
     }
 
     /// Reads a checkpoint written by [`Learner::checkpoint`].
@@ -92,24 +89,44 @@ impl Learner {
             .map_err(|source| Error::Checkpoint { path: path.to_path_buf(), source })
     }
 
-    /// Parses checkpoint bytes (format version [`FORMAT_VERSION`]).
+    /// Parses checkpoint bytes (format version [`FORMAT_VERSION`], or the JSON document of
+    /// version 3).
     ///
     /// # Errors
     /// The [`CheckpointError`] that says what is wrong.
     pub fn from_checkpoint_bytes(bytes: &[u8]) -> Result<Self, CheckpointError> {
         use CheckpointError::{Corrupted, NotACheckpoint, Truncated};
-        if bytes.starts_with(MAGIC.as_bytes()) {
-            return Err(CheckpointError::Older { version: 1 });
+        if bytes.first() == Some(&b'{') {
+            return Self::from_document(bytes);
         }
-        let document: serde_json::Value = serde_json::from_slice(bytes).map_err(|e| {
-            if e.is_eof() {
-                Truncated(e.to_string())
-            } else if bytes.first().is_some_and(|b| *b == b'{') {
-                Corrupted(e.to_string())
-            } else {
-                NotACheckpoint("neither JSON nor a version 1 header".into())
+        let (header, body) = Header::parse(bytes, MAGIC).map_err(|e| match e {
+            EnvelopeError::NotThisFormat { .. } => {
+                NotACheckpoint("neither a `pgella-checkpoint` header nor JSON".into())
             }
+            other => Corrupted(other.to_string()),
         })?;
+        match header.version.cmp(&FORMAT_VERSION) {
+            std::cmp::Ordering::Greater => {
+                return Err(CheckpointError::Newer { version: header.version.into() });
+            }
+            std::cmp::Ordering::Less => {
+                return Err(CheckpointError::Older { version: header.version.into() });
+            }
+            std::cmp::Ordering::Equal => {}
+        }
+        header.verify(body).map_err(|e| match e {
+            EnvelopeError::Length { expected, actual } if actual < expected => Truncated(e.to_string()),
+            other => Corrupted(other.to_string()),
+        })?;
+        Self::from_payload(serde_json::from_slice(body).map_err(|e| Corrupted(e.to_string()))?)
+    }
+
+    /// Parses a checkpoint of the JSON document format (version 3; versions 2 and newer
+    /// documents are refused by their number).
+    fn from_document(bytes: &[u8]) -> Result<Self, CheckpointError> {
+        use CheckpointError::{Corrupted, NotACheckpoint, Truncated};
+        let document: serde_json::Value = serde_json::from_slice(bytes)
+            .map_err(|e| if e.is_eof() { Truncated(e.to_string()) } else { Corrupted(e.to_string()) })?;
         if document.get("format").and_then(|f| f.as_str()) != Some(MAGIC) {
             return Err(NotACheckpoint("no \"format\": \"pgella-checkpoint\"".into()));
         }
@@ -117,7 +134,7 @@ impl Learner {
             .get("version")
             .and_then(serde_json::Value::as_u64)
             .ok_or_else(|| Corrupted("bad version field".into()))?;
-        match version.cmp(&u64::from(FORMAT_VERSION)) {
+        match version.cmp(&DOCUMENT_VERSION) {
             std::cmp::Ordering::Greater => return Err(CheckpointError::Newer { version }),
             std::cmp::Ordering::Less => return Err(CheckpointError::Older { version }),
             std::cmp::Ordering::Equal => {}
@@ -174,55 +191,5 @@ impl Learner {
             system,
             sessions: payload.sessions,
         })
-    }
-}
-
-/// Writes `bytes` to `path` atomically: a uniquely named temporary file beside it, flushed to
-/// disk, renamed over `path`, then the directory synced. A reader sees the old file or the new
-/// one, never a part; two writers never share a temporary file; and a failed write or rename
-/// leaves no temporary file behind. The workspace's one atomic write (the reproduction's outputs
-/// and state use it too).
-///
-/// # Errors
-/// The I/O error of creating the directory, writing, syncing or renaming.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    write_atomic_with(path, |w| w.write_all(bytes))
-}
-
-/// [`write_atomic`] for content produced piece by piece: `write` streams into a buffered writer
-/// on the temporary file, which replaces `path` only if `write` succeeds (so a long output
-/// never needs to be held in memory).
-///
-/// # Errors
-/// The I/O error of `write`, or of creating, syncing or renaming the file.
-pub fn write_atomic_with(
-    path: &Path,
-    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
-) -> std::io::Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir)?;
-    let name = path.file_name().map_or_else(|| "file".into(), |n| n.to_string_lossy().into_owned());
-    let file = tempfile::Builder::new().prefix(&format!(".{name}.")).suffix(".tmp").tempfile_in(dir)?;
-    let mut buffered = std::io::BufWriter::new(file);
-    write(&mut buffered)?;
-    // On any failure below the temporary file is removed when the error drops it.
-    let file = buffered.into_inner().map_err(std::io::IntoInnerError::into_error)?;
-    file.as_file().sync_all()?;
-    file.persist(path).map_err(|e| e.error)?;
-    if let Ok(d) = std::fs::File::open(dir) {
-        // Persist the rename; not every platform can sync a directory.
-        let _ = d.sync_all();
-    }
-    Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn fnv1a_matches_the_published_test_vectors() {
-        // Fowler–Noll–Vo reference values for FNV-1a, 64 bits.
-        assert_eq!(super::fnv1a(b""), 0xcbf2_9ce4_8422_2325);
-        assert_eq!(super::fnv1a(b"a"), 0xaf63_dc4c_8601_ec8c);
-        assert_eq!(super::fnv1a(b"foobar"), 0x8594_4171_f739_67e8);
     }
 }

@@ -46,7 +46,10 @@ pub struct Config {
     /// The coefficient step's limit of coordinate-descent sweeps; reaching it is
     /// [`Error::Lasso`](crate::Error::Lasso), never a silently unconverged `s(t)`.
     pub lasso_max_iterations: usize,
-    /// Seed of every random choice the learner makes.
+    /// Seed of every random choice the learner makes; read as 0 where a serialized form leaves
+    /// it out (so a table of options whose user sets the seed elsewhere, such as an experiment
+    /// file's `[pgella]`, need not name it).
+    #[serde(default)]
     pub seed: u64,
 }
 
@@ -152,6 +155,16 @@ fn bad(field: &'static str, value: impl std::fmt::Display, reason: &'static str)
     Error::Config { field, value: value.to_string(), reason }
 }
 
+/// A float as an error shows it: in scientific notation where plain decimals would run long
+/// (`1e300`, not three hundred digits).
+fn float(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-5..1e16).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        v.to_string()
+    }
+}
+
 /// The largest first-visit scale [`Config::check`] accepts: parameters of that size square to
 /// 1e200, far inside `f64`'s range; at 1e300 their squares overflowed and the error named an
 /// internal sum (`y_sq`) instead of this field.
@@ -176,13 +189,13 @@ impl Config {
             return Err(bad("k", self.k, "must be at most 4096 (pgella::MAX_K)"));
         }
         if !(self.mu.is_finite() && self.mu >= 0.0) {
-            return Err(bad("mu", self.mu, "must be finite and ≥ 0"));
+            return Err(bad("mu", float(self.mu), "must be finite and ≥ 0"));
         }
         if !(self.lambda.is_finite() && self.lambda > 0.0) {
-            return Err(bad("lambda", self.lambda, "must be finite and > 0"));
+            return Err(bad("lambda", float(self.lambda), "must be finite and > 0"));
         }
         if !(self.hessian_ridge.is_finite() && self.hessian_ridge >= 0.0) {
-            return Err(bad("hessian_ridge", self.hessian_ridge, "must be finite and ≥ 0"));
+            return Err(bad("hessian_ridge", float(self.hessian_ridge), "must be finite and ≥ 0"));
         }
         if self.inner_steps == 0 {
             return Err(bad("inner_steps", self.inner_steps, "must be at least 1"));
@@ -192,15 +205,15 @@ impl Config {
         {
             return Err(bad(
                 "first_visit.scale",
-                scale,
+                float(scale),
                 "must be finite, ≥ 0 and at most 1e100: the first visit's parameters are drawn at this scale, and their squares overflow far beyond it",
             ));
         }
         if !(self.reinit_tolerance.is_finite() && self.reinit_tolerance >= 0.0) {
-            return Err(bad("reinit_tolerance", self.reinit_tolerance, "must be finite and ≥ 0"));
+            return Err(bad("reinit_tolerance", float(self.reinit_tolerance), "must be finite and ≥ 0"));
         }
         if !(self.lasso_tolerance.is_finite() && self.lasso_tolerance > 0.0 && self.lasso_tolerance < 1.0) {
-            return Err(bad("lasso_tolerance", self.lasso_tolerance, "must lie in (0, 1)"));
+            return Err(bad("lasso_tolerance", float(self.lasso_tolerance), "must lie in (0, 1)"));
         }
         if self.lasso_max_iterations == 0 {
             return Err(bad("lasso_max_iterations", self.lasso_max_iterations, "must be at least 1"));

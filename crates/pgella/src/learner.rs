@@ -68,7 +68,7 @@ pub struct Learner {
 
 /// FNV-1a of a task key: the task's index in every random stream.
 pub(crate) fn task_hash(key: &str) -> u64 {
-    crate::checkpoint::fnv1a(key.as_bytes())
+    records::fnv1a(key.as_bytes())
 }
 
 /// The coefficient step of Algorithm 1 for any basis: `s = argmin_s μ‖s‖₁ + (α − Ls)ᵀΓ(α − Ls)`,
@@ -282,7 +282,7 @@ impl Learner {
     /// unit vector, seeded by the run seed and the session number.
     fn reinitialize_zero_columns(&self, basis: &mut Mat<f64>) -> usize {
         let c = self.config.get();
-        let mut rng = ChaCha8Rng::seed_from_u64(crate::mix(c.seed, REINIT_STREAM, self.sessions));
+        let mut rng = ChaCha8Rng::seed_from_u64(records::derive_seed(c.seed, REINIT_STREAM, self.sessions));
         let mut count = 0;
         for j in 0..basis.ncols() {
             let norm_sq: f64 = (0..self.d).map(|i| basis[(i, j)] * basis[(i, j)]).sum();
@@ -319,8 +319,11 @@ impl Learner {
                 what: "first_visit = initial needs an initial policy".into(),
             }),
             (FirstVisit::Random { scale }, _) => {
-                let mut rng =
-                    ChaCha8Rng::seed_from_u64(crate::mix(c.seed, FIRST_VISIT_STREAM, task_hash(key)));
+                let mut rng = ChaCha8Rng::seed_from_u64(records::derive_seed(
+                    c.seed,
+                    FIRST_VISIT_STREAM,
+                    task_hash(key),
+                ));
                 Ok((0..self.d)
                     .map(|_| scale * Distribution::<f64>::sample(&StandardNormal, &mut rng))
                     .collect())

@@ -402,30 +402,43 @@ fn checkpoints_detect_truncation_corruption_and_newer_versions() {
     corrupted[at] = if corrupted[at] == b'1' { b'2' } else { b'1' };
     assert!(matches!(Learner::from_checkpoint_bytes(&corrupted), Err(CheckpointError::Corrupted(_))));
     let text = String::from_utf8(bytes.clone()).unwrap();
-    assert!(text.contains("\"version\": 3"), "{}", &text[..100]);
-    let newer = text.replacen("\"version\": 3", "\"version\": 4", 1);
+    let (header, body) = text.split_once('\n').unwrap();
+    assert!(header.starts_with("pgella-checkpoint v4 crc32="), "{header}");
+    let newer = text.replacen("pgella-checkpoint v4 ", "pgella-checkpoint v5 ", 1);
     assert_eq!(
         Learner::from_checkpoint_bytes(newer.as_bytes()).unwrap_err(),
-        CheckpointError::Newer { version: 4 }
+        CheckpointError::Newer { version: 5 }
     );
-    // Any JSON parser and CRC-32 check it: the payload is JSON text, its CRC-32 in the file.
-    let document: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
-    let payload = document["payload"].as_str().unwrap();
-    assert_eq!(document["crc32"].as_str().unwrap(), format!("{:08x}", crc32fast::hash(payload.as_bytes())));
-    let state: serde_json::Value = serde_json::from_str(payload).unwrap();
+    // Any language checks it with a line split and a CRC-32: the header holds the body's.
+    assert!(header.contains(&format!("crc32={:08x} bytes={}", crc32fast::hash(body.as_bytes()), body.len())));
+    let state: serde_json::Value = serde_json::from_str(body).unwrap();
     assert_eq!(state["basis"].as_array().unwrap().len(), d * k);
-    // A file of the first format (a header line, then the payload) is refused as older.
+    // Version 3, one JSON document holding the same state as text, still reads, to the same learner.
+    let payload = body.trim_end();
+    let document = |version: u32| {
+        serde_json::to_vec_pretty(&serde_json::json!({
+            "format": "pgella-checkpoint",
+            "version": version,
+            "crc32": format!("{:08x}", crc32fast::hash(payload.as_bytes())),
+            "payload": payload,
+        }))
+        .unwrap()
+    };
+    assert_eq!(Learner::from_checkpoint_bytes(&document(3)).unwrap().to_checkpoint_bytes(), bytes);
+    // A file of the first format (a header line, then the payload) is refused as older, and
+    // so is a document of version 2; a document of a version after 3 is not one this build wrote.
     assert_eq!(
         Learner::from_checkpoint_bytes(&version_one(payload.as_bytes())).unwrap_err(),
         CheckpointError::Older { version: 1 }
     );
-    for version in [1, 2] {
-        let older = text.replacen("\"version\": 3", &format!("\"version\": {version}"), 1);
-        assert_eq!(
-            Learner::from_checkpoint_bytes(older.as_bytes()).unwrap_err(),
-            CheckpointError::Older { version }
-        );
-    }
+    assert_eq!(
+        Learner::from_checkpoint_bytes(&document(2)).unwrap_err(),
+        CheckpointError::Older { version: 2 }
+    );
+    assert_eq!(
+        Learner::from_checkpoint_bytes(&document(4)).unwrap_err(),
+        CheckpointError::Newer { version: 4 }
+    );
     // Version 3 added the lasso options to the configuration.
     assert_eq!(state["config"]["lasso_tolerance"].as_f64(), Some(1e-10));
     assert_eq!(state["config"]["lasso_max_iterations"].as_u64(), Some(100_000));
@@ -494,13 +507,16 @@ fn version_one(json: &[u8]) -> Vec<u8> {
 /// A checkpoint whose payload was edited and whose checksum was then recomputed: it passes the
 /// checksum, so only validation of the content can refuse it.
 fn resealed(bytes: &[u8], edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
-    let mut document: serde_json::Value = serde_json::from_slice(bytes).unwrap();
-    let mut value: serde_json::Value = serde_json::from_str(document["payload"].as_str().unwrap()).unwrap();
+    let text = std::str::from_utf8(bytes).unwrap();
+    let (_, body) = text.split_once('\n').unwrap();
+    let mut value: serde_json::Value = serde_json::from_str(body).unwrap();
     edit(&mut value);
-    let json = serde_json::to_string(&value).unwrap();
-    document["crc32"] = format!("{:08x}", crc32fast::hash(json.as_bytes())).into();
-    document["payload"] = json.into();
-    serde_json::to_vec(&document).unwrap()
+    let json = serde_json::to_string(&value).unwrap() + "\n";
+    let mut out =
+        format!("pgella-checkpoint v4 crc32={:08x} bytes={}\n", crc32fast::hash(json.as_bytes()), json.len())
+            .into_bytes();
+    out.extend_from_slice(json.as_bytes());
+    out
 }
 
 #[test]

@@ -17,7 +17,6 @@ pub use learner::{
 };
 pub use policy::{FeatureMap, Features, LinearGaussianPolicy, MIN_SIGMA};
 pub use rollout::{
-    Batch, MAX_BATCH_ENTRIES, Stream, Summaries, Trajectory, TrajectorySummary, derive_seed, rollout,
-    rollout_recorded,
+    Batch, MAX_BATCH_ENTRIES, Stream, Summaries, Trajectory, TrajectorySummary, rollout, rollout_recorded,
 };
 pub use step::StepRule;

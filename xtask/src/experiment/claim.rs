@@ -76,7 +76,7 @@ impl Holder {
             let host = gethostname::gethostname().to_string_lossy().into_owned();
             let pid = std::process::id();
             let nanos = SystemTime::now().duration_since(SystemTime::UNIX_EPOCH).map_or(0, |d| d.as_nanos());
-            let token = policy_gradient::derive_seed(nanos as u64, u64::from(pid), LOCK_TOKEN);
+            let token = records::derive_seed(nanos as u64, u64::from(pid), LOCK_TOKEN);
             Self { host, pid, token }
         })
     }

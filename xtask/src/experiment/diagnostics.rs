@@ -27,9 +27,8 @@ use policy_gradient::{
     Summaries, evaluate_detailed, rollout,
 };
 use rayon::prelude::*;
+use records::derive_seed;
 use serde::{Deserialize, Serialize};
-
-pub use policy_gradient::derive_seed as mix;
 
 use super::config::ValidExperiment;
 use super::progress::Progress;
@@ -163,7 +162,8 @@ pub fn gradient_batches(
     let mut batch = Batch { summaries: Summaries::Scores, ..Batch::new(ev.episodes, ev.horizon, 1.0) };
     (0..GRADIENT_BATCHES)
         .map(|r| {
-            let stream = Stream { seed: mix(inputs.seed, GRADIENT, 0), task: t as u64, iteration: r as u64 };
+            let stream =
+                Stream { seed: derive_seed(inputs.seed, GRADIENT, 0), task: t as u64, iteration: r as u64 };
             rollout(task, policy, stream, ev.episodes, &mut batch).with_context(|| format!("task {t}: ĝ"))?;
             for trajectory in &mut batch.trajectories {
                 trajectory.discounted_return = trajectory.average_reward;
@@ -189,7 +189,7 @@ fn produce(
             let mut batch = base.batch();
             for step in 0..*inner_steps {
                 let stream = Stream {
-                    seed: mix(inputs.seed, SESSIONS, 0),
+                    seed: derive_seed(inputs.seed, SESSIONS, 0),
                     task: t as u64,
                     iteration: (r * inner_steps + step) as u64,
                 };
@@ -202,7 +202,7 @@ fn produce(
             let mut batch = pg.batch();
             for it in 0..*iterations {
                 let stream = Stream {
-                    seed: mix(inputs.seed, TRAINING, r as u64),
+                    seed: derive_seed(inputs.seed, TRAINING, r as u64),
                     task: t as u64,
                     iteration: it as u64,
                 };

@@ -113,7 +113,7 @@ fn refit_s_fits_every_task_against_the_final_basis_and_leaves_the_default_finger
     assert_ne!(fingerprint(&refit), fingerprint(&experiment));
     let stale = run(&experiment, &scratch("stale"), false, &Progress::new()).unwrap();
     let fitted = run(&refit, &scratch("refit"), false, &Progress::new()).unwrap();
-    let (d, k) = (experiment.dim(), experiment.learning.k);
+    let (d, k) = (experiment.dim(), experiment.pgella.k);
     let mut differ = 0;
     for (a, b) in stale.learned.iter().zip(&fitted.learned) {
         let last = b.snapshots.bases.last().unwrap();
@@ -123,9 +123,9 @@ fn refit_s_fits_every_task_against_the_final_basis_and_leaves_the_default_finger
                 faer::MatRef::from_column_major_slice(&last.basis, d, k),
                 &b.snapshots.own_alpha[t],
                 faer::MatRef::from_column_major_slice(&diagnostics.hessians[t], d, d),
-                experiment.learning.mu,
+                experiment.pgella.mu,
                 None,
-                &pgella::Config::new(k, experiment.learning.mu, experiment.learning.lambda).lasso_options(),
+                &experiment.pgella.lasso_options(),
             )
             .unwrap();
             let got = last.coefficients[t].as_ref().unwrap();

@@ -132,7 +132,9 @@ pub fn examine(experiment: &Experiment, folder: &Path) -> Result<Found, Why> {
         return Ok(Found::Nothing);
     }
     let fingerprint = fingerprint(experiment);
-    if let Some(file) = saved.iter().find(|f| state::written_by(f).is_some_and(|c| c != fingerprint)) {
+    if let Some(file) =
+        saved.iter().find(|f| state::written_by(f).is_some_and(|(v, c)| !fingerprint.accepts(v, c)))
+    {
         return Err(Why::OtherConfiguration { file: file.clone() });
     }
     let expected = expected(experiment, folder);

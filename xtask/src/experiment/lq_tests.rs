@@ -115,12 +115,13 @@ fn a_runs_tasks_lie_in_the_span_its_learned_json_records() {
     assert_ne!(other.ranges().family(other_seed).unwrap(), Some(family));
 }
 
-/// The dotted keys of a serialized experiment's tables (not `ranges`, which is the domain's).
+/// The dotted keys of a serialized experiment's tables (not `ranges`, which is the domain's; a
+/// table's values, such as `pgella.first_visit`, are leaves).
 fn keys(value: &serde_json::Value, prefix: &str, out: &mut Vec<String>) {
     if let serde_json::Value::Object(map) = value {
         for (k, v) in map {
             let key = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
-            if v.is_object() && key != "ranges" {
+            if v.is_object() && prefix.is_empty() && key != "ranges" {
                 keys(v, &key, out);
             } else {
                 out.push(key);

@@ -27,7 +27,7 @@ pub use config::StepKind;
 pub use config::{Experiment, ValidExperiment};
 pub use outputs::{CurveSummary, Summary, decimals, reading_text};
 pub use protocol::Timing;
-pub use protocol::{CurveInputs, Start, evaluate_tasks, experiment_path, initial_policy, mix, seed_tasks};
+pub use protocol::{CurveInputs, Start, evaluate_tasks, experiment_path, initial_policy, seed_tasks};
 
 /// A fresh (removed, not created) scratch folder for a test: `pgella-<module>-<name>-<pid>` in
 /// the system's temporary folder.

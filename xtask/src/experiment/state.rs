@@ -1,7 +1,8 @@
-//! The run's state files under `DIR/state/`. Each is one header line, then its body as JSON:
+//! The run's state files under `DIR/state/`: each one envelope of the workspace's checksummed
+//! format ([`records::envelope`]), a header line and its body as JSON:
 //!
 //! ```text
-//! pgella-state v1 unit=seed0-pg config=<16 hex digits> crc32=<8 hex digits> bytes=<n>
+//! pgella-state v3 unit=seed0-pg config=<16 hex digits> crc32=<8 hex digits> bytes=<n>
 //! {...}
 //! ```
 //!
@@ -9,19 +10,47 @@
 //! unit's name is refused), `config` the fingerprint of the run's experiment (its every key,
 //! the base seed included), `crc32` the CRC-32 of the body and `bytes` its length. A file that
 //! fails any of these is an error naming the file and what differs; `--resume` never uses it.
+//!
+//! Version 3 changed only what `config` fingerprints: the experiment with its `[pgella]`
+//! table. A version 2 file is still read when its `config` is the fingerprint of the same
+//! experiment in version 2's shape ([`Fingerprint::v2`]).
 
 use std::path::Path;
 
 use anyhow::{Context, bail};
+use records::envelope::{EnvelopeError, Header};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
 use crate::io::write_atomic;
 
 const MAGIC: &str = "pgella-state";
-/// The state format. Version 2: every unit records its wall time and every curve its per-task
-/// values; files of version 1, which might lack them, are refused.
-const VERSION: u32 = 2;
+/// The state format this build writes. Version 2: every unit records its wall time and every
+/// curve its per-task values (files of version 1, which might lack them, are refused).
+/// Version 3: the fingerprint is of the experiment with its `[pgella]` table.
+const VERSION: u32 = 3;
+
+/// The fingerprints of one experiment that a state file may record: the run's configuration,
+/// its every key and its base seed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Fingerprint {
+    /// The FNV-1a of the experiment's JSON: what this build's files record.
+    pub current: u64,
+    /// What a version 2 file recorded for the same experiment, if it has version 2's shape
+    /// (`config::v2`).
+    pub v2: Option<u64>,
+}
+
+impl Fingerprint {
+    /// Whether a file of format `version` whose header records `config` is of this experiment.
+    pub fn accepts(&self, version: u32, config: u64) -> bool {
+        match version {
+            VERSION => config == self.current,
+            2 => self.v2 == Some(config),
+            _ => false,
+        }
+    }
+}
 
 /// The unit a state file holds: its file name without `.json`.
 fn unit_of(path: &Path) -> anyhow::Result<String> {
@@ -30,78 +59,74 @@ fn unit_of(path: &Path) -> anyhow::Result<String> {
     Ok(name.strip_suffix(".json").unwrap_or(&name).to_string())
 }
 
-/// Writes `value` to `path` atomically, with its header.
-pub fn save<T: Serialize>(path: &Path, fingerprint: u64, value: &T) -> anyhow::Result<()> {
+/// Writes `value` to `path` atomically, in an envelope that records the experiment's
+/// fingerprint.
+pub fn save<T: Serialize>(path: &Path, fingerprint: Fingerprint, value: &T) -> anyhow::Result<()> {
     let body = serde_json::to_string(value)?;
-    let header = format!(
-        "{MAGIC} v{VERSION} unit={} config={fingerprint:016x} crc32={:08x} bytes={}\n",
-        unit_of(path)?,
-        crc32fast::hash(body.as_bytes()),
-        body.len()
-    );
-    write_atomic(path, (header + &body).as_bytes())
+    let config = format!("{:016x}", fingerprint.current);
+    let unit = unit_of(path)?;
+    write_atomic(
+        path,
+        &records::envelope::seal(MAGIC, VERSION, &[("unit", &unit), ("config", &config)], body.as_bytes()),
+    )
 }
 
 /// Reads the state at `path` when resuming and it exists; `None` otherwise.
 ///
 /// # Errors
-/// When the file cannot be read, is not a state file of this version, holds another unit,
-/// was written by a run of another configuration, or fails its length or checksum.
-pub fn load<T: DeserializeOwned>(path: &Path, resume: bool, fingerprint: u64) -> anyhow::Result<Option<T>> {
+/// When the file cannot be read, is not a state file of a version this build reads, holds
+/// another unit, was written by a run of another configuration, or fails its length or
+/// checksum.
+pub fn load<T: DeserializeOwned>(
+    path: &Path,
+    resume: bool,
+    fingerprint: Fingerprint,
+) -> anyhow::Result<Option<T>> {
     if !resume || !path.exists() {
         return Ok(None);
     }
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let value = parse(&text, &unit_of(path)?, fingerprint).with_context(|| {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let value = parse(&bytes, &unit_of(path)?, fingerprint).with_context(|| {
         format!("{} cannot be resumed from; remove it (or rerun without --resume)", path.display())
     })?;
     Ok(Some(value))
 }
 
-fn parse<T: DeserializeOwned>(text: &str, unit: &str, fingerprint: u64) -> anyhow::Result<T> {
-    let (header, body) = text.split_once('\n').context("no header line")?;
-    let mut fields = header.split(' ');
-    if fields.next() != Some(MAGIC) {
-        bail!("not a state file of this version (written before state files had a checksum?)");
+fn parse<T: DeserializeOwned>(bytes: &[u8], unit: &str, fingerprint: Fingerprint) -> anyhow::Result<T> {
+    let (header, body) = Header::parse(bytes, MAGIC).map_err(|e| match e {
+        EnvelopeError::NotThisFormat { .. } if !bytes.contains(&b'\n') => anyhow::anyhow!("no header line"),
+        EnvelopeError::NotThisFormat { .. } => {
+            anyhow::anyhow!("not a state file of this version (written before state files had a checksum?)")
+        }
+        other => anyhow::anyhow!(other),
+    })?;
+    if !(2..=VERSION).contains(&header.version) {
+        bail!("state format \"v{}\", this build reads v2 and v{VERSION}", header.version);
     }
-    let version = fields.next().unwrap_or("");
-    if version != format!("v{VERSION}") {
-        bail!("state format {version:?}, expected v{VERSION}");
-    }
-    let mut field = |name: &str| -> anyhow::Result<&str> {
-        fields
-            .next()
-            .and_then(|f| f.strip_prefix(name)?.strip_prefix('='))
-            .with_context(|| format!("the header lacks `{name}`"))
-    };
+    let field = |name: &str| header.field(name).with_context(|| format!("the header lacks `{name}`"));
     let written_unit = field("unit")?;
     if written_unit != unit {
         bail!("it holds unit `{written_unit}`, not `{unit}` (copied from another file?)");
     }
     let config = u64::from_str_radix(field("config")?, 16).context("bad `config` field")?;
-    if config != fingerprint {
+    if !fingerprint.accepts(header.version, config) {
         bail!(
-            "it was written by a run of another configuration or base seed (fingerprint {config:016x}, this run {fingerprint:016x})"
+            "it was written by a run of another configuration or base seed (fingerprint {config:016x}, this run {:016x})",
+            fingerprint.current
         );
     }
-    let crc = u32::from_str_radix(field("crc32")?, 16).context("bad `crc32` field")?;
-    let bytes: usize = field("bytes")?.parse().context("bad `bytes` field")?;
-    if body.len() != bytes {
-        bail!("its body has {} bytes, the header says {bytes} (truncated or edited)", body.len());
-    }
-    if crc32fast::hash(body.as_bytes()) != crc {
-        bail!("its checksum does not match (corrupted or edited)");
-    }
-    serde_json::from_str(body).context("its body is not the expected state")
+    header.verify(body)?;
+    serde_json::from_slice(body).context("its body is not the expected state")
 }
 
-/// The configuration fingerprint a state file's header names, if it has a readable header.
-pub fn written_by(path: &Path) -> Option<u64> {
+/// The format version and configuration fingerprint a state file's header names, if it has a
+/// readable header.
+pub fn written_by(path: &Path) -> Option<(u32, u64)> {
     use std::io::BufRead as _;
     let mut line = String::new();
     std::io::BufReader::new(std::fs::File::open(path).ok()?).read_line(&mut line).ok()?;
-    let field = line.split(' ').find_map(|f| f.strip_prefix("config="))?;
-    u64::from_str_radix(field.trim(), 16).ok()
+    let (header, _) = Header::parse(line.as_bytes(), MAGIC).ok()?;
+    Some((header.version, u64::from_str_radix(header.field("config")?, 16).ok()?))
 }
 
 /// The CRC-32 of a file's bytes (to tie the learner's checkpoint to the progress file).
@@ -117,10 +142,12 @@ mod tests {
     fn every_byte_of_a_state_file_is_checked() {
         let dir = std::env::temp_dir().join(format!("pgella-state-{}", std::process::id()));
         let path = dir.join("seed0-pg.json");
-        save(&path, 42, &vec![1.5, -2.25, 3.0]).unwrap();
-        assert_eq!(load::<Vec<f64>>(&path, true, 42).unwrap(), Some(vec![1.5, -2.25, 3.0]));
-        assert_eq!(load::<Vec<f64>>(&path, false, 42).unwrap(), None);
-        let error = |p: &Path, fp: u64| format!("{:#}", load::<Vec<f64>>(p, true, fp).unwrap_err());
+        let fp = |current| Fingerprint { current, v2: Some(7) };
+        save(&path, fp(42), &vec![1.5, -2.25, 3.0]).unwrap();
+        assert_eq!(load::<Vec<f64>>(&path, true, fp(42)).unwrap(), Some(vec![1.5, -2.25, 3.0]));
+        assert_eq!(load::<Vec<f64>>(&path, false, fp(42)).unwrap(), None);
+        let error =
+            |p: &Path, current: u64| format!("{:#}", load::<Vec<f64>>(p, true, fp(current)).unwrap_err());
         assert!(error(&path, 43).contains("another configuration"));
         let good = std::fs::read(&path).unwrap();
         // Every single-byte change anywhere in the file is refused.
@@ -128,7 +155,7 @@ mod tests {
             let mut bad = good.clone();
             bad[i] = if bad[i] == b'7' { b'8' } else { b'7' };
             std::fs::write(&path, &bad).unwrap();
-            assert!(load::<Vec<f64>>(&path, true, 42).is_err(), "byte {i} changed and accepted");
+            assert!(load::<Vec<f64>>(&path, true, fp(42)).is_err(), "byte {i} changed and accepted");
         }
         // A file copied onto another unit's name.
         std::fs::write(&path, &good).unwrap();
@@ -140,11 +167,76 @@ mod tests {
         assert!(error(&path, 42).contains("no header line"));
         std::fs::write(&path, "{\"config\":42}\n[1.5]").unwrap();
         assert!(error(&path, 42).contains("not a state file of this version"));
-        // A file of an earlier version, intact otherwise.
+        // A file of version 2 is read when it records the experiment's v2 fingerprint (7 here)
+        // and refused when it records this version's; version 1 is refused.
         let text = String::from_utf8(good).unwrap();
-        std::fs::write(&path, text.replacen(&format!("{MAGIC} v{VERSION} "), &format!("{MAGIC} v1 "), 1))
-            .unwrap();
-        assert!(error(&path, 42).contains("state format \"v1\", expected v2"), "{}", error(&path, 42));
+        let older = |version: u32, config: &str| {
+            let header = format!("{MAGIC} v{version} unit=seed0-pg config={config} ");
+            text.replacen(&format!("{MAGIC} v{VERSION} unit=seed0-pg config={:016x} ", 42), &header, 1)
+        };
+        std::fs::write(&path, older(2, "0000000000000007")).unwrap();
+        assert_eq!(load::<Vec<f64>>(&path, true, fp(42)).unwrap(), Some(vec![1.5, -2.25, 3.0]));
+        assert_eq!(written_by(&path), Some((2, 7)));
+        let none = Fingerprint { current: 42, v2: None };
+        assert!(
+            format!("{:#}", load::<Vec<f64>>(&path, true, none).unwrap_err())
+                .contains("another configuration")
+        );
+        std::fs::write(&path, older(2, &format!("{:016x}", 42))).unwrap();
+        assert!(error(&path, 42).contains("another configuration"), "{}", error(&path, 42));
+        std::fs::write(&path, older(1, "0000000000000007")).unwrap();
+        assert!(
+            error(&path, 42).contains("state format \"v1\", this build reads v2 and v3"),
+            "{}",
+            error(&path, 42)
+        );
         let _ = std::fs::remove_dir_all(dir);
+    }
+}
+
+/// The committed runs under `results/` were saved in state format v2: each domain's and each
+/// committed study's variant folder still examines as the complete run of its experiment file
+/// (every state file read, checksum and fingerprint included), so `--resume` on them writes
+/// their outputs without computing anything.
+#[cfg(test)]
+mod committed {
+    use std::path::Path;
+
+    use crate::experiment::earlier::{Found, examine};
+    use crate::experiment::{ValidExperiment, experiment_path};
+
+    fn results() -> std::path::PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../results")
+    }
+
+    #[test]
+    fn the_committed_domains_state_is_still_read() {
+        for domain in ["sm", "cp", "3cp", "quad", "linear"] {
+            let domain: dynamics::Domain = domain.parse().unwrap();
+            let experiment = ValidExperiment::load(&experiment_path(domain)).unwrap();
+            let folder = results().join(domain.name());
+            let found = examine(&experiment, &folder);
+            assert!(matches!(found, Ok(Found::Complete { .. })), "{}: {found:?}", folder.display());
+        }
+    }
+
+    #[test]
+    fn the_committed_studies_state_is_still_read() {
+        for name in ["readings-3cp", "readings-quad"] {
+            let file =
+                Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../experiments/studies/{name}.toml"));
+            let study = crate::study::Study::load(&file).unwrap();
+            for variant in &study.variants {
+                let folder = results().join("studies").join(name).join(&variant.name);
+                // These studies ran with `--seeds`: as many as the folder has seeds' curves of pg.
+                let seeds = std::fs::read_dir(folder.join("state"))
+                    .unwrap()
+                    .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with("-pg.json"))
+                    .count();
+                let experiment = variant.experiment.clone().with_seeds(seeds).unwrap();
+                let found = examine(&experiment, &folder);
+                assert!(matches!(found, Ok(Found::Complete { .. })), "{}: {found:?}", folder.display());
+            }
+        }
     }
 }

@@ -57,8 +57,8 @@ impl DoseRow {
         let e = &variant.experiment;
         let alpha_gap = optimum(variant).map(|(best, _)| best - own.initial.mean);
         let removed = optimum(variant).and_then(|(_, rank)| {
-            let (k, d, t) = (e.learning.k as f64, e.dim() as f64, e.tasks as f64);
-            (e.learning.k >= rank).then(|| 1.0 - (k + k * (d - k) / t) / d)
+            let (k, d, t) = (e.pgella.k as f64, e.dim() as f64, e.tasks as f64);
+            (e.pgella.k >= rank).then(|| 1.0 - (k + k * (d - k) / t) / d)
         });
         let predicted = removed.map(|r| r * alpha_gap.unwrap_or(0.0));
         let alpha_noise = summary.diagnostics.as_ref().map(|d| d.alpha_noise.mean);

@@ -83,7 +83,8 @@ pub struct Study {
 /// A study's `[verdict]` table: the smallest effect of interest `δ` (`margin`, in the units of
 /// performance) against which a difference can be found equivalent, and why it is that size.
 /// Declared before the run.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Margin {
     /// `δ > 0`.
     pub margin: f64,
@@ -186,15 +187,49 @@ fn resolve(path: &str, file: &str) -> PathBuf {
     }
 }
 
-fn string_key(table: &toml::Table, key: &str, what: &str) -> anyhow::Result<String> {
-    optional_string_key(table, key, what)?.ok_or_else(|| anyhow::anyhow!("{what}: key `{key}` is missing"))
+/// A study file as written: every key is one of these (the variants' other keys are their
+/// overrides), and serde refuses the rest by name and line. [`Study::check`] then validates it
+/// once.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StudyFile {
+    name: Option<String>,
+    why: Option<String>,
+    config: String,
+    seed: Option<u64>,
+    seeds: Option<usize>,
+    dose: Option<DoseFile>,
+    verdict: Option<Margin>,
+    #[serde(default)]
+    variants: Vec<VariantFile>,
 }
 
-fn optional_string_key(table: &toml::Table, key: &str, what: &str) -> anyhow::Result<Option<String>> {
-    match table.get(key) {
-        Some(toml::Value::String(s)) if !s.trim().is_empty() => Ok(Some(s.clone())),
-        Some(other) => bail!("{what}: key `{key}` = {other}: must be a non-empty string"),
-        None => Ok(None),
+/// A study's `[dose]` table as written.
+#[derive(Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DoseFile {
+    x: String,
+    series: String,
+    #[serde(default)]
+    off_grid: Vec<String>,
+}
+
+/// One `[[variants]]` table as written: its name, reason and base, and every other key an
+/// override of the experiment's (a dotted key).
+#[derive(Debug, serde::Deserialize)]
+struct VariantFile {
+    name: String,
+    why: Option<String>,
+    config: Option<String>,
+    #[serde(flatten)]
+    overrides: toml::Table,
+}
+
+/// `value` if it is not blank.
+fn non_empty(value: Option<String>, what: &str) -> anyhow::Result<Option<String>> {
+    match value {
+        Some(s) if s.trim().is_empty() => bail!("{what} = {s:?}: must be a non-empty string"),
+        other => Ok(other),
     }
 }
 
@@ -207,126 +242,89 @@ impl Study {
 
     /// Parses and validates a study's text; `file` names it in errors.
     pub fn parse(text: &str, file: &str) -> anyhow::Result<Self> {
-        let table: toml::Table = toml::from_str(text).with_context(|| format!("study {file}"))?;
-        for key in table.keys() {
-            if !["name", "why", "config", "seed", "seeds", "dose", "verdict", "variants"]
-                .contains(&key.as_str())
-            {
-                bail!(
-                    "study {file}: unknown key `{key}` (expected name, why, config, seed, seeds, [dose], [verdict] and [[variants]])"
-                );
-            }
-        }
-        let what = format!("study {file}");
-        let name = match optional_string_key(&table, "name", &what)? {
+        let parsed: StudyFile = toml::from_str(text).with_context(|| format!("study {file}"))?;
+        Self::check(parsed, file).with_context(|| format!("study {file}"))
+    }
+
+    /// Validates a parsed study file: its names, its base and every variant's overridden
+    /// experiment (each checked once, as an experiment file is).
+    fn check(study: StudyFile, file: &str) -> anyhow::Result<Self> {
+        let name = match non_empty(study.name, "key `name`")? {
             Some(name) => {
-                check_name(&name).with_context(|| format!("study {file}: key `name`"))?;
+                check_name(&name).context("key `name`")?;
                 name
             }
             None => {
                 let stem =
                     Path::new(file).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-                check_name(&stem).with_context(|| {
-                    format!("study {file}: without a key `name`, the file's stem names the study")
-                })?;
+                check_name(&stem).context("without a key `name`, the file's stem names the study")?;
                 stem
             }
         };
-        let why = optional_string_key(&table, "why", &what)?;
-        let config = string_key(&table, "config", &what)?;
-        let seed = match table.get("seed") {
-            None => None,
-            Some(toml::Value::Integer(s)) if *s >= 0 => Some(*s as u64),
-            Some(other) => bail!("study {file}: key `seed` = {other}: must be a non-negative integer"),
-        };
-        let seeds = match table.get("seeds") {
-            None => None,
-            Some(toml::Value::Integer(s)) if *s >= 1 => Some(*s as usize),
-            Some(other) => bail!("study {file}: key `seeds` = {other}: must be an integer ≥ 1"),
-        };
-        let Some(toml::Value::Array(entries)) = table.get("variants") else {
-            bail!("study {file}: needs at least one [[variants]] table");
-        };
-        if entries.is_empty() {
-            bail!("study {file}: needs at least one [[variants]] table");
+        let why = non_empty(study.why, "key `why`")?;
+        if study.seeds == Some(0) {
+            bail!("key `seeds` = 0: must be an integer ≥ 1");
         }
-        let base_path = resolve(&config, file);
-        let base = read_table(&base_path).with_context(|| format!("study {file}: key `config`"))?;
-        let dose = match table.get("dose") {
+        if study.variants.is_empty() {
+            bail!("needs at least one [[variants]] table");
+        }
+        let base_path = resolve(&study.config, file);
+        let base = read_table(&base_path).context("key `config`")?;
+        let dose = match study.dose {
             None => None,
-            Some(toml::Value::Table(d)) => {
-                for key in d.keys() {
-                    if !["x", "series", "off_grid"].contains(&key.as_str()) {
-                        bail!("study {file}: [dose]: unknown key `{key}` (expected x, series and off_grid)");
-                    }
-                }
-                let what = format!("study {file}: [dose]");
-                let off_grid = match d.get("off_grid") {
-                    None => Vec::new(),
-                    Some(toml::Value::Array(keys)) => keys
-                        .iter()
-                        .map(|k| k.as_str().map(str::to_string))
-                        .collect::<Option<Vec<_>>>()
-                        .with_context(|| format!("{what}: key `off_grid` must list variant names"))?,
-                    Some(other) => bail!("{what}: key `off_grid` = {other}: must list variant names"),
-                };
-                let dose =
-                    Dose { x: string_key(d, "x", &what)?, series: string_key(d, "series", &what)?, off_grid };
-                for key in [&dose.x, &dose.series] {
+            Some(DoseFile { x, series, off_grid }) => {
+                for key in [&x, &series] {
                     if number_at(&base, key).is_none() {
                         bail!(
-                            "{what}: `{key}` is not a number of the base experiment {}",
+                            "[dose]: `{key}` is not a number of the base experiment {}",
                             base_path.display()
                         );
                     }
                 }
-                Some(dose)
+                Some(Dose { x, series, off_grid })
             }
-            Some(other) => bail!("study {file}: key `dose` = {other}: must be a table with x and series"),
         };
-        let mut variants: Vec<Variant> = Vec::with_capacity(entries.len());
-        for (index, entry) in entries.iter().enumerate() {
-            let toml::Value::Table(entry) = entry else {
-                bail!("study {file}: variants[{index}] must be a table");
-            };
-            let what = format!("study {file}: variants[{index}]");
-            let name = string_key(entry, "name", &what)?;
-            check_name(&name).with_context(|| format!("{what}: key `name`"))?;
+        if let Some(m) = &study.verdict {
+            if !(m.margin.is_finite() && m.margin > 0.0) {
+                bail!("[verdict]: key `margin` = {}: must be a finite number > 0", m.margin);
+            }
+            non_empty(Some(m.why.clone()), "[verdict]: key `why`")?;
+        }
+        let mut variants: Vec<Variant> = Vec::with_capacity(study.variants.len());
+        for (index, entry) in study.variants.into_iter().enumerate() {
+            let name = entry.name;
+            check_name(&name).with_context(|| format!("variants[{index}]: key `name`"))?;
             if variants.iter().any(|v| v.name == name) {
-                bail!("study {file}: two variants are named `{name}`");
+                bail!("two variants are named `{name}`");
             }
             if name == SHARED {
                 bail!(
-                    "study {file}: variants[{index}]: `{SHARED}` is the folder of the curves the variants share; choose another name"
+                    "variants[{index}]: `{SHARED}` is the folder of the curves the variants share; choose another name"
                 );
             }
-            let what = format!("study {file}: variant `{name}`");
-            let why = optional_string_key(entry, "why", &what)?;
-            let (config_path, mut experiment_table) = match entry.get("config") {
+            let what = format!("variant `{name}`");
+            let why = non_empty(entry.why, &format!("{what}: key `why`"))?;
+            let variant = |e: anyhow::Error| e.context(what.clone());
+            let (config_path, mut experiment_table) = match &entry.config {
                 None => (base_path.clone(), base.clone()),
-                Some(toml::Value::String(p)) => {
+                Some(p) => {
                     let path = resolve(p, file);
-                    (
-                        path.clone(),
-                        read_table(&path).with_context(|| format!("{what}: key `config` = {p:?}"))?,
-                    )
+                    let table = read_table(&path)
+                        .with_context(|| format!("key `config` = {p:?}"))
+                        .map_err(variant)?;
+                    (path, table)
                 }
-                Some(other) => bail!("{what}: key `config` = {other}: must be a path"),
             };
-            let unchanged = experiment_table.clone();
             let mut overrides = Vec::new();
-            for (key, value) in entry {
-                if ["name", "why", "config"].contains(&key.as_str()) {
-                    continue;
-                }
+            for (key, value) in entry.overrides {
                 if STUDY_KEYS.contains(&key.as_str()) {
                     bail!(
                         "{what}: key `{key}` = {value}: the domain, seed, seeds and tasks belong to the study (every variant runs on the same tasks)"
                     );
                 }
-                apply(&mut experiment_table, key, value)
+                apply(&mut experiment_table, &key, &value)
                     .with_context(|| format!("{what}: key `{key}` = {value}"))?;
-                overrides.push((key.clone(), value.clone()));
+                overrides.push((key, value));
             }
             for key in STUDY_KEYS {
                 // A variant's own config may not move it to other tasks either.
@@ -340,17 +338,17 @@ impl Study {
                     );
                 }
             }
-            let mut experiment = validate(&experiment_table, &overrides, &unchanged)
+            let mut experiment = validate(&experiment_table, &overrides)
                 .with_context(|| format!("{what} (config {})", config_path.display()))?;
             if !experiment.evaluation.controls {
                 bail!(
                     "{what}: key `evaluation.controls` = false: a study compares against the controls, which must be on"
                 );
             }
-            if let Some(seed) = seed {
+            if let Some(seed) = study.seed {
                 experiment = experiment.with_seed(seed);
             }
-            if let Some(seeds) = seeds {
+            if let Some(seeds) = study.seeds {
                 experiment =
                     experiment.with_seeds(seeds).with_context(|| format!("{what}: the study's `seeds`"))?;
             }
@@ -364,30 +362,9 @@ impl Study {
         if let Some(d) = &dose
             && let Some(unknown) = d.off_grid.iter().find(|n| !variants.iter().any(|v| &v.name == *n))
         {
-            bail!("study {file}: [dose]: key `off_grid` names `{unknown}`, which is no variant");
+            bail!("[dose]: key `off_grid` names `{unknown}`, which is no variant");
         }
-        let margin = match table.get("verdict") {
-            None => None,
-            Some(toml::Value::Table(v)) => {
-                let what = format!("study {file}: [verdict]");
-                for key in v.keys() {
-                    if !["margin", "why"].contains(&key.as_str()) {
-                        bail!("{what}: unknown key `{key}` (expected margin and why)");
-                    }
-                }
-                let margin = match v.get("margin") {
-                    Some(toml::Value::Float(m)) if m.is_finite() && *m > 0.0 => *m,
-                    Some(toml::Value::Integer(m)) if *m > 0 => *m as f64,
-                    Some(other) => bail!("{what}: key `margin` = {other}: must be a finite number > 0"),
-                    None => bail!("{what}: key `margin` is missing"),
-                };
-                Some(Margin { margin, why: string_key(v, "why", &what)? })
-            }
-            Some(other) => {
-                bail!("study {file}: key `verdict` = {other}: must be a table with margin and why")
-            }
-        };
-        Ok(Self { name, why, config: base_path, variants, dose, margin })
+        Ok(Self { name, why, config: base_path, variants, dose, margin: study.verdict })
     }
 }
 
@@ -438,31 +415,19 @@ fn apply(table: &mut toml::Table, key: &str, value: &toml::Value) -> anyhow::Res
     Ok(())
 }
 
-/// Validates the overridden experiment. If it is refused, the first override that is refused
-/// on its own (applied to `base`, the variant's experiment before its overrides) is named with
-/// its value.
-fn validate(
-    table: &toml::Table,
-    overrides: &[(String, toml::Value)],
-    base: &toml::Table,
-) -> anyhow::Result<ValidExperiment> {
-    let parse = |t: &toml::Table| -> anyhow::Result<ValidExperiment> {
-        ValidExperiment::parse(&toml::to_string(t).context("writing the overridden experiment")?)
-    };
-    match parse(table) {
-        Ok(done) => Ok(done),
-        Err(error) => {
-            for (key, value) in overrides {
-                let mut alone = base.clone();
-                if apply(&mut alone, key, value).is_ok()
-                    && let Err(e) = parse(&alone)
-                {
-                    return Err(e.context(format!("key `{key}` = {value}")));
-                }
+/// Validates the overridden experiment, once. A value that fails to deserialize is named by
+/// its key path (`learning.alpha`), and with the override that set it where one did; the
+/// experiment's own checks name their keys.
+fn validate(table: &toml::Table, overrides: &[(String, toml::Value)]) -> anyhow::Result<ValidExperiment> {
+    let experiment: crate::experiment::Experiment =
+        serde_path_to_error::deserialize(toml::Value::Table(table.clone())).map_err(|e| {
+            let path = e.path().to_string();
+            match overrides.iter().find(|(key, _)| *key == path) {
+                Some((key, value)) => anyhow::anyhow!("key `{key}` = {value}: {}", e.inner()),
+                None => anyhow::anyhow!("key `{path}`: {}", e.inner()),
             }
-            Err(error)
-        }
-    }
+        })?;
+    experiment.check()
 }
 
 pub fn run(args: &StudyArgs) -> anyhow::Result<()> {

@@ -71,11 +71,24 @@ fn the_study_itself_is_validated() {
         refused("[[variants]]\nname = \"v\"\nwhy = \" \"\n")
             .contains("key `why` = \" \": must be a non-empty string")
     );
-    assert!(refused("[[variants]]\nname = \"v\"\nwhy = 3\n").contains("key `why` = 3"));
-    assert!(refused("[[variants]]\nwhy = \"w\"\n").contains("key `name` is missing"));
+    // What serde refuses is named with its line and value.
+    for (text, expected) in [
+        ("[[variants]]\nname = \"v\"\nwhy = 3\n", "why = 3"),
+        ("[[variants]]\nwhy = \"w\"\n", "missing field `name`"),
+        ("colour = 1\n[[variants]]\nname = \"v\"\n", "unknown field `colour`"),
+        ("seed = -1\n[[variants]]\nname = \"v\"\n", "seed = -1"),
+        (
+            "[dose]\nx = \"learning.trajectories\"\nsize = 1\n[[variants]]\nname = \"v\"\n",
+            "unknown field `size`",
+        ),
+        ("[verdict]\nmargin = 0.1\n[[variants]]\nname = \"v\"\n", "missing field `why`"),
+    ] {
+        let message = refused(text);
+        assert!(message.contains("study test.toml") && message.contains(expected), "{text}: {message}");
+    }
     assert!(refused("").contains("at least one [[variants]]"));
     assert!(refused(&format!("seeds = 0\n{base}")).contains("key `seeds` = 0"));
-    assert!(refused(&format!("colour = 1\n{base}")).contains("unknown key `colour`"));
+    assert!(refused(&format!("[verdict]\nmargin = -1\nwhy = \"w\"\n{base}")).contains("key `margin` = -1"));
     assert!(refused("[[variants]]\nname = \"shared\"\nwhy = \"w\"\n").contains("choose another name"));
 }
 

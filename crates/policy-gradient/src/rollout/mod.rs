@@ -30,7 +30,7 @@ mod tests;
 
 pub use batch::{Batch, MAX_BATCH_ENTRIES, Summaries, Trajectory, TrajectorySummary};
 use batch::{bounded, check_sizes};
-pub use stream::{Stream, derive_seed};
+pub use stream::Stream;
 
 use engine::{Scratch, lockstep, run_trajectory};
 

@@ -5,7 +5,7 @@ use std::path::Path;
 use anyhow::{Context, bail};
 use dynamics::{AnyRanges, Domain};
 use pgella::FirstVisit;
-use policy_gradient::{AnyEstimator, Enac, HessianForm, PolicyGradient, Reinforce, StepRule};
+use policy_gradient::{AnyEstimator, Enac, PolicyGradient, Reinforce, StepRule};
 use serde::{Deserialize, Serialize};
 
 /// The whole protocol of one domain (SPEC.md §5). Every key is required; unknown keys are
@@ -25,8 +25,14 @@ pub struct Experiment {
     pub policy: PolicySection,
     /// The base learner (eNAC) used in learning sessions and in the evaluation.
     pub base: BaseSection,
-    /// PG-ELLA's learning phase.
+    /// PG-ELLA's learning phase: its sessions' batches and schedule.
     pub learning: LearningSection,
+    /// PG-ELLA's options, `pgella::Config` itself (the table `[pgella]`): the library's check
+    /// validates them, and its errors are named `pgella.<field>`. Every field is required
+    /// here but `seed`, which each learner derives from the run's (`seed` must be left out,
+    /// and is left out of the experiment's serialized form and fingerprint).
+    #[serde(serialize_with = "without_seed")]
+    pub pgella: pgella::Config,
     /// The evaluation after the learning phase.
     pub evaluation: EvaluationSection,
     /// The parameter ranges tasks are drawn from, and the domain's fixed choices.
@@ -36,6 +42,16 @@ pub struct Experiment {
     /// part of the fingerprint (`summary.json` records it beside the verdicts).
     #[serde(default, skip_serializing)]
     pub verdict: Option<VerdictSection>,
+}
+
+/// `pgella::Config` as the library serializes it, without its `seed` (always 0 in an
+/// experiment, whose learners take theirs from the run's).
+fn without_seed<S: serde::Serializer>(config: &pgella::Config, serializer: S) -> Result<S::Ok, S::Error> {
+    let mut value = serde_json::to_value(config).map_err(serde::ser::Error::custom)?;
+    if let Some(table) = value.as_object_mut() {
+        table.remove("seed");
+    }
+    value.serialize(serializer)
 }
 
 /// An experiment's `[verdict]` table.
@@ -166,30 +182,14 @@ pub struct LearningSection {
     pub trajectories: usize,
     /// Horizon `H` (paper: 150).
     pub horizon: usize,
-    /// Latent components `k`.
-    pub k: usize,
-    /// Sparsity `μ`.
-    pub mu: f64,
-    /// Basis ridge `λ`.
-    pub lambda: f64,
-    /// `fisher` or `return_weighted`.
-    pub hessian: HessianForm,
-    /// Ridge added to `Γ`.
-    pub hessian_ridge: f64,
-    /// Base-learner steps per session.
-    pub inner_steps: usize,
-    /// First-visit sampling policy: `random` (scale `first_visit_scale`) or `initial` (the
-    /// domain's default initial policy).
-    pub first_visit: FirstVisitKind,
-    /// Standard deviation of random first-visit parameters.
-    pub first_visit_scale: f64,
     /// Rounds of the learning phase over the tasks: each round draws tasks uniformly with
     /// repetition until every task has had a session in it (the paper: one).
     pub passes: usize,
-    /// How a session's `α(t)` comes about: `one_step` (the paper's text: `inner_steps` steps of
-    /// the base learner per session) or `trained` (the first author's code: every task's
-    /// policy is trained before the learning phase, and each session takes one fixed step of
-    /// `visit_rate` times the task's best training rate from it).
+    /// How a session's `α(t)` comes about: `one_step` (the paper's text: `pgella.inner_steps`
+    /// steps of the base learner per session) or `trained` (the first author's code: every
+    /// task's policy is trained before the learning phase, and each session takes one fixed
+    /// step of `visit_rate` times the task's best training rate from it; a task's first session
+    /// samples from its trained policy, whatever `pgella.first_visit` says).
     pub alpha: AlphaKind,
     /// `trained`: iterations of the training of each task's policy, per candidate rate.
     pub training_iterations: usize,
@@ -226,16 +226,6 @@ pub enum SpaceKind {
     Parameters,
     /// In the coefficients `s` of the fixed basis `L` (`θ = L s`), unobserved tasks from `s = 0`.
     Coefficients,
-}
-
-/// First-visit policies.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FirstVisitKind {
-    /// Random parameters.
-    Random,
-    /// The default initial policy.
-    Initial,
 }
 
 /// The evaluation.
@@ -296,8 +286,6 @@ pub mod limits {
     pub const ITERATIONS: usize = 1_000_000;
     /// Tasks per seed, and seeds.
     pub const TASKS: usize = 100_000;
-    /// Latent components `k` (the basis system holds `(d k / m)²` entries per action block).
-    pub const K: usize = 256;
     /// The range of exploration standard deviations `σ`: the scores carry `ε/σ`, so a tiny `σ`
     /// overflows them and a huge one drowns every action in noise.
     pub const SIGMA: [f64; 2] = [1e-6, 1e6];
@@ -384,32 +372,26 @@ impl ValidExperiment {
         q.check().context("the --quick protocol")
     }
 
-    /// PG-ELLA's options of the learning phase, for a learner seeded with `seed`.
+    /// PG-ELLA's options of the learning phase, for a learner seeded with `seed`: the
+    /// `[pgella]` table, whose first visit under `learning.alpha = "trained"` is the trained
+    /// policy.
     ///
     /// # Errors
     /// If `pgella` refuses them (the experiment's checks make this a bug).
     pub fn pgella_config(&self, seed: u64) -> anyhow::Result<pgella::ValidConfig> {
-        let learning = &self.learning;
-        let first_visit = match (learning.alpha, learning.first_visit) {
-            // Trained policies are the first visit's sampling policy.
-            (AlphaKind::Trained, _) | (AlphaKind::OneStep, FirstVisitKind::Initial) => FirstVisit::Initial,
-            (AlphaKind::OneStep, FirstVisitKind::Random) => {
-                FirstVisit::Random { scale: learning.first_visit_scale }
-            }
+        let first_visit = match self.learning.alpha {
+            AlphaKind::Trained => FirstVisit::Initial,
+            AlphaKind::OneStep => self.pgella.first_visit,
         };
-        Ok(self.learner_config(learning.k, first_visit, seed).check()?)
+        Ok(self.learner_config(self.pgella.k, first_visit, seed).check()?)
     }
 
-    /// PG-ELLA's options from the learning section, with `k`, the first visit and the learner's
-    /// seed given (`tune` varies them); the rest keep the library's defaults.
+    /// PG-ELLA's options of the `[pgella]` table, with `k`, the first visit and the learner's
+    /// seed given (`tune` varies them).
     pub fn learner_config(&self, k: usize, first_visit: FirstVisit, seed: u64) -> pgella::Config {
-        let learning = &self.learning;
-        pgella::Config::new(k, learning.mu, learning.lambda)
-            .with_hessian(learning.hessian)
-            .with_hessian_ridge(learning.hessian_ridge)
-            .with_inner_steps(learning.inner_steps)
-            .with_first_visit(first_visit)
-            .with_seed(seed)
+        let mut config = self.pgella.with_first_visit(first_visit).with_seed(seed);
+        config.k = k;
+        config
     }
 }
 
@@ -451,8 +433,7 @@ impl Experiment {
             ("evaluation.episodes", self.evaluation.episodes, limits::TRAJECTORIES),
             ("evaluation.iterations", self.evaluation.iterations, limits::ITERATIONS),
             ("learning.training_iterations", self.learning.training_iterations, limits::ITERATIONS),
-            ("learning.inner_steps", self.learning.inner_steps, limits::ITERATIONS),
-            ("learning.k", self.learning.k, limits::K),
+            ("pgella.inner_steps", self.pgella.inner_steps, limits::ITERATIONS),
         ] {
             at_most(key, value, max)?;
         }
@@ -494,25 +475,16 @@ impl Experiment {
         }
         non_negative("base.ridge", self.base.ridge)?;
         positive("base.step_size", self.base.step_size)?;
-        for (key, value) in [
-            ("base.step_size", self.base.step_size),
-            ("learning.first_visit_scale", self.learning.first_visit_scale),
-        ] {
-            if value > limits::STEP {
-                bail!(
-                    "key `{key}` = {value:e}: must be at most {:e} (the policy's parameters would overflow)",
-                    limits::STEP
-                );
-            }
+        if self.base.step_size > limits::STEP {
+            bail!(
+                "key `base.step_size` = {:e}: must be at most {:e} (the policy's parameters would overflow)",
+                self.base.step_size,
+                limits::STEP
+            );
         }
         at_least("learning.trajectories", self.learning.trajectories, 1)?;
         at_least("learning.horizon", self.learning.horizon, 1)?;
-        at_least("learning.k", self.learning.k, 1)?;
-        non_negative("learning.mu", self.learning.mu)?;
-        positive("learning.lambda", self.learning.lambda)?;
-        non_negative("learning.hessian_ridge", self.learning.hessian_ridge)?;
-        at_least("learning.inner_steps", self.learning.inner_steps, 1)?;
-        non_negative("learning.first_visit_scale", self.learning.first_visit_scale)?;
+        self.check_pgella()?;
         at_least("learning.passes", self.learning.passes, 1)?;
         at_most("learning.passes", self.learning.passes, MAX_PASSES)?;
         at_least("learning.training_iterations", self.learning.training_iterations, 1)?;
@@ -537,10 +509,10 @@ impl Experiment {
                 self.domain
             );
         }
-        if self.learning.alpha == AlphaKind::Trained && self.learning.inner_steps != 1 {
+        if self.learning.alpha == AlphaKind::Trained && self.pgella.inner_steps != 1 {
             bail!(
-                "key `learning.inner_steps` = {}: with `learning.alpha` = \"trained\" a session takes one step",
-                self.learning.inner_steps
+                "key `pgella.inner_steps` = {}: with `learning.alpha` = \"trained\" a session takes one step",
+                self.pgella.inner_steps
             );
         }
         if self.learning.alpha == AlphaKind::Trained
@@ -619,6 +591,36 @@ impl Experiment {
         Ok(ranges)
     }
 
+    /// The `[pgella]` table through `pgella::Config::check`, its errors named by key; and what
+    /// only the experiment knows: that `seed` is left to the run, and that the learner's basis
+    /// system of `(d k)²` numbers fits (`pgella::MAX_DK`).
+    fn check_pgella(&self) -> anyhow::Result<()> {
+        if self.pgella.seed != 0 {
+            bail!(
+                "key `pgella.seed` = {}: each learner's seed derives from the run's `seed`; leave the key out",
+                self.pgella.seed
+            );
+        }
+        match self.pgella.check() {
+            Err(pgella::Error::Config { field, value, reason }) => {
+                bail!("key `pgella.{field}` = {value}: {reason}")
+            }
+            Err(other) => return Err(other.into()),
+            Ok(_) => {}
+        }
+        let dk = self.dim() * self.pgella.k;
+        if dk > pgella::MAX_DK {
+            bail!(
+                "key `pgella.k` = {}: d·k = {} · {} = {dk}, above the {} a learner's basis system may hold (pgella::MAX_DK)",
+                self.pgella.k,
+                self.dim(),
+                self.pgella.k,
+                pgella::MAX_DK
+            );
+        }
+        Ok(())
+    }
+
     /// `d = n·m` of the domain's policy (features `[x − g, 1]`).
     pub fn dim(&self) -> usize {
         policy_gradient::Features::GoalRelativeWithBias.dim(self.state_dim()) * self.action_dim()
@@ -651,3 +653,4 @@ impl Experiment {
 
 #[cfg(test)]
 mod tests;
+pub(crate) mod v2;

@@ -30,6 +30,49 @@ fn the_readings_keys_are_validated_with_the_key_and_value() {
     }
 }
 
+/// The `[pgella]` table is `pgella::Config` itself: the library's check decides, its errors are
+/// named by the table's key path, and the learner's seed is left to the run.
+#[test]
+fn the_pgella_table_is_the_library_config_checked_by_the_library() {
+    let error = |from: &str, to: &str| format!("{:#}", sm_with(from, to).unwrap_err());
+    for (from, to, expected) in [
+        ("mu = 1e-3", "mu = -1", "key `pgella.mu` = -1: must be finite and ≥ 0"),
+        ("lambda = 1e-5", "lambda = 0", "key `pgella.lambda` = 0: must be finite and > 0"),
+        ("inner_steps = 1", "inner_steps = 0", "key `pgella.inner_steps` = 0: must be at least 1"),
+        (
+            "lasso_tolerance = 1e-10",
+            "lasso_tolerance = 1",
+            "key `pgella.lasso_tolerance` = 1: must lie in (0, 1)",
+        ),
+        (
+            "lasso_max_iterations = 100000",
+            "lasso_max_iterations = 0",
+            "key `pgella.lasso_max_iterations` = 0",
+        ),
+        ("reinit_tolerance = 1e-12", "reinit_tolerance = nan", "key `pgella.reinit_tolerance` = NaN"),
+        (
+            "lasso_tolerance = 1e-10",
+            "lasso_tolerance = 1e-10\nseed = 5",
+            "key `pgella.seed` = 5: each learner's seed",
+        ),
+        ("lasso_tolerance = 1e-10", "lasso_tolerance = 1e-10\nrho = 5", "unknown field `rho`"),
+        ("lasso_tolerance = 1e-10\n", "", "missing field `lasso_tolerance`"),
+    ] {
+        let message = error(from, to);
+        assert!(message.contains(expected), "{to}: {message}");
+    }
+    // Every field reaches the learner as written, with the run's seed.
+    let sm = sm_with("lasso_max_iterations = 100000", "lasso_max_iterations = 777").unwrap();
+    let config = *sm.pgella_config(99).unwrap().get();
+    assert_eq!((config.lasso_max_iterations, config.seed, config.k), (777, 99, 3));
+    assert_eq!(config.first_visit, FirstVisit::Random { scale: 0.1 });
+    let initial = sm_with("first_visit = { random = { scale = 0.1 } }", "first_visit = \"initial\"").unwrap();
+    assert_eq!(initial.pgella_config(0).unwrap().get().first_visit, FirstVisit::Initial);
+    // Under trained α the first visit is the trained policy.
+    let trained = sm_with("alpha = \"one_step\"", "alpha = \"trained\"").unwrap();
+    assert_eq!(trained.pgella_config(0).unwrap().get().first_visit, FirstVisit::Initial);
+}
+
 /// A setting changed after the file was read (`--seeds`, a study's `seeds`, `--quick`) is
 /// validated as the file's key is: a valid experiment cannot be made invalid in place.
 #[test]
@@ -45,8 +88,8 @@ fn settings_changed_after_loading_are_validated_like_the_files_keys() {
     assert!(quick.tasks <= 6 && quick.seeds <= 2);
     assert!(quick.evaluation.trajectories > quick.dim(), "eNAC without a ridge needs d + 1");
     let mut edited = quick.into_inner();
-    edited.learning.k = 0;
-    assert!(format!("{:#}", edited.check().unwrap_err()).contains("key `learning.k` = 0"));
+    edited.pgella.k = 0;
+    assert!(format!("{:#}", edited.check().unwrap_err()).contains("key `pgella.k` = 0"));
 }
 
 #[test]
@@ -57,11 +100,14 @@ fn sizes_beyond_the_limits_are_refused_before_anything_is_allocated() {
         error(pair, "trajectories = 50\nhorizon = 1000000000")
             .contains("key `learning.horizon` = 1000000000")
     );
-    assert!(error("k = 3", "k = 100000").contains("key `learning.k` = 100000: must be at most 256"));
+    assert!(error("k = 3", "k = 100000").contains("key `pgella.k` = 100000: must be at most 4096"));
+    let message = error("k = 3", "k = 4000");
+    assert!(message.contains("key `pgella.k` = 4000: d·k = 3 · 4000 = 12000, above the 8192"), "{message}");
     assert!(error("iterations = 700", "iterations = 100000000").contains("evaluation.iterations"));
     assert!(error("sigma = [1.0]", "sigma = [1e-200]").contains("key `policy.sigma[0]` = 1e-200"));
     assert!(error("step_size = 3", "step_size = 1e300").contains("key `base.step_size` = 1e300"));
-    assert!(error("first_visit_scale = 0.1", "first_visit_scale = 1e300").contains("first_visit_scale"));
+    let message = error("scale = 0.1", "scale = 1e300");
+    assert!(message.contains("key `pgella.first_visit.scale` = 1e300"), "{message}");
     let big = sm_with(pair, "trajectories = 100000\nhorizon = 100000");
     assert!(format!("{:#}", big.unwrap_err()).contains("a batch may hold at most"));
 }

@@ -313,7 +313,7 @@ pub fn write_learned(
         "format": "pg-ella-rs learned.json 2",
         "domain": experiment.domain.name(),
         "d": experiment.dim(),
-        "k": experiment.learning.k,
+        "k": experiment.pgella.k,
         "layout": "θ = vec(Θ) of d = n·m entries, column-major: action j's n feature weights are θ[j·n .. (j+1)·n], features [x − g, 1]; basis: d rows of k columns (L[i][j]); s: k coefficients, null for a task not observed at that fraction; theta: the policy eNAC starts from on that task, L s(t), or initial_theta for a task not observed; own_alpha: α(t) per task as the final learner holds it; random_basis: the control's random L with s fitted by the same lasso; tasks: each task's seed for the config's ranges (cargo xtask simulate <domain> --policy learned.json --task T rebuilds it and runs θ(t)), its system parameters and goal; diagnostics (SPEC.md §6): per task Γ(t) (d rows of d), ĝ(t) (the gradient of the measured average reward at α(t)), value J(α(t)) and alpha_noise (what the spread of α(t) over repeated productions costs in J); per task of each fraction and of random_basis, projection ‖α(t) − θ‖²_Γ(t) and first_order ĝ(t)ᵀ(θ − α(t)) for its θ",
         "seeds": seeds,
     });
@@ -419,7 +419,7 @@ fn reading(experiment: &Experiment) -> serde_json::Value {
     serde_json::json!({
         "alpha": l.alpha,
         "passes": l.passes,
-        "inner_steps": l.inner_steps,
+        "inner_steps": experiment.pgella.inner_steps,
         "space": experiment.evaluation.space,
         "controls": experiment.evaluation.controls,
         "description": reading_text(experiment),
@@ -429,13 +429,13 @@ fn reading(experiment: &Experiment) -> serde_json::Value {
 pub fn reading_text(experiment: &Experiment) -> String {
     let l = &experiment.learning;
     let alpha = match l.alpha {
-        AlphaKind::OneStep if l.inner_steps == 1 => {
+        AlphaKind::OneStep if experiment.pgella.inner_steps == 1 => {
             "α(t) is one eNAC step per session from the task's last α (the paper's text)".to_string()
         }
         AlphaKind::OneStep => {
             format!(
                 "α(t) is {} eNAC steps per session from the task's last α (the paper's text: one)",
-                l.inner_steps
+                experiment.pgella.inner_steps
             )
         }
         AlphaKind::Trained => format!(

@@ -33,7 +33,7 @@ pub(crate) struct LearningProgress {
 pub(crate) struct Checkpoints<'a> {
     checkpoint: PathBuf,
     progress_path: PathBuf,
-    fingerprint: u64,
+    fingerprint: super::super::state::Fingerprint,
     resume: bool,
     sessions: usize,
     progress: &'a Progress,

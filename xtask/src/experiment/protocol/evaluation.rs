@@ -5,13 +5,14 @@ use anyhow::Context;
 use dynamics::AnyTask;
 use policy_gradient::{Stream, evaluate_detailed};
 use rayon::prelude::*;
+use records::derive_seed;
 use serde::Serialize;
 
 use super::super::config::{BaseSection, Experiment};
 use super::super::progress::Progress;
 use super::learning::combine;
 use super::tasks::template;
-use super::{EVALUATION, Start, TRAINING, mix};
+use super::{EVALUATION, Start, TRAINING};
 
 /// Everything the evaluation of one curve reads, and nothing else: [`evaluate_tasks`] sees the
 /// experiment only through it, so two curves with equal inputs are the same curve, bit for bit,
@@ -66,7 +67,7 @@ impl<'a> CurveInputs<'a> {
     /// FNV-1a of the inputs as JSON (every float by its shortest round-trip text, so distinct
     /// values give distinct text).
     pub fn key(&self) -> u64 {
-        pgella::fnv1a(serde_json::to_string(self).expect("the inputs serialize").as_bytes())
+        records::fnv1a(serde_json::to_string(self).expect("the inputs serialize").as_bytes())
     }
 }
 
@@ -163,8 +164,11 @@ pub(crate) fn evaluate_tasks_knowing(
             let mut values = Vec::with_capacity(checkpoints.len());
             for it in 0..=iterations {
                 if checkpoints.contains(&it) {
-                    let stream =
-                        Stream { seed: mix(seed, EVALUATION, it as u64), task: t as u64, iteration: 0 };
+                    let stream = Stream {
+                        seed: derive_seed(seed, EVALUATION, it as u64),
+                        task: t as u64,
+                        iteration: 0,
+                    };
                     values.push(match (exact, task) {
                         (true, AnyTask::Lq(lq)) => policy_gradient::Evaluation {
                             average_reward: lq.expected_average_reward_of(
@@ -180,7 +184,7 @@ pub(crate) fn evaluate_tasks_knowing(
                 }
                 if it < iterations {
                     let stream =
-                        Stream { seed: mix(seed, TRAINING, 0), task: t as u64, iteration: it as u64 };
+                        Stream { seed: derive_seed(seed, TRAINING, 0), task: t as u64, iteration: it as u64 };
                     match &mut coefficients {
                         None => base.iterate(task, &mut policy, stream, &mut batch).map(|_| ()),
                         Some((basis, s)) => base

@@ -1,6 +1,7 @@
 //! A seed's learning phase (paper Algorithm 1 over the session order), its snapshots of the
 //! basis, the controls' own α(t) and random basis, and its diagnostics.
 
+use records::derive_seed;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -11,13 +12,14 @@ use policy_gradient::{AnyEstimator, LinearGaussianPolicy, PolicyGradient, StepRu
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::super::config::{AlphaKind, Experiment, FirstVisitKind, SpaceKind, ValidExperiment};
+use super::super::config::{AlphaKind, Experiment, SpaceKind, ValidExperiment};
 use super::super::diagnostics::{self, Diagnostics, Production};
 use super::super::progress::Progress;
 use super::super::state::{load, save};
 use super::checkpoints::Checkpoints;
 use super::tasks::{random_basis, session_order, template};
-use super::{EVALUATION, LEARNING, PRETRAINING, Start, UnitTime, mix, unit_time, with_suffix};
+use super::{EVALUATION, LEARNING, PRETRAINING, Start, UnitTime, unit_time, with_suffix};
+use pgella::FirstVisit;
 
 /// `θ = L s` for a basis `L` (`d × k`, column-major) and coefficients `s`, summed in the
 /// learner's order (the same bits as `Learner::policy`).
@@ -126,7 +128,7 @@ pub(crate) struct Phase<'a> {
     pub(crate) initial: &'a [Vec<f64>],
     pub(crate) seed: u64,
     pub(crate) prefix: PathBuf,
-    pub(crate) fingerprint: u64,
+    pub(crate) fingerprint: super::super::state::Fingerprint,
     pub(crate) resume: bool,
     pub(crate) progress: &'a Progress,
 }
@@ -160,7 +162,7 @@ pub(crate) fn pretrain(phase: &Phase<'_>) -> anyhow::Result<Pretraining> {
                 let mut failed = false;
                 for it in 0..learning.training_iterations {
                     let stream = Stream {
-                        seed: mix(phase.seed, PRETRAINING, 0),
+                        seed: derive_seed(phase.seed, PRETRAINING, 0),
                         task: t as u64,
                         iteration: it as u64,
                     };
@@ -355,7 +357,7 @@ fn schedule<'a>(phase: &Phase<'a>, pretraining: Option<&'a Pretraining>) -> anyh
             .collect(),
     };
     let first_policies: &[Vec<f64>] = pretraining.map_or(phase.initial, |p| &p.policies);
-    let given = learning.alpha == AlphaKind::Trained || learning.first_visit == FirstVisitKind::Initial;
+    let given = learning.alpha == AlphaKind::Trained || experiment.pgella.first_visit == FirstVisit::Initial;
     // A fraction of all tasks is taken at the end of the phase (after every pass); the others
     // when their share of tasks has first been observed.
     let thresholds = experiment
@@ -416,7 +418,7 @@ pub(crate) fn compute_learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapsh
         AlphaKind::Trained => Some(pretrain(phase)?),
     };
     let schedule = schedule(phase, pretraining.as_ref())?;
-    let config = experiment.pgella_config(mix(seed, LEARNING, 0))?;
+    let config = experiment.pgella_config(derive_seed(seed, LEARNING, 0))?;
     let mut runner = Checkpoints::new(phase, schedule.order.len());
     let (mut learner, start, mut bases) = match runner.resume()? {
         Some(resumed) => resumed,
@@ -428,13 +430,14 @@ pub(crate) fn compute_learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapsh
         let basis = bases.iter().find(|b| b.fraction == f).context("a fraction was never reached")?;
         ordered.push(basis.clone());
     }
-    let (own_alpha, random) = controls(&learner, tasks.len(), learning.k, learning.mu, seed)?;
-    let trajectories = (schedule.order.len() * learning.inner_steps * learning.trajectories) as u64
+    let (own_alpha, random) =
+        controls(&learner, tasks.len(), experiment.pgella.k, experiment.pgella.mu, seed)?;
+    let trajectories = (schedule.order.len() * experiment.pgella.inner_steps * learning.trajectories) as u64
         + pretraining.as_ref().map_or(0, |p| p.trajectories);
     let progress = phase.progress;
     progress.phase("diagnostics: Γ(t), ĝ(t) and the noise of α(t)", tasks.len() as u64);
     let production = match &pretraining {
-        None => Production::Session { base: &schedule.base, inner_steps: learning.inner_steps },
+        None => Production::Session { base: &schedule.base, inner_steps: experiment.pgella.inner_steps },
         Some(p) => Production::Training {
             learners: p.rates.iter().map(|&rate| training_learner(experiment, rate)).collect(),
             initial: phase.initial,
@@ -452,7 +455,7 @@ pub(crate) fn compute_learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapsh
         template: &schedule.template,
         alpha: &own_alpha,
         hessians,
-        measurement: mix(seed, EVALUATION, 0),
+        measurement: derive_seed(seed, EVALUATION, 0),
         progress,
     };
     let diagnostics = diagnostics::measure(inputs, &production)?;

@@ -33,11 +33,9 @@ use serde::{Deserialize, Serialize};
 use super::claim::{self, Shard, WhenHeld};
 use super::config::{Experiment, ValidExperiment, fraction_names};
 use super::progress::Progress;
-use super::state::{load, save};
+use super::state::{Fingerprint, load, save};
 
-pub use policy_gradient::derive_seed as mix;
-
-/// The random streams of a run, each `mix(seed, TAG, index)`: each seed index's own base seed
+/// The random streams of a run, each `derive_seed(seed, TAG, index)`: each seed index's own base seed
 /// (from the experiment's), and under it the task draws, the session order, the learner, the
 /// evaluation curves' training and evaluation streams, the pre-training and the random basis.
 const SEEDS: u64 = 0;
@@ -316,9 +314,11 @@ pub fn run_shard(
                         // Under the inputs' own claim, so that no two variants compute it.
                         let key = inputs.key();
                         let file = dir.join(format!("{key:016x}.json"));
+                        // The inputs are keyed alike in every state version.
+                        let key = Fingerprint { current: key, v2: Some(key) };
                         let mut computed = false;
                         let found = claim::exclusive(
-                            &shared_locks.join(format!("{key:016x}.lock")),
+                            &shared_locks.join(format!("{:016x}.lock", key.current)),
                             WhenHeld::Wait,
                             || load::<SavedCurve>(&file, true, key),
                             || {
@@ -427,10 +427,14 @@ fn same_bits(a: &[f64], b: &[f64]) -> bool {
 }
 
 /// The fingerprint of an experiment: its every key, the base seed included. Every state file
-/// of a run records it, and only files of the same fingerprint are resumed from.
-pub fn fingerprint(experiment: &Experiment) -> u64 {
+/// of a run records it, and only files of the same fingerprint are resumed from (or, for a file
+/// of state format v2, of the same experiment in that version's shape).
+pub fn fingerprint(experiment: &Experiment) -> Fingerprint {
     let text = serde_json::to_string(experiment).expect("the experiment serializes");
-    pgella::fnv1a(text.as_bytes())
+    Fingerprint {
+        current: records::fnv1a(text.as_bytes()),
+        v2: super::config::v2::json(experiment).map(|json| records::fnv1a(json.as_bytes())),
+    }
 }
 
 fn with_suffix(prefix: &Path, suffix: &str) -> PathBuf {

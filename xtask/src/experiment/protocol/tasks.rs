@@ -8,9 +8,10 @@ use policy_gradient::{Features, LinearGaussianPolicy};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+use records::derive_seed;
 
 use super::super::config::{Experiment, InitialPolicy, ValidExperiment};
-use super::{RANDOM_BASIS, SEEDS, SESSION_ORDER, TASK_DRAWS, mix};
+use super::{RANDOM_BASIS, SEEDS, SESSION_ORDER, TASK_DRAWS};
 
 /// The policy template of a task: features `[x − g, 1]`, the exploration `sigma`, `θ = 0`.
 pub(crate) fn template(sigma: &[f64], task: &AnyTask) -> anyhow::Result<LinearGaussianPolicy> {
@@ -49,7 +50,7 @@ pub(crate) fn session_order(tasks: usize, seed: u64, passes: usize) -> Vec<usize
     use rand::RngExt;
     let mut order = Vec::new();
     for pass in 0..passes {
-        let mut rng = ChaCha8Rng::seed_from_u64(mix(seed, SESSION_ORDER, pass as u64));
+        let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(seed, SESSION_ORDER, pass as u64));
         let mut seen = vec![false; tasks];
         let mut count = 0;
         while count < tasks {
@@ -68,7 +69,7 @@ pub(crate) fn session_order(tasks: usize, seed: u64, passes: usize) -> Vec<usize
 /// normal vector scaled to unit length (uniform on the sphere, like the learner's own
 /// reinitialized columns), seeded by the run seed.
 pub fn random_basis(d: usize, k: usize, seed: u64) -> Vec<f64> {
-    let mut rng = ChaCha8Rng::seed_from_u64(mix(seed, RANDOM_BASIS, 0));
+    let mut rng = ChaCha8Rng::seed_from_u64(derive_seed(seed, RANDOM_BASIS, 0));
     let mut basis = Vec::with_capacity(d * k);
     for _ in 0..k {
         let column: Vec<f64> = (0..d).map(|_| StandardNormal.sample(&mut rng)).collect();
@@ -81,14 +82,14 @@ pub fn random_basis(d: usize, k: usize, seed: u64) -> Vec<f64> {
 /// The tasks of seed `seed_index` and their default initial policies, as `run` draws them.
 /// The seed task `index` of a seed with run seed `seed` is drawn with (from the ranges).
 pub fn task_seed(seed: u64, index: usize) -> u64 {
-    mix(seed, TASK_DRAWS, index as u64)
+    derive_seed(seed, TASK_DRAWS, index as u64)
 }
 
 pub fn seed_tasks(
     experiment: &ValidExperiment,
     seed_index: usize,
 ) -> anyhow::Result<(u64, Vec<AnyTask>, Vec<Vec<f64>>)> {
-    let seed = mix(experiment.seed, SEEDS, seed_index as u64);
+    let seed = derive_seed(experiment.seed, SEEDS, seed_index as u64);
     let tasks: Vec<AnyTask> = (0..experiment.tasks)
         .map(|i| experiment.ranges().sample_in_run(seed, task_seed(seed, i)))
         .collect::<Result<_, _>>()?;

@@ -4,6 +4,7 @@ use pgella::Learner;
 use policy_gradient::{
     AnyEstimator, Features, LinearGaussianPolicy, PolicyGradient, StepRule, Stream, evaluate_detailed,
 };
+use records::derive_seed;
 
 use super::super::config::AlphaKind;
 use super::super::state;
@@ -44,7 +45,7 @@ fn learned_json_holds_the_starting_policies_and_by_task_values_average_to_the_cu
         let theta: Vec<f64> = serde_json::from_value(entry["theta"].clone()).unwrap();
         let mut policy = template(&experiment.policy.sigma, task).unwrap();
         policy.theta = theta;
-        let stream = Stream { seed: mix(seed, EVALUATION, 0), task: t as u64, iteration: 0 };
+        let stream = Stream { seed: derive_seed(seed, EVALUATION, 0), task: t as u64, iteration: 0 };
         let ev = &experiment.evaluation;
         let value = evaluate_detailed(task, &policy, stream, ev.episodes, ev.horizon).unwrap();
         assert_eq!(value.average_reward.to_bits(), curve.by_task[t][0].to_bits(), "task {t}");
@@ -212,7 +213,8 @@ fn trained_alpha_keeps_each_tasks_best_rate_and_the_policy_it_reached() {
             let mut batch = pg.batch();
             let mut rewards = Vec::new();
             for it in 0..4 {
-                let stream = Stream { seed: mix(seed, PRETRAINING, 0), task: t as u64, iteration: it };
+                let stream =
+                    Stream { seed: derive_seed(seed, PRETRAINING, 0), task: t as u64, iteration: it };
                 rewards.push(pg.iterate(task, &mut policy, stream, &mut batch).unwrap().average_reward);
             }
             results.push((rewards.iter().sum::<f64>() / 4.0, policy.theta, rate));
@@ -369,7 +371,8 @@ fn a_checkpoint_that_is_not_the_one_the_progress_was_written_with_is_refused() {
     };
     // A learner's checkpoint from elsewhere, beside a progress file that names another.
     let mut learner =
-        Learner::new(experiment.pgella_config(mix(seed, LEARNING, 0)).unwrap(), experiment.dim()).unwrap();
+        Learner::new(experiment.pgella_config(derive_seed(seed, LEARNING, 0)).unwrap(), experiment.dim())
+            .unwrap();
     learner.checkpoint(&dir.join("seed0-learning.ckpt")).unwrap();
     let saved = LearningProgress { done: 0, checkpoint_crc32: 0, bases: Vec::new(), seconds: 0.0 };
     save(&dir.join("seed0-learning-progress.json"), phase.fingerprint, &saved).unwrap();
