@@ -36,10 +36,10 @@ from ._core import (
     domains,
     lasso_design,
     lasso_gram,
-    rollout,
     trajectory_seed,
 )
 from ._core import estimate as _estimate
+from ._core import rollout as _rollout
 from ._core import sample_task as _sample_task
 from .batch import TERMINATIONS, Batch, as_batch, collect
 from .facade import PGELLA
@@ -83,10 +83,60 @@ def estimate(
         states = [s[:k] for s, k in zip(states, steps)]
         actions = [a[:k] for a, k in zip(actions, steps)]
         rewards = [r[:k] for r, k in zip(rewards, steps)]
-    return _estimate(method, theta, sigma, goal, states, actions, rewards, terminated, horizon, worst_reward, gamma, ridge)
+    logged = {
+        "theta": theta,
+        "sigma": sigma,
+        "goal": goal,
+        "states": states,
+        "actions": actions,
+        "rewards": rewards,
+        "terminated": terminated,
+        "horizon": horizon,
+        "worst_reward": worst_reward,
+    }
+    return _estimate(method, logged, gamma, ridge)
 
 
 estimate.__doc__ += "\n\n" + (_estimate.__doc__ or "")
+
+
+def rollout(domain, task_seed, theta, sigma, trajectories, horizon=150, seed=0, iteration=0, gamma=0.99):
+    """``trajectories`` trajectories of ``horizon`` steps of the linear-Gaussian policy
+    ``a = Θᵀ[x − g, 1] + ε`` (``theta`` column-major, exploration ``sigma``) on task
+    ``task_seed`` of ``domain``, at Rust speed (in lockstep, on all cores, the same bits on any),
+    with the streams of run seed ``seed`` and iteration ``iteration``, returns discounted by
+    ``gamma``.
+
+    Returns ``states (N, H, p)``, ``actions (N, H, m)``, ``rewards (N, H)`` (NaN after a
+    trajectory left), ``steps (N,)``, ``terminated (N,)``, ``average_reward (N,)``,
+    ``discounted_return (N,)``, and what sampled them: ``theta``, ``sigma``, ``goal``,
+    ``worst_reward``, ``horizon``."""
+    spec = {"trajectories": trajectories, "horizon": horizon, "seed": seed, "iteration": iteration, "gamma": gamma}
+    return _rollout(domain, task_seed, theta, sigma, spec)
+
+
+def _session_from_trajectories(
+    self, key, states, actions, rewards, terminated, theta, sigma, goal, horizon, worst_reward, gamma=0.99, epsilon=0.01, ridge=1e-6
+):
+    """One session from logged trajectories sampled with ``theta`` (``[x − g, 1]`` features,
+    exploration ``sigma``) on task ``key``: one eNAC step (KL-bounded, ``epsilon``) gives
+    ``α(t)``, the same batch gives ``Γ(t)``. Returns the mean average reward of the batch."""
+    logged = {
+        "theta": theta,
+        "sigma": sigma,
+        "goal": goal,
+        "states": states,
+        "actions": actions,
+        "rewards": rewards,
+        "terminated": terminated,
+        "horizon": horizon,
+        "worst_reward": worst_reward,
+    }
+    return self._session_from_trajectories(key, logged, {"gamma": gamma, "epsilon": epsilon, "ridge": ridge})
+
+
+# The Rust method takes the logged batch as one mapping; the Python signature names its parts.
+Learner.session_from_trajectories = _session_from_trajectories
 
 
 def sample_task(domain: str, seed: int) -> dict:

@@ -45,36 +45,15 @@ class Env:
     @property
     def action_names(self) -> list[str]: ...
 
-def rollout(
-    domain: str,
-    task_seed: int,
-    theta: Arr,
-    sigma: Arr,
-    trajectories: int,
-    horizon: int = 150,
-    seed: int = 0,
-    iteration: int = 0,
-    gamma: float = 0.99,
-) -> dict[str, np.ndarray]:
-    """``states (N, H, p)``, ``actions (N, H, m)``, ``rewards (N, H)`` (NaN after a trajectory
-    left), ``steps (N,)``, ``terminated (N,)``, ``average_reward (N,)``, ``discounted_return (N,)``,
-    and what sampled them: ``theta``, ``sigma``, ``goal``, ``worst_reward``, ``horizon``."""
+def rollout(domain: str, task_seed: int, theta: Arr, sigma: Arr, spec: dict[str, object]) -> dict[str, np.ndarray]:
+    """``pgella.rollout``'s batch; ``spec`` holds ``trajectories`` and, optionally, ``horizon``,
+    ``seed``, ``iteration`` and ``gamma``."""
 
 def estimate(
-    method: str,
-    theta: Arr,
-    sigma: Arr,
-    goal: Arr,
-    states: Sequence[Arr],
-    actions: Sequence[Arr],
-    rewards: Sequence[Arr],
-    terminated: Sequence[bool],
-    horizon: int,
-    worst_reward: float,
-    gamma: float = 0.99,
-    ridge: float = 1e-6,
+    method: str, logged: dict[str, object], gamma: float | None = None, ridge: float | None = None
 ) -> tuple[F64, F64]:
-    """``(direction, fisher)`` of ``"enac"`` or ``"reinforce"`` from logged trajectories."""
+    """``(direction, fisher)`` of ``"enac"`` or ``"reinforce"`` from logged trajectories (the
+    mapping ``pgella.estimate`` gathers)."""
 
 class Learner:
     """The PG-ELLA learner (Algorithm 1)."""
@@ -98,7 +77,9 @@ class Learner:
         gamma: float = 0.99,
         epsilon: float = 0.01,
         ridge: float = 1e-6,
-    ) -> float: ...
+    ) -> float:
+        """Defined by the package in Python, over ``_session_from_trajectories``."""
+    def _session_from_trajectories(self, key: str, logged: dict[str, object], options: dict[str, object]) -> float: ...
     def session(self, key: str, batch: object, base: object | None = None) -> float:
         """One session from a ``pgella.Batch`` or ``rollout``'s dict, by ``base`` (``Enac()``)."""
     def policy(self, key: str) -> F64: ...

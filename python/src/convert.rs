@@ -6,7 +6,7 @@
 
 use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyFloat, PyString};
+use pyo3::types::{PyBool, PyDict, PyFloat, PyString};
 
 use crate::error;
 
@@ -27,6 +27,17 @@ fn integer<'py>(name: &str, value: &Bound<'py, PyAny>, what: &str) -> PyResult<B
         return Err(error(format!("`{name}` must be {what}, got {}", shown(value))));
     }
     Ok(index)
+}
+
+/// Item `name` of the arguments a Python wrapper gathered into `arguments` (a dict): its value,
+/// or `None` where it is missing or `None`.
+pub fn item<'py>(arguments: &Bound<'py, PyDict>, name: &str) -> PyResult<Option<Bound<'py, PyAny>>> {
+    Ok(arguments.get_item(name)?.filter(|v| !v.is_none()))
+}
+
+/// A required item of `arguments`: its value, or an error naming it.
+pub fn required<'py>(arguments: &Bound<'py, PyDict>, name: &str) -> PyResult<Bound<'py, PyAny>> {
+    item(arguments, name)?.ok_or_else(|| error(format!("`{name}` is required")))
 }
 
 /// An optional argument: `default` where it was not given (or given as `None`), else `convert`ed.

@@ -1,12 +1,12 @@
 //! The PG-ELLA learner (Algorithm 1) as a Python class.
 
 use numpy::{IntoPyArray, PyArray1, PyArray2};
-use policy_gradient::{AnyEstimator, Batch, Enac, PolicyGradient, Reinforce, StepRule};
+use policy_gradient::{AnyEstimator, Enac, PolicyGradient, Reinforce, StepRule};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
-use crate::logged::{any_batch, trajectories};
-use crate::{convert, error, policy_for};
+use crate::logged::{any_batch, state_batch};
+use crate::{convert, error};
 
 /// The Rust learner of a Python `pgella.Enac` or `pgella.Reinforce` (its `method`, `gamma`,
 /// `ridge` and `step_rule`), for `trajectories` of `horizon` steps.
@@ -113,40 +113,24 @@ impl Learner {
         Ok((report.new_task, report.basis_change))
     }
 
-    /// One session from logged trajectories sampled with `theta` (`[x − g, 1]` features,
-    /// exploration `sigma`) on task `key`: one eNAC step (KL-bounded, `epsilon`) gives `α(t)`,
-    /// the same batch gives `Γ(t)`. Returns the mean average reward of the batch.
-    #[pyo3(signature = (key, states, actions, rewards, terminated, theta, sigma, goal, horizon, worst_reward, gamma = None, epsilon = None, ridge = None), text_signature = "($self, key, states, actions, rewards, terminated, theta, sigma, goal, horizon, worst_reward, gamma=0.99, epsilon=0.01, ridge=1e-6)")]
-    #[allow(clippy::too_many_arguments)]
-    fn session_from_trajectories(
+    /// One session from logged trajectories as `Learner.session_from_trajectories` (the
+    /// package's Python method) gathers them (`logged::state_batch`), on task `key`: one eNAC
+    /// step (KL-bounded, `epsilon`, with `ridge` and the discount `gamma`) gives `α(t)`, the
+    /// same batch gives `Γ(t)`. Returns the mean average reward of the batch.
+    #[pyo3(signature = (key, logged, options))]
+    fn _session_from_trajectories(
         &mut self,
         key: &Bound<'_, PyAny>,
-        states: &Bound<'_, PyAny>,
-        actions: &Bound<'_, PyAny>,
-        rewards: &Bound<'_, PyAny>,
-        terminated: &Bound<'_, PyAny>,
-        theta: &Bound<'_, PyAny>,
-        sigma: &Bound<'_, PyAny>,
-        goal: &Bound<'_, PyAny>,
-        horizon: &Bound<'_, PyAny>,
-        worst_reward: &Bound<'_, PyAny>,
-        gamma: Option<&Bound<'_, PyAny>>,
-        epsilon: Option<&Bound<'_, PyAny>>,
-        ridge: Option<&Bound<'_, PyAny>>,
+        logged: &Bound<'_, PyDict>,
+        options: &Bound<'_, PyDict>,
     ) -> PyResult<f64> {
         let key = convert::text("key", key)?;
-        let (logged, widths) = trajectories("states", states, actions, rewards, terminated)?;
-        let (theta, sigma) = (convert::vector("theta", theta)?, convert::vector("sigma", sigma)?);
-        let goal = convert::vector("goal", goal)?;
-        let horizon = convert::count("horizon", horizon)?;
-        let worst_reward = convert::real("worst_reward", worst_reward)?;
-        let gamma = convert::or(gamma, 0.99, |v| convert::discount("gamma", v))?;
-        let epsilon = convert::or(epsilon, 0.01, |v| convert::real("epsilon", v))?;
-        let ridge = convert::or(ridge, 1e-6, |v| convert::real("ridge", v))?;
-        let sampling = policy_for(&goal, theta, sigma, widths)?;
-        let batch = Batch::from_trajectories(&sampling, &goal, &logged, horizon, gamma, worst_reward)
-            .map_err(error)?;
-        let base = PolicyGradient::new(Enac { ridge }, logged.len(), horizon)
+        let option = |name: &str| convert::item(options, name);
+        let gamma = convert::or(option("gamma")?.as_ref(), 0.99, |v| convert::discount("gamma", v))?;
+        let epsilon = convert::or(option("epsilon")?.as_ref(), 0.01, |v| convert::real("epsilon", v))?;
+        let ridge = convert::or(option("ridge")?.as_ref(), 1e-6, |v| convert::real("ridge", v))?;
+        let (sampling, batch) = state_batch(logged, gamma)?;
+        let base = PolicyGradient::new(Enac { ridge }, batch.trajectories.len(), batch.horizon)
             .with_step(StepRule::KlBounded { epsilon })
             .with_gamma(gamma);
         let report = self.inner.session_from_batch(&key, &batch, &sampling, &base).map_err(error)?;

@@ -8,6 +8,7 @@ use policy_gradient::{
     Trajectory,
 };
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
 use crate::{convert, error, policy_for};
 
@@ -90,37 +91,42 @@ fn output<'py>(py: Python<'py>, estimate: Estimate) -> PyResult<DirectionAndFish
     Ok((estimate.direction.into_pyarray(py), fisher))
 }
 
-/// A policy-gradient estimate from logged trajectories (eNAC or REINFORCE): the direction, and
-/// the Fisher `F̂` (`d × d`).
+/// Logged trajectories in state space as `pgella.estimate` and
+/// `Learner.session_from_trajectories` gather them (a dict of `theta`, `sigma`, `goal`, per
+/// trajectory `states`, `actions`, `rewards` and `terminated`, the `horizon` and the
+/// `worst_reward`), with the discount `gamma`: the sampling policy over `[x − g, 1]` and the
+/// batch.
+pub fn state_batch(logged: &Bound<'_, PyDict>, gamma: f64) -> PyResult<(LinearGaussianPolicy, Batch)> {
+    let get = |name: &str| convert::required(logged, name);
+    let (theta, sigma) =
+        (convert::vector("theta", &get("theta")?)?, convert::vector("sigma", &get("sigma")?)?);
+    let goal = convert::vector("goal", &get("goal")?)?;
+    let (trajectories, widths) =
+        trajectories("states", &get("states")?, &get("actions")?, &get("rewards")?, &get("terminated")?)?;
+    let horizon = convert::count("horizon", &get("horizon")?)?;
+    let worst_reward = convert::real("worst_reward", &get("worst_reward")?)?;
+    let policy = policy_for(&goal, theta, sigma, widths)?;
+    let batch = Batch::from_trajectories(&policy, &goal, &trajectories, horizon, gamma, worst_reward)
+        .map_err(error)?;
+    Ok((policy, batch))
+}
+
+/// A policy-gradient estimate from logged trajectories (eNAC or REINFORCE), as
+/// `pgella.estimate` gathers them (`state_batch`): the direction, and the Fisher `F̂`
+/// (`d × d`).
 #[pyfunction]
-#[pyo3(signature = (method, theta, sigma, goal, states, actions, rewards, terminated, horizon, worst_reward, gamma = None, ridge = None), text_signature = "(method, theta, sigma, goal, states, actions, rewards, terminated, horizon, worst_reward, gamma=0.99, ridge=1e-6)")]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (method, logged, gamma = None, ridge = None))]
 pub fn estimate<'py>(
     py: Python<'py>,
     method: &Bound<'py, PyAny>,
-    theta: &Bound<'py, PyAny>,
-    sigma: &Bound<'py, PyAny>,
-    goal: &Bound<'py, PyAny>,
-    states: &Bound<'py, PyAny>,
-    actions: &Bound<'py, PyAny>,
-    rewards: &Bound<'py, PyAny>,
-    terminated: &Bound<'py, PyAny>,
-    horizon: &Bound<'py, PyAny>,
-    worst_reward: &Bound<'py, PyAny>,
+    logged: &Bound<'py, PyDict>,
     gamma: Option<&Bound<'py, PyAny>>,
     ridge: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<DirectionAndFisher<'py>> {
     let method = convert::text("method", method)?;
-    let (theta, sigma) = (convert::vector("theta", theta)?, convert::vector("sigma", sigma)?);
-    let goal = convert::vector("goal", goal)?;
-    let (logged, widths) = trajectories("states", states, actions, rewards, terminated)?;
-    let horizon = convert::count("horizon", horizon)?;
-    let worst_reward = convert::real("worst_reward", worst_reward)?;
     let gamma = convert::or(gamma, 0.99, |v| convert::discount("gamma", v))?;
     let ridge = convert::or(ridge, 1e-6, |v| convert::real("ridge", v))?;
-    let policy = policy_for(&goal, theta, sigma, widths)?;
-    let batch =
-        Batch::from_trajectories(&policy, &goal, &logged, horizon, gamma, worst_reward).map_err(error)?;
+    let (_, batch) = state_batch(logged, gamma)?;
     output(py, estimate_with(&method, ridge, &batch)?)
 }
 

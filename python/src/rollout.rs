@@ -9,31 +9,29 @@ use pyo3::types::PyDict;
 use crate::{convert, error, parse_domain, policy};
 
 /// `N` trajectories of the linear-Gaussian policy `a = Θᵀ[x − g, 1] + ε` on task `task_seed` of
-/// `domain`, at Rust speed (in lockstep, on all cores, the same bits on any).
+/// `domain`, at Rust speed (in lockstep, on all cores, the same bits on any). `spec` holds the
+/// batch's settings as `pgella.rollout` gathers them: `trajectories`, and optionally `horizon`
+/// (150), `seed` (0), `iteration` (0) and `gamma` (0.99).
 #[pyfunction]
-#[pyo3(signature = (domain, task_seed, theta, sigma, trajectories, horizon = None, seed = None, iteration = None, gamma = None), text_signature = "(domain, task_seed, theta, sigma, trajectories, horizon=150, seed=0, iteration=0, gamma=0.99)")]
-#[allow(clippy::too_many_arguments)]
 pub fn rollout<'py>(
     py: Python<'py>,
     domain: &Bound<'py, PyAny>,
     task_seed: &Bound<'py, PyAny>,
     theta: &Bound<'py, PyAny>,
     sigma: &Bound<'py, PyAny>,
-    trajectories: &Bound<'py, PyAny>,
-    horizon: Option<&Bound<'py, PyAny>>,
-    seed: Option<&Bound<'py, PyAny>>,
-    iteration: Option<&Bound<'py, PyAny>>,
-    gamma: Option<&Bound<'py, PyAny>>,
+    spec: &Bound<'py, PyDict>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let domain_name = convert::text("domain", domain)?;
     let domain = parse_domain(domain)?;
     let task_seed = convert::seed("task_seed", task_seed)?;
     let (theta, sigma) = (convert::vector("theta", theta)?, convert::vector("sigma", sigma)?);
-    let trajectories = convert::count("trajectories", trajectories)?;
-    let horizon = convert::or(horizon, 150, |v| convert::count("horizon", v))?;
-    let seed = convert::or(seed, 0, |v| convert::seed("seed", v))?;
-    let iteration = convert::or(iteration, 0, |v| convert::seed("iteration", v))?;
-    let gamma = convert::or(gamma, 0.99, |v| convert::discount("gamma", v))?;
+    let trajectories = convert::count("trajectories", &convert::required(spec, "trajectories")?)?;
+    let horizon =
+        convert::or(convert::item(spec, "horizon")?.as_ref(), 150, |v| convert::count("horizon", v))?;
+    let seed = convert::or(convert::item(spec, "seed")?.as_ref(), 0, |v| convert::seed("seed", v))?;
+    let iteration =
+        convert::or(convert::item(spec, "iteration")?.as_ref(), 0, |v| convert::seed("iteration", v))?;
+    let gamma = convert::or(convert::item(spec, "gamma")?.as_ref(), 0.99, |v| convert::discount("gamma", v))?;
     if trajectories == 0 || horizon == 0 {
         return Err(error("`trajectories` and `horizon` must be at least 1"));
     }
