@@ -385,9 +385,10 @@ fn read_table(path: &Path) -> anyhow::Result<toml::Table> {
 }
 
 /// Replaces the value at the dotted `key` of `table`. The key must exist, or be one of the
-/// experiment's optional keys (`OPTIONAL_KEYS`, added when absent; the experiment's own check
-/// then decides its type); and the value must have the type of the one it replaces: numbers
-/// may stand for each other (the experiment's own types decide), arrays for arrays.
+/// experiment's optional keys (`OPTIONAL_KEYS`) or a field of `[pgella]` (added when absent;
+/// the experiment's deserializer then decides its name and type); and the value must have the
+/// type of the one it replaces: numbers may stand for each other (the experiment's own types
+/// decide), arrays for arrays.
 fn apply(table: &mut toml::Table, key: &str, value: &toml::Value) -> anyhow::Result<()> {
     let parts: Vec<&str> = key.split('.').collect();
     let (last, path) = parts.split_last().expect("split yields at least one part");
@@ -398,7 +399,11 @@ fn apply(table: &mut toml::Table, key: &str, value: &toml::Value) -> anyhow::Res
             _ => bail!("unknown key: the experiment has no table `{}`", parts[..=depth].join(".")),
         };
     }
-    if !at.contains_key(*last) && crate::experiment::config::OPTIONAL_KEYS.contains(&key) {
+    // A key the table lacks is added if it is one of the experiment's optional keys, or a
+    // field of the `[pgella]` table (`pgella::Config`, whose deserializer refuses a name it does
+    // not have and decides the type).
+    let learner_field = path == ["pgella"];
+    if !at.contains_key(*last) && (learner_field || crate::experiment::config::OPTIONAL_KEYS.contains(&key)) {
         at.insert((*last).to_string(), value.clone());
         return Ok(());
     }

@@ -28,6 +28,20 @@ fn overrides_change_exactly_their_keys() {
     undone.learning.passes = paper.learning.passes;
     undone.base.step_size = paper.base.step_size;
     assert_eq!(&undone, &**paper);
+    // A field of `[pgella]` the base file omits is set, and a misspelt one refused by name.
+    let mut text = std::fs::read_to_string(workspace_root().join("experiments/sm.toml")).unwrap();
+    text = text.replacen("reinit_tolerance = 1e-12\n", "", 1);
+    let dir = std::env::temp_dir().join(format!("pgella-study-field-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("base.toml"), text).unwrap();
+    let file = dir.join("s.toml").display().to_string();
+    let with = |field: &str| {
+        Study::parse(&format!("config = \"base.toml\"\n[[variants]]\nname = \"v\"\n\"pgella.{field}\" = 1e-9\n"), &file)
+    };
+    assert_eq!(with("reinit_tolerance").unwrap().variants[0].experiment.pgella.reinit_tolerance, 1e-9);
+    let message = format!("{:#}", with("reinit_tolerence").unwrap_err());
+    assert!(message.contains("unknown field `reinit_tolerence`"), "{message}");
+    std::fs::remove_dir_all(&dir).unwrap();
     // An optional key the base file omits is set all the same.
     let s = study("[[variants]]\nname = \"refit\"\nwhy = \"w\"\n\"evaluation.refit_s\" = true\n").unwrap();
     assert!(s.variants[0].experiment.evaluation.refit_s);

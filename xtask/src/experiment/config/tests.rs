@@ -185,3 +185,52 @@ fn the_lqr_initial_policy_follows_the_registry() {
     }
     assert!(x[0].abs() < 1e-3 && x[1].abs() < 1e-3, "{x:?}");
 }
+
+/// The fingerprints of two committed experiments, as state files of this format record them.
+/// A change to the serialized experiment changes every fingerprint, and then saved state no
+/// longer resumes: a new option must be left out of the serialized form at its default
+/// (docs/extending.md, "A new learner option"), or the state format's version bumped, with a
+/// reading of the old state, and these values updated.
+#[test]
+fn the_experiment_fingerprints_are_pinned() {
+    for (domain, pinned) in [(Domain::MassSpring, 0x2e7d_06b1_b5b4_4286), (Domain::Lq, 0x7d23_d2c2_c56b_2303)] {
+        let experiment = ValidExperiment::load(&super::super::experiment_path(domain)).unwrap();
+        let current = crate::experiment::protocol::fingerprint(&experiment).current;
+        assert_eq!(
+            current, pinned,
+            "{domain}: the serialized experiment changed ({current:#x}); see docs/extending.md, \"A new learner option\""
+        );
+    }
+}
+
+/// docs/extending.md's worked example of a new learner option names files, functions and tests
+/// that exist.
+#[test]
+fn the_worked_example_of_a_new_option_names_what_the_code_has() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let doc = std::fs::read_to_string(root.join("docs/extending.md")).unwrap();
+    let section = doc.split("## A new learner option").nth(1).expect("the section exists");
+    let section = section.split("\n## ").next().unwrap();
+    let quoted: Vec<&str> = section.split('`').skip(1).step_by(2).collect();
+    let sources = |path: &str| std::fs::read_to_string(root.join(path)).unwrap();
+    let mut paths = 0;
+    for token in &quoted {
+        if token.contains('/') && (token.ends_with(".rs") || token.ends_with(".md")) {
+            assert!(root.join(token).exists(), "docs/extending.md names `{token}`, which does not exist");
+            paths += 1;
+        }
+    }
+    assert!(paths >= 5, "the example names its files");
+    for test in quoted.iter().filter(|t| t.starts_with("the_")) {
+        let found = ["xtask/src/experiment/config/tests.rs", "xtask/src/experiment/lq_tests.rs"]
+            .iter()
+            .any(|f| sources(f).contains(&format!("fn {test}()")));
+        assert!(found, "docs/extending.md names the test `{test}`, which does not exist");
+    }
+    let config = sources("crates/pgella/src/config.rs");
+    for item in ["impl Default for Config", "pub fn check(self)", "fn bad(field"] {
+        assert!(config.contains(item), "crates/pgella/src/config.rs has no `{item}`");
+    }
+    assert!(sources("xtask/src/experiment/config/mod.rs").contains("pub const OPTIONAL_KEYS"));
+    assert!(section.contains("#[serde(default, skip_serializing_if"), "the example shows the serde attributes");
+}
