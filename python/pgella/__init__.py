@@ -71,6 +71,12 @@ __all__ = [
 ]
 
 
+def _logged(theta, sigma, goal, states, actions, rewards, terminated, horizon, worst_reward):
+    """Logged trajectories in state space as the Rust entry points take them: one mapping."""
+    names = ("theta", "sigma", "goal", "states", "actions", "rewards", "terminated", "horizon", "worst_reward")
+    return dict(zip(names, (theta, sigma, goal, states, actions, rewards, terminated, horizon, worst_reward)))
+
+
 def estimate(
     method, theta, sigma, goal, states, actions, rewards, terminated, horizon, worst_reward, gamma=0.99, ridge=1e-6, steps=None
 ):
@@ -83,17 +89,7 @@ def estimate(
         states = [s[:k] for s, k in zip(states, steps)]
         actions = [a[:k] for a, k in zip(actions, steps)]
         rewards = [r[:k] for r, k in zip(rewards, steps)]
-    logged = {
-        "theta": theta,
-        "sigma": sigma,
-        "goal": goal,
-        "states": states,
-        "actions": actions,
-        "rewards": rewards,
-        "terminated": terminated,
-        "horizon": horizon,
-        "worst_reward": worst_reward,
-    }
+    logged = _logged(theta, sigma, goal, states, actions, rewards, terminated, horizon, worst_reward)
     return _estimate(method, logged, gamma, ridge)
 
 
@@ -121,17 +117,7 @@ def _session_from_trajectories(
     """One session from logged trajectories sampled with ``theta`` (``[x − g, 1]`` features,
     exploration ``sigma``) on task ``key``: one eNAC step (KL-bounded, ``epsilon``) gives
     ``α(t)``, the same batch gives ``Γ(t)``. Returns the mean average reward of the batch."""
-    logged = {
-        "theta": theta,
-        "sigma": sigma,
-        "goal": goal,
-        "states": states,
-        "actions": actions,
-        "rewards": rewards,
-        "terminated": terminated,
-        "horizon": horizon,
-        "worst_reward": worst_reward,
-    }
+    logged = _logged(theta, sigma, goal, states, actions, rewards, terminated, horizon, worst_reward)
     return self._session_from_trajectories(key, logged, {"gamma": gamma, "epsilon": epsilon, "ridge": ridge})
 
 

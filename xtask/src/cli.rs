@@ -82,6 +82,16 @@ pub struct RunArgs {
 }
 
 impl RunArgs {
+    /// What the run is asked to do with its folder's earlier state.
+    pub fn asked(&self) -> crate::experiment::earlier::Asked {
+        use crate::experiment::earlier::Asked;
+        match (self.shard, self.resume || self.merge) {
+            (Some(_), _) => Asked::Shard,
+            (None, true) => Asked::Resume,
+            (None, false) => Asked::Fresh,
+        }
+    }
+
     /// `experiment` as these arguments change it (`--quick`, `--seeds`, `--seed`), validated.
     pub fn apply(&self, mut experiment: ValidExperiment) -> anyhow::Result<ValidExperiment> {
         if self.quick {

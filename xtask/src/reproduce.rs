@@ -94,13 +94,7 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
         if args.run.merge {
             earlier::require_complete([(&*experiment, out.as_path())])?;
         }
-        let resume = earlier::resumes(
-            &experiment,
-            &root,
-            &out,
-            (args.run.resume || args.run.merge, args.run.shard.is_some()),
-            &progress,
-        )?;
+        let resume = earlier::resumes(&experiment, &root, &out, args.run.asked(), &progress)?;
         let options =
             RunOptions { name: &name, quick: args.run.quick, resume, shard: args.run.shard, shared: None };
         match run_experiment(&experiment, &out, options, &progress)? {

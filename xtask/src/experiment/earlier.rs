@@ -222,28 +222,40 @@ pub fn refusal(out: &Path, folder: &Path, why: Why) -> EarlierRun {
     EarlierRun { folder: folder.to_path_buf(), why, resume, elsewhere }
 }
 
+/// What a run was asked to do with its folder's earlier state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Asked {
+    /// Neither `--resume` nor `--shard`: an earlier run is examined, and only nothing or a
+    /// complete run of the same configuration lets it go on.
+    Fresh,
+    /// `--resume` (or `--merge`): an unfinished run of the same configuration is continued.
+    Resume,
+    /// `--shard`: the shard continues whatever its run's state holds.
+    Shard,
+}
+
 /// Whether a run of `experiment` into `folder` (`out`, or a study's variant folder in it)
-/// continues saved results: with `resume`, or where the folder already holds the complete run
+/// continues saved results: when `asked` to resume, or where the folder already holds the complete run
 /// of this configuration (said on `progress`), so that its outputs are written again from it.
 /// A shard always continues (its fellow shards write into the folder at the same time).
 ///
 /// # Errors
 /// An [`EarlierRun`], before anything is written, when the folder holds a run of another
-/// configuration or a saved result that cannot be read back, or (without `resume`) an
+/// configuration or a saved result that cannot be read back, or (not asked to resume) an
 /// unfinished run; the folder's lock error instead when that unfinished run is at work now.
 pub fn resumes(
     experiment: &Experiment,
     out: &Path,
     folder: &Path,
-    (resume, sharded): (bool, bool),
+    asked: Asked,
     progress: &super::progress::Progress,
 ) -> anyhow::Result<bool> {
-    if sharded {
+    if asked == Asked::Shard {
         return Ok(true);
     }
     match examine(experiment, folder) {
         // Continuing is asked for, and what is there can be continued.
-        Ok(_) | Err(Why::Unfinished { .. }) if resume => Ok(true),
+        Ok(_) | Err(Why::Unfinished { .. }) if asked == Asked::Resume => Ok(true),
         Ok(Found::Nothing) => Ok(false),
         Ok(Found::Complete { saved }) => {
             progress.log(&format!(
@@ -256,7 +268,7 @@ pub fn resumes(
         Err(why) => {
             // A run at work in the folder is the reason to name, not the state it is writing.
             if matches!(why, Why::Unfinished { .. }) {
-                drop(super::lock(folder, false)?);
+                drop(super::lock(folder, super::LockedBy::Run)?);
             }
             Err(refusal(out, folder, why).into())
         }

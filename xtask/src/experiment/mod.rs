@@ -78,7 +78,7 @@ pub fn run_experiment(
     progress: &progress::Progress,
 ) -> anyhow::Result<Option<(Summary, Timing)>> {
     let RunOptions { name, quick, resume, shard, shared } = options;
-    let _lock = lock(out, shard.is_some())?;
+    let _lock = lock(out, if shard.is_some() { LockedBy::Shard } else { LockedBy::Run })?;
     let Some(protocol::Outcome { curves, timing, learning, learned }) =
         protocol::run_shard(experiment, out, resume, shard, shared, progress)?
     else {
@@ -97,6 +97,15 @@ pub fn run_experiment(
     Ok(Some((summary, timing)))
 }
 
+/// Who holds an output folder's lock ([`lock`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LockedBy {
+    /// A run without shards: the lock is exclusive.
+    Run,
+    /// One shard of a run: the lock is shared with the run's other shards.
+    Shard,
+}
+
 /// A lock on `out` for the whole run: exclusive for a run without shards, so that two such runs
 /// never share an output folder, and shared by the shards of one run, so that a run without
 /// shards is refused while shards are at work (and the other way round). The operating system
@@ -106,7 +115,7 @@ pub fn run_experiment(
 ///
 /// # Errors
 /// When `out` cannot be created, or a run it excludes holds it.
-pub fn lock(out: &Path, shared: bool) -> anyhow::Result<std::fs::File> {
+pub fn lock(out: &Path, holder: LockedBy) -> anyhow::Result<std::fs::File> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let path = out.join(".lock");
     let file = std::fs::OpenOptions::new()
@@ -115,13 +124,16 @@ pub fn lock(out: &Path, shared: bool) -> anyhow::Result<std::fs::File> {
         .write(true)
         .open(&path)
         .with_context(|| format!("opening {}", path.display()))?;
-    let attempt = if shared { file.try_lock_shared() } else { file.try_lock() };
+    let attempt = match holder {
+        LockedBy::Shard => file.try_lock_shared(),
+        LockedBy::Run => file.try_lock(),
+    };
     match attempt {
         Ok(()) => Ok(file),
         Err(std::fs::TryLockError::WouldBlock) => anyhow::bail!(
             "{} is in use by another run{} (it holds {}); wait for it to finish or choose another --out",
             out.display(),
-            if shared { " without --shard" } else { "" },
+            if holder == LockedBy::Shard { " without --shard" } else { "" },
             path.display()
         ),
         Err(std::fs::TryLockError::Error(e)) => Err(e).with_context(|| format!("locking {}", path.display())),
@@ -130,20 +142,23 @@ pub fn lock(out: &Path, shared: bool) -> anyhow::Result<std::fs::File> {
 
 #[cfg(test)]
 mod tests {
+    use super::LockedBy;
+
     #[test]
     fn a_second_run_on_the_same_folder_is_refused_until_the_first_ends() {
         let dir = std::env::temp_dir().join(format!("pgella-lock-{}", std::process::id()));
-        let first = super::lock(&dir, false).unwrap();
-        let message = format!("{:#}", super::lock(&dir, false).unwrap_err());
+        let first = super::lock(&dir, LockedBy::Run).unwrap();
+        let message = format!("{:#}", super::lock(&dir, LockedBy::Run).unwrap_err());
         assert!(message.contains("is in use by another run"), "{message}");
-        let message = format!("{:#}", super::lock(&dir, true).unwrap_err());
+        let message = format!("{:#}", super::lock(&dir, LockedBy::Shard).unwrap_err());
         assert!(message.contains("in use by another run without --shard"), "{message}");
         drop(first);
         // Shards share the folder, and keep a run without shards out.
-        let (a, b) = (super::lock(&dir, true).unwrap(), super::lock(&dir, true).unwrap());
-        assert!(super::lock(&dir, false).is_err());
+        let (a, b) =
+            (super::lock(&dir, LockedBy::Shard).unwrap(), super::lock(&dir, LockedBy::Shard).unwrap());
+        assert!(super::lock(&dir, LockedBy::Run).is_err());
         drop((a, b));
-        let again = super::lock(&dir, false).unwrap();
+        let again = super::lock(&dir, LockedBy::Run).unwrap();
         drop(again);
         let _ = std::fs::remove_dir_all(dir);
     }

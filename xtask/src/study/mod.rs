@@ -462,11 +462,7 @@ pub fn run(args: &StudyArgs) -> anyhow::Result<()> {
     let resume = study
         .variants
         .iter()
-        .map(|v| {
-            let sharded = args.run.shard.is_some();
-            let resume = args.run.resume || args.run.merge;
-            earlier::resumes(&v.experiment, &out, &out.join(&v.name), (resume, sharded), &checking)
-        })
+        .map(|v| earlier::resumes(&v.experiment, &out, &out.join(&v.name), args.run.asked(), &checking))
         .collect::<Result<Vec<bool>, _>>()?;
     checking.finish();
     let clock = Instant::now();

@@ -36,7 +36,10 @@ fn overrides_change_exactly_their_keys() {
     std::fs::write(dir.join("base.toml"), text).unwrap();
     let file = dir.join("s.toml").display().to_string();
     let with = |field: &str| {
-        Study::parse(&format!("config = \"base.toml\"\n[[variants]]\nname = \"v\"\n\"pgella.{field}\" = 1e-9\n"), &file)
+        Study::parse(
+            &format!("config = \"base.toml\"\n[[variants]]\nname = \"v\"\n\"pgella.{field}\" = 1e-9\n"),
+            &file,
+        )
     };
     assert_eq!(with("reinit_tolerance").unwrap().variants[0].experiment.pgella.reinit_tolerance, 1e-9);
     let message = format!("{:#}", with("reinit_tolerence").unwrap_err());

@@ -193,7 +193,8 @@ fn the_lqr_initial_policy_follows_the_registry() {
 /// reading of the old state, and these values updated.
 #[test]
 fn the_experiment_fingerprints_are_pinned() {
-    for (domain, pinned) in [(Domain::MassSpring, 0x2e7d_06b1_b5b4_4286), (Domain::Lq, 0x7d23_d2c2_c56b_2303)] {
+    for (domain, pinned) in [(Domain::MassSpring, 0x2e7d_06b1_b5b4_4286), (Domain::Lq, 0x7d23_d2c2_c56b_2303)]
+    {
         let experiment = ValidExperiment::load(&super::super::experiment_path(domain)).unwrap();
         let current = crate::experiment::protocol::fingerprint(&experiment).current;
         assert_eq!(
@@ -215,7 +216,8 @@ fn the_worked_example_of_a_new_option_names_what_the_code_has() {
     let sources = |path: &str| std::fs::read_to_string(root.join(path)).unwrap();
     let mut paths = 0;
     for token in &quoted {
-        if token.contains('/') && (token.ends_with(".rs") || token.ends_with(".md")) {
+        let extension = Path::new(token).extension().and_then(|e| e.to_str());
+        if token.contains('/') && matches!(extension, Some("rs" | "md")) {
             assert!(root.join(token).exists(), "docs/extending.md names `{token}`, which does not exist");
             paths += 1;
         }
@@ -232,5 +234,8 @@ fn the_worked_example_of_a_new_option_names_what_the_code_has() {
         assert!(config.contains(item), "crates/pgella/src/config.rs has no `{item}`");
     }
     assert!(sources("xtask/src/experiment/config/mod.rs").contains("pub const OPTIONAL_KEYS"));
-    assert!(section.contains("#[serde(default, skip_serializing_if"), "the example shows the serde attributes");
+    assert!(
+        section.contains("#[serde(default, skip_serializing_if"),
+        "the example shows the serde attributes"
+    );
 }
