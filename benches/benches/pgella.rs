@@ -14,7 +14,7 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use dynamics::{AnyTask, Domain, Environment};
 use pgella::{Config, Learner};
 use policy_gradient::{
-    Batch, Enac, Estimator, Features, HessianForm, LinearGaussianPolicy, PolicyGradient, StepRule, Stream,
+    Enac, Estimator, Features, HessianForm, LinearGaussianPolicy, PolicyGradient, StepRule, Stream,
     Summaries, hessian, rollout,
 };
 use rand::RngExt;
@@ -78,7 +78,7 @@ fn bench_domain_sessions(c: &mut Criterion) {
         });
         // The same session's (α, Γ), for the update alone (Γ needs the batch's Σφφᵀ, which the
         // base learner's own batch leaves out).
-        let mut batch = Batch { summaries: Summaries::Full, ..base.batch() };
+        let mut batch = base.batch().with_summaries(Summaries::Full);
         let mut policy = template.clone();
         policy.theta = learner.policy("t0").expect("t0 was observed");
         rollout(&tasks[0], &policy, Stream { seed: 9, task: 0, iteration: 0 }, trajectories, &mut batch)

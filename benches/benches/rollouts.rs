@@ -7,7 +7,7 @@
 //!   their ratio is the parallel speedup. Each is measured from inside its thread pool, as a
 //!   learner's rollouts run, so the timing holds no hand-off of the batch to the pool.
 //! * `rollouts/portable/<system>`: the same on one thread, one trajectory at a time (the
-//!   portable path, `Batch::lockstep = false`, with the same bits).
+//!   portable path, `spec.lockstep = false`, with the same bits).
 //! * `rollouts/reference/cp`: a plain hand-written RK4 loop of the same cart-pole equations on
 //!   stack arrays, with a fixed linear feedback and no noise, no features, no score and no
 //!   bookkeeping: the ceiling the full rollout is measured against.
@@ -37,7 +37,7 @@ fn bench_rollouts(c: &mut Criterion) {
         for domain in Domain::ALL {
             let (task, policy) = rollout_workload(domain);
             let mut batch = Batch::new(TRAJECTORIES, HORIZON, 0.99);
-            batch.lockstep = lockstep;
+            batch.spec.lockstep = lockstep;
             let mut iteration = 0u64;
             group.bench_function(BenchmarkId::from_parameter(domain.name()), |b| {
                 pool.install(|| {

@@ -130,7 +130,7 @@ impl Learner {
         let epsilon = convert::or(option("epsilon")?.as_ref(), 0.01, |v| convert::real("epsilon", v))?;
         let ridge = convert::or(option("ridge")?.as_ref(), 1e-6, |v| convert::real("ridge", v))?;
         let (sampling, batch) = state_batch(logged, gamma)?;
-        let base = PolicyGradient::new(Enac { ridge }, batch.trajectories.len(), batch.horizon)
+        let base = PolicyGradient::new(Enac { ridge }, batch.trajectories.len(), batch.spec.horizon)
             .with_step(StepRule::KlBounded { epsilon })
             .with_gamma(gamma);
         let report = self.inner.session_from_batch(&key, &batch, &sampling, &base).map_err(error)?;

@@ -76,7 +76,7 @@ pub fn run(args: &BaselineArgs) -> anyhow::Result<()> {
         progress.phase(&format!("seed {} of {}", seed_index + 1, experiment.seeds), tasks.len() as u64);
         let starts = Start::Parameters(starts);
         let (_, evaluations) =
-            evaluate_tasks(&CurveInputs::new(&experiment, &tasks, &starts, seed), &progress)?;
+            evaluate_tasks(&CurveInputs::new(&experiment, &tasks, &starts, seed), &|| progress.advance(1))?;
         let per_task: Vec<Vec<f64>> =
             evaluations.iter().map(|v| v.iter().map(|e| e.average_reward).collect()).collect();
         let share = |i: &dyn Fn(usize) -> usize| {

@@ -19,7 +19,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use dynamics::{AnyTask, Environment};
 use faer::Mat;
-use policy_gradient::{Batch, Features, LinearGaussianPolicy, Stream, Summaries, evaluate_detailed, hessian};
+use policy_gradient::{Features, LinearGaussianPolicy, Stream, Summaries, evaluate_detailed, hessian};
 
 use crate::experiment::stats::Interval;
 use crate::experiment::{Experiment, ValidExperiment, initial_policy};
@@ -74,7 +74,7 @@ fn seed_means(
         )?;
         template.theta = initial_policy(experiment, &task)?;
         let mut policy = template.clone();
-        let mut batch = Batch { summaries: Summaries::Full, ..pg.batch() };
+        let mut batch = pg.batch().with_summaries(Summaries::Full);
         let stream = Stream { seed: derive_seed(run_seed, FEWSHOT, 0), task: i as u64, iteration: 0 };
         pg.iterate(&task, &mut policy, stream, &mut batch).with_context(|| format!("held-out task {i}"))?;
         let gamma = hessian(&batch, &template, experiment.pgella.hessian, experiment.pgella.hessian_ridge)?;

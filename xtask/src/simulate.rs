@@ -139,7 +139,7 @@ fn chosen_policy(args: &SimulateArgs, path: &Path) -> anyhow::Result<Chosen> {
     let run_seed = seed["seed"].as_u64().context("learned.json: a seed without its run seed")?;
     let task = experiment.ranges().sample_in_run(run_seed, task_seed)?;
     anyhow::ensure!(
-        params(&task)? == recorded["params"],
+        crate::experiment::outputs::params(&task)? == recorded["params"],
         "{}'s ranges do not give task {} of {}: pass the run's experiment file with --config",
         config.display(),
         args.task,
@@ -252,7 +252,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         "initial_state": initial_state,
         "state_names": state_names,
         "action_names": action_names,
-        "params": params(&task)?,
+        "params": crate::experiment::outputs::params(&task)?,
         "goal": task.goal(),
         "task_seed": task_seed,
         "steps": args.steps,
@@ -270,10 +270,6 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         eprintln!("wrote {} steps to {} and {}", args.steps, args.out.display(), json_path.display());
     }
     Ok(())
-}
-
-pub(crate) fn params(task: &AnyTask) -> anyhow::Result<serde_json::Value> {
-    serde_json::to_value(task.parameters()).context("serializing the system's parameters")
 }
 
 #[cfg(test)]

@@ -7,7 +7,7 @@ use faer::{Mat, MatRef};
 use lasso::{GramLasso, Options};
 use linalg_kron::{BasisSystem, Contribution, column_major};
 use policy_gradient::{
-    Batch, Estimator, FeatureMap, LinearGaussianPolicy, PolicyGradient, Stream, Summaries, hessian,
+    Estimator, FeatureMap, LinearGaussianPolicy, PolicyGradient, Stream, Summaries, hessian,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -357,7 +357,7 @@ impl Learner {
         policy.theta = self.sampling_parameters(key, initial)?;
         let visit = self.tasks.get(key).map_or(0, |t| t.sessions);
         // Γ needs Σφφᵀ, which the base learner's own batch leaves out.
-        let mut batch = Batch { summaries: Summaries::Full, ..base.batch() };
+        let mut batch = base.batch().with_summaries(Summaries::Full);
         let fail = |source| Error::BaseLearner { task: key.into(), source };
         let mut sampled_reward = 0.0;
         let mut gamma = None;

@@ -39,7 +39,7 @@ fn check_batch(batch: &Batch) -> Result<usize> {
     if batch.is_empty() {
         return Err(Error::EmptyBatch);
     }
-    if batch.horizon == 0 {
+    if batch.spec.horizon == 0 {
         return Err(Error::Dimension { what: "the batch's horizon", got: 0, expected: 1 });
     }
     let d = batch.trajectories[0].score_sum.len();
@@ -270,7 +270,7 @@ pub fn hessian<F: FeatureMap>(
             *o += weight * v;
         }
     }
-    let norm = (batch.len() * batch.horizon) as f64;
+    let norm = (batch.len() * batch.spec.horizon) as f64;
     let mut gamma = Mat::zeros(d, d);
     for j in 0..m {
         let s2 = policy.sigma[j] * policy.sigma[j];

@@ -89,10 +89,10 @@ impl<E: Estimator> PolicyGradient<E> {
     }
 
     /// A batch buffer sized for this learner, holding what its estimator reads
-    /// ([`Summaries::Scores`]: the score sums, not `Σφφᵀ`; set [`Batch::summaries`] to
+    /// ([`Summaries::Scores`]: the score sums, not `Σφφᵀ`; set [`crate::RolloutSpec::summaries`] (with [`Batch::with_summaries`]) to
     /// [`Summaries::Full`] to take PG-ELLA's [`hessian`](crate::hessian) from it too).
     pub fn batch(&self) -> Batch {
-        Batch { summaries: Summaries::Scores, ..Batch::new(self.trajectories, self.horizon, self.gamma) }
+        Batch::new(self.trajectories, self.horizon, self.gamma).with_summaries(Summaries::Scores)
     }
 
     /// One iteration: roll out, estimate, step `policy` in place.
@@ -169,8 +169,8 @@ impl<E: Estimator> PolicyGradient<E> {
             out.extend((0..k).map(|j| (0..d).map(|i| basis[i + j * d] * v[i]).sum::<f64>()));
         };
         let projected = &mut buffers.projected;
-        projected.horizon = buffers.batch.horizon;
-        projected.gamma = buffers.batch.gamma;
+        projected.spec.horizon = buffers.batch.spec.horizon;
+        projected.spec.gamma = buffers.batch.spec.gamma;
         projected.trajectories.resize_with(buffers.batch.len(), || buffers.batch.trajectories[0].clone());
         for (p, t) in projected.trajectories.iter_mut().zip(&buffers.batch.trajectories) {
             project(&t.score_sum, &mut p.score_sum);
@@ -232,7 +232,7 @@ pub fn evaluate_detailed<Env: Environment + ?Sized, F: FeatureMap>(
     episodes: usize,
     horizon: usize,
 ) -> Result<Evaluation> {
-    let mut batch = Batch { summaries: Summaries::Rewards, ..Batch::new(episodes, horizon, 1.0) };
+    let mut batch = Batch::new(episodes, horizon, 1.0).with_summaries(Summaries::Rewards);
     rollout(env, policy, stream, episodes, &mut batch)?;
     Ok(Evaluation { average_reward: batch.mean_average_reward(), in_bounds: batch.in_bounds_fraction() })
 }

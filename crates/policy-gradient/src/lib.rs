@@ -17,6 +17,7 @@ pub use learner::{
 };
 pub use policy::{FeatureMap, Features, LinearGaussianPolicy, MIN_SIGMA};
 pub use rollout::{
-    Batch, MAX_BATCH_ENTRIES, Stream, Summaries, Trajectory, TrajectorySummary, rollout, rollout_recorded,
+    Batch, MAX_BATCH_ENTRIES, RolloutSpec, Stream, Summaries, Trajectory, TrajectorySummary, rollout,
+    rollout_recorded,
 };
 pub use step::StepRule;

@@ -83,7 +83,7 @@ fn run<E: Environment, F: FeatureMap>(
 ) -> Batch {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
     let mut batch = Batch::new(count, HORIZON, 0.99);
-    batch.lockstep = lockstep;
+    batch.spec.lockstep = lockstep;
     let stream = Stream { seed: 42, task: 3, iteration: 7 };
     pool.install(|| rollout(task, policy, stream, count, &mut batch)).unwrap();
     batch
@@ -174,7 +174,7 @@ fn an_environment_without_lanes_runs_one_trajectory_at_a_time() {
     let stream = Stream { seed: 1, task: 0, iteration: 0 };
     let mut a = Batch::new(6, 20, 0.9);
     let mut b = Batch::new(6, 20, 0.9);
-    b.lockstep = false;
+    b.spec.lockstep = false;
     rollout(&Drift, &policy, stream, 6, &mut a).unwrap();
     rollout(&Drift, &policy, stream, 6, &mut b).unwrap();
     assert_eq!(a.trajectories, b.trajectories);
@@ -261,10 +261,13 @@ fn partial_summaries_keep_the_bits_of_what_they_hold() {
     for summaries in [Summaries::Scores, Summaries::Rewards] {
         for lockstep in [true, false] {
             let mut batch = full.clone();
-            batch.summaries = summaries;
-            batch.lockstep = lockstep;
+            batch.spec.summaries = summaries;
+            batch.spec.lockstep = lockstep;
             rollout(&task, &policy, stream, 13, &mut batch).unwrap();
-            let mut want = Batch { summaries: Summaries::Full, lockstep, ..full.clone() };
+            let mut want = Batch {
+                spec: full.spec.with_summaries(Summaries::Full).with_lockstep(lockstep),
+                ..full.clone()
+            };
             rollout(&task, &policy, stream, 13, &mut want).unwrap();
             for (t, w) in batch.trajectories.iter().zip(&want.trajectories) {
                 assert!(t.feature_outer.is_empty());
@@ -305,7 +308,7 @@ fn a_custom_task_and_reward_train_with_the_builders() {
     policy.theta.copy_from_slice(&[0.5, 0.2, 3.0, 0.3, 0.0]);
     let stream = Stream { seed: 1, task: 0, iteration: 0 };
     let (mut a, mut b) = (Batch::new(11, 100, 0.99), Batch::new(11, 100, 0.99));
-    b.lockstep = false;
+    b.spec.lockstep = false;
     rollout(&task, &policy, stream, 11, &mut a).unwrap();
     rollout(&task, &policy, stream, 11, &mut b).unwrap();
     assert_eq!(
@@ -452,7 +455,7 @@ fn lanes_take_the_next_trajectory_when_theirs_ends() {
     // A horizon of no steps ends at once, as one trajectory at a time does.
     let stream = Stream { seed: 42, task: 3, iteration: 7 };
     let (mut lanes, mut one) = (Batch::new(count, 0, 0.99), Batch::new(count, 0, 0.99));
-    one.lockstep = false;
+    one.spec.lockstep = false;
     rollout(&task, &policy, stream, count, &mut lanes).unwrap();
     rollout(&task, &policy, stream, count, &mut one).unwrap();
     assert!(lanes.trajectories.iter().all(|t| t.steps == 0));

@@ -663,7 +663,7 @@ fn batches_and_policies_of_the_wrong_size_are_typed_errors_not_panics() {
     ));
     // A horizon of zero.
     let mut flat = batch.clone();
-    flat.horizon = 0;
+    flat.spec.horizon = 0;
     assert!(matches!(hessian(&flat, &pol, HessianForm::Fisher, 0.0), Err(Error::Dimension { got: 0, .. })));
     // A policy that does not fit the environment: an error, and the batch untouched.
     let mut untouched = batch.clone();

@@ -26,7 +26,7 @@ fn monte_carlo(task: &AnyTask, theta: &[f64], sigma: f64, count: usize) -> (f64,
     let p = task.state_dim();
     let mut policy = LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, p, vec![sigma; p]).unwrap();
     policy.theta = theta.to_vec();
-    let mut batch = Batch { summaries: Summaries::Rewards, ..Batch::new(count, HORIZON, 1.0) };
+    let mut batch = Batch::new(count, HORIZON, 1.0).with_summaries(Summaries::Rewards);
     rollout(task, &policy, Stream { seed: 9, task: 1, iteration: 0 }, count, &mut batch).unwrap();
     let values: Vec<f64> = batch.trajectories.iter().map(|t| t.average_reward).collect();
     let mean = values.iter().sum::<f64>() / count as f64;
@@ -139,7 +139,7 @@ fn a_diverging_policy_ends_at_a_non_finite_state_and_earns_the_floor_after() {
     }
     let mut policy = LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, p, vec![0.5; p]).unwrap();
     policy.theta = theta;
-    let mut batch = Batch { summaries: Summaries::Rewards, ..Batch::new(8, HORIZON, 1.0) };
+    let mut batch = Batch::new(8, HORIZON, 1.0).with_summaries(Summaries::Rewards);
     rollout(&task, &policy, Stream { seed: 3, task: 0, iteration: 0 }, 8, &mut batch).unwrap();
     let worst = dynamics::lq::LQ_WORST_REWARD;
     assert_eq!(task.worst_reward(), worst);

@@ -159,7 +159,7 @@ pub fn gradient_batches(
     policy: &LinearGaussianPolicy<Features>,
 ) -> anyhow::Result<Vec<Vec<f64>>> {
     let ev = &inputs.experiment.evaluation;
-    let mut batch = Batch { summaries: Summaries::Scores, ..Batch::new(ev.episodes, ev.horizon, 1.0) };
+    let mut batch = Batch::new(ev.episodes, ev.horizon, 1.0).with_summaries(Summaries::Scores);
     (0..GRADIENT_BATCHES)
         .map(|r| {
             let stream =

@@ -59,7 +59,8 @@ fn exact_measurements_are_the_closed_form_and_monte_carlo_agrees_with_them() {
         .collect();
     let start = Start::Parameters(starts.clone());
     let progress = Progress::new();
-    let (_, values) = evaluate_tasks(&CurveInputs::new(&exact, &tasks, &start, seed), &progress).unwrap();
+    let (_, values) =
+        evaluate_tasks(&CurveInputs::new(&exact, &tasks, &start, seed), &|| progress.advance(1)).unwrap();
     let sigma = &exact.policy.sigma;
     let horizon = exact.evaluation.horizon;
     for (t, task) in tasks.iter().enumerate() {
@@ -72,12 +73,13 @@ fn exact_measurements_are_the_closed_form_and_monte_carlo_agrees_with_them() {
     // on a batch of the same size).
     let monte_carlo = at_start(false, 4000);
     let (_, sampled) =
-        evaluate_tasks(&CurveInputs::new(&monte_carlo, &tasks, &start, seed), &progress).unwrap();
+        evaluate_tasks(&CurveInputs::new(&monte_carlo, &tasks, &start, seed), &|| progress.advance(1))
+            .unwrap();
     for (t, task) in tasks.iter().enumerate() {
         let mut policy =
             LinearGaussianPolicy::zeros(Features::GoalRelativeWithBias, 4, sigma.clone()).unwrap();
         policy.theta.clone_from(&starts[t]);
-        let mut batch = Batch { summaries: Summaries::Rewards, ..Batch::new(4000, horizon, 1.0) };
+        let mut batch = Batch::new(4000, horizon, 1.0).with_summaries(Summaries::Rewards);
         rollout(task, &policy, Stream { seed: 77, task: t as u64, iteration: 0 }, 4000, &mut batch).unwrap();
         let r: Vec<f64> = batch.trajectories.iter().map(|x| x.average_reward).collect();
         let mean = r.iter().sum::<f64>() / r.len() as f64;

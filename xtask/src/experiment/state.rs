@@ -194,8 +194,9 @@ mod tests {
     }
 }
 
-/// The committed runs under `results/` were saved in state format v2: each domain's and each
-/// committed study's variant folder still examines as the complete run of its experiment file
+/// The committed runs under `results/` were saved in state format v2: each domain's folder
+/// (and each committed study's variant folder, in `study::tests`) still examines as the
+/// complete run of its experiment file
 /// (every state file read, checksum and fingerprint included), so `--resume` on them writes
 /// their outputs without computing anything.
 #[cfg(test)]
@@ -217,26 +218,6 @@ mod committed {
             let folder = results().join(domain.name());
             let found = examine(&experiment, &folder);
             assert!(matches!(found, Ok(Found::Complete { .. })), "{}: {found:?}", folder.display());
-        }
-    }
-
-    #[test]
-    fn the_committed_studies_state_is_still_read() {
-        for name in ["readings-3cp", "readings-quad"] {
-            let file =
-                Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../experiments/studies/{name}.toml"));
-            let study = crate::study::Study::load(&file).unwrap();
-            for variant in &study.variants {
-                let folder = results().join("studies").join(name).join(&variant.name);
-                // These studies ran with `--seeds`: as many as the folder has seeds' curves of pg.
-                let seeds = std::fs::read_dir(folder.join("state"))
-                    .unwrap()
-                    .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with("-pg.json"))
-                    .count();
-                let experiment = variant.experiment.clone().with_seeds(seeds).unwrap();
-                let found = examine(&experiment, &folder);
-                assert!(matches!(found, Ok(Found::Complete { .. })), "{}: {found:?}", folder.display());
-            }
         }
     }
 }

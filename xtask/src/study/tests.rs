@@ -221,3 +221,29 @@ fn the_committed_studies_are_valid_and_state_why_each_variant_is_there() {
     }
     assert!(count >= 4, "the four readings studies");
 }
+
+/// The committed studies under `results/studies/` were saved in state format v2: every
+/// variant's folder still examines as the complete run of its experiment (see
+/// `experiment::state`'s test of the domains' runs).
+#[test]
+fn the_committed_studies_state_is_still_read() {
+    for name in ["readings-3cp", "readings-quad"] {
+        let file = workspace_root().join(format!("experiments/studies/{name}.toml"));
+        let study = Study::load(&file).unwrap();
+        for variant in &study.variants {
+            let folder = workspace_root().join("results").join("studies").join(name).join(&variant.name);
+            // These studies ran with `--seeds`: as many as the folder has seeds' curves of pg.
+            let seeds = std::fs::read_dir(folder.join("state"))
+                .unwrap()
+                .filter(|e| e.as_ref().unwrap().file_name().to_string_lossy().ends_with("-pg.json"))
+                .count();
+            let experiment = variant.experiment.clone().with_seeds(seeds).unwrap();
+            let found = crate::experiment::earlier::examine(&experiment, &folder);
+            assert!(
+                matches!(found, Ok(crate::experiment::earlier::Found::Complete { .. })),
+                "{}: {found:?}",
+                folder.display()
+            );
+        }
+    }
+}

@@ -1,8 +1,7 @@
-//! A batch of trajectory summaries, its settings and sums, and logged trajectories read into one.
+//! A rollout's settings, and the batch of trajectory summaries they produce.
 
-use super::engine::{Record, RolloutSpec, Sums};
-use super::summarize::summarize;
-use crate::policy::{FeatureMap, LinearGaussianPolicy};
+use super::engine::Run;
+use crate::policy::LinearGaussianPolicy;
 
 /// What an estimator needs of one trajectory, accumulated during the rollout.
 #[derive(Debug, Clone, PartialEq)]
@@ -99,51 +98,83 @@ pub enum Summaries {
     Rewards,
 }
 
-/// `N` trajectory summaries of horizon `H`, reused from iteration to iteration.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Batch {
-    /// One summary per trajectory.
-    pub trajectories: Vec<TrajectorySummary>,
+/// The settings every trajectory of a rollout shares: its horizon, its discount, whether it
+/// runs in lockstep and which sums it keeps. A [`Batch`] holds them beside its output.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RolloutSpec {
     /// The horizon `H`.
     pub horizon: usize,
     /// The discount `γ` of the returns and discounted scores.
     pub gamma: f64,
-    /// Whether to step [`Environment::lanes`] trajectories in lockstep where the environment
-    /// supports it (the default); `false` simulates one trajectory at a time, with the same
-    /// bits.
+    /// Whether to step [`Environment::lanes`](dynamics::Environment::lanes) trajectories in
+    /// lockstep where the environment supports it (the default); `false` simulates one
+    /// trajectory at a time, with the same bits.
     pub lockstep: bool,
     /// What each trajectory's summary holds ([`Summaries::Full`] unless set); the sums left
     /// out are not computed, and the rest have the same bits either way.
     pub summaries: Summaries,
-    /// The lane-steps the last lockstep [`rollout`] into this batch simulated (the lanes per
+}
+
+impl RolloutSpec {
+    /// Trajectories of `horizon` steps discounted by `gamma`, in lockstep, with every sum.
+    pub fn new(horizon: usize, gamma: f64) -> Self {
+        Self { horizon, gamma, lockstep: true, summaries: Summaries::Full }
+    }
+
+    /// With the sums `summaries` kept.
+    #[must_use]
+    pub fn with_summaries(self, summaries: Summaries) -> Self {
+        Self { summaries, ..self }
+    }
+
+    /// In lockstep or not.
+    #[must_use]
+    pub fn with_lockstep(self, lockstep: bool) -> Self {
+        Self { lockstep, ..self }
+    }
+}
+
+/// `N` trajectory summaries of horizon `H`, reused from iteration to iteration: the output of a
+/// [`rollout`](super::rollout) and the settings it ran with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Batch {
+    /// The settings of the rollouts into this batch.
+    pub spec: RolloutSpec,
+    /// One summary per trajectory (the output).
+    pub trajectories: Vec<TrajectorySummary>,
+    /// The lane-steps the last lockstep [`rollout`](super::rollout) into this batch simulated (the lanes per
     /// step of each lockstep loop, whether or not every lane held a trajectory, and one per
     /// step of the last few trajectories, which finish one at a time); 0 if it ran one
-    /// trajectory at a time or none has run. Set by [`rollout`].
+    /// trajectory at a time or none has run. Set by [`rollout`](super::rollout).
     pub lane_steps: usize,
 }
 
 impl Batch {
-    /// The settings every trajectory of a rollout into this batch shares, with `env` and
-    /// `policy`.
-    pub(crate) fn spec<'a, E: ?Sized, F>(
+    /// The rollout of `env` and `policy` into this batch, with its settings.
+    pub(crate) fn run<'a, E: ?Sized, F>(
         &self,
         env: &'a E,
         policy: &'a LinearGaussianPolicy<F>,
-    ) -> RolloutSpec<'a, E, F> {
-        RolloutSpec { env, policy, horizon: self.horizon, gamma: self.gamma, summaries: self.summaries }
+    ) -> Run<'a, E, F> {
+        Run { env, policy, spec: self.spec }
     }
 
-    /// An empty batch for `count` trajectories of `horizon` steps.
+    /// An empty batch for `count` trajectories of `horizon` steps discounted by `gamma`
+    /// ([`RolloutSpec::new`]).
     pub fn new(count: usize, horizon: usize, gamma: f64) -> Self {
-        Self {
-            // A capacity hint only: a count past the limits is refused by the rollout, not here.
-            trajectories: Vec::with_capacity(count.min(1 << 16)),
-            horizon,
-            gamma,
-            lockstep: true,
-            summaries: Summaries::Full,
-            lane_steps: 0,
-        }
+        Self::with_spec(count, RolloutSpec::new(horizon, gamma))
+    }
+
+    /// An empty batch for `count` trajectories with settings `spec`.
+    pub fn with_spec(count: usize, spec: RolloutSpec) -> Self {
+        // A capacity hint only: a count past the limits is refused by the rollout, not here.
+        Self { spec, trajectories: Vec::with_capacity(count.min(1 << 16)), lane_steps: 0 }
+    }
+
+    /// With the sums `summaries` kept.
+    #[must_use]
+    pub fn with_summaries(self, summaries: Summaries) -> Self {
+        Self { spec: self.spec.with_summaries(summaries), ..self }
     }
 
     /// Number of trajectories.
@@ -166,7 +197,7 @@ impl Batch {
         self.trajectories.iter().filter(|t| !t.terminated).count() as f64 / self.len() as f64
     }
 
-    /// The share of the lane-steps of the last lockstep [`rollout`] that simulated a
+    /// The share of the lane-steps of the last lockstep [`rollout`](super::rollout) that simulated a
     /// trajectory still in its domain: actions taken over [`Batch::lane_steps`]. A lane whose
     /// trajectory ends takes the next one not yet started, so lanes idle only at the end of a
     /// rollout, once no trajectory is left to start (and the last two finish one at a time).
@@ -174,94 +205,5 @@ impl Batch {
     pub fn lane_utilization(&self) -> f64 {
         let taken: usize = self.trajectories.iter().map(|t| t.steps).sum();
         if self.lane_steps == 0 { f64::NAN } else { taken as f64 / self.lane_steps as f64 }
-    }
-
-    /// The estimators' input from logged trajectories of `policy` (states, actions, rewards,
-    /// termination; nothing of this crate's internal conventions): each summary's features
-    /// `φ(x_h)` relative to `goal`, scores `ψ_h = φ (a_h − μ_h)/σ²`, `Σφφᵀ`, and returns over
-    /// `horizon` steps at discount `gamma`, where every step after a trajectory left earns
-    /// `worst_reward` (as [`rollout`] does; for this crate's systems,
-    /// `Environment::worst_reward`). The same numbers as a [`rollout`] that sampled those
-    /// trajectories, to rounding: `rollout` forms `ψ` from its noise `ε/σ`, this from the
-    /// actions.
-    ///
-    /// # Errors
-    /// [`Error::Dimension`](crate::Error) if a trajectory's rows do not fit the policy and the
-    /// goal, is longer than `horizon` or has no step; [`Error::InvalidPolicy`](crate::Error) if
-    /// a value is not finite.
-    pub fn from_trajectories<F: FeatureMap>(
-        policy: &LinearGaussianPolicy<F>,
-        goal: &[f64],
-        trajectories: &[Trajectory],
-        horizon: usize,
-        gamma: f64,
-        worst_reward: f64,
-    ) -> crate::Result<Self> {
-        policy.check()?;
-        let (n, m, p) = (policy.n, policy.m, goal.len());
-        if policy.features.dim(p) != n {
-            return Err(crate::Error::Dimension { what: "the goal (state dimension)", got: p, expected: n });
-        }
-        if !(gamma.is_finite() && worst_reward.is_finite()) {
-            return Err(crate::Error::InvalidPolicy { what: "γ and the worst reward must be finite" });
-        }
-        check_sizes(trajectories.len(), horizon, policy.dim(), n, m)?;
-        let mut batch = Self::new(trajectories.len(), horizon, gamma);
-        let mut record = Record {
-            features: vec![0.0; n * horizon],
-            weights: vec![0.0; m * horizon],
-            discounted_weights: vec![0.0; m * horizon],
-        };
-        let (mut phi, mut w) = (vec![0.0; n], vec![0.0; m]);
-        for t in trajectories {
-            let steps = t.steps();
-            if steps == 0 || steps > horizon {
-                return Err(crate::Error::Dimension {
-                    what: "a trajectory's steps (1 to the horizon)",
-                    got: steps,
-                    expected: horizon,
-                });
-            }
-            if t.states.len() != steps * p {
-                return Err(crate::Error::Dimension {
-                    what: "a trajectory's states (steps × p)",
-                    got: t.states.len(),
-                    expected: steps * p,
-                });
-            }
-            if t.actions.len() != steps * m {
-                return Err(crate::Error::Dimension {
-                    what: "a trajectory's actions (steps × m)",
-                    got: t.actions.len(),
-                    expected: steps * m,
-                });
-            }
-            if t.states.iter().chain(&t.actions).chain(&t.rewards).any(|v| !v.is_finite()) {
-                return Err(crate::Error::InvalidPolicy {
-                    what: "a logged state, action or reward is not finite",
-                });
-            }
-            let mut sums = Sums::ZERO;
-            let mut discount = 1.0;
-            for h in 0..steps {
-                policy.features.write(&t.states[h * p..(h + 1) * p], goal, &mut phi);
-                for (i, &f) in phi.iter().enumerate() {
-                    record.features[i * horizon + h] = f;
-                }
-                policy.score_weights(&phi, &t.actions[h * m..(h + 1) * m], &mut w);
-                for (j, &w) in w.iter().enumerate() {
-                    record.weights[j * horizon + h] = w;
-                    record.discounted_weights[j * horizon + h] = discount * w;
-                }
-                let terminated = (t.terminated && h + 1 == steps).then_some(dynamics::Termination::NonFinite);
-                let outcome = dynamics::StepOutcome { reward: t.rewards[h], terminated };
-                sums.add_with(worst_reward, h, horizon, gamma, discount, outcome);
-                discount *= gamma;
-            }
-            let mut summary = TrajectorySummary::new(policy.dim(), n);
-            summarize(&record, sums, (n, m, horizon, Summaries::Full), &mut summary);
-            batch.trajectories.push(summary);
-        }
-        Ok(batch)
     }
 }

@@ -13,26 +13,32 @@
 //! are the one-trajectory operations applied lanewise, a lane without a trajectory is masked
 //! (it draws no noise and its state is held), and each lane keeps its own random stream.
 //! Lane `l`'s summary is therefore bit-identical to the same trajectory simulated alone
-//! ([`Batch::lockstep`] `= false` forces that path);
+//! ([`RolloutSpec::lockstep`] `= false` forces that path);
 //! `lockstep_is_bit_identical_to_one_trajectory_at_a_time` checks it on every system, at both
 //! widths.
 //!
-//! By concern: `stream` (the seeds and streams), `batch` (the batch and its summaries, and
-//! logged trajectories read into one), `engine` (the simulation engines: lanes in lockstep,
-//! and one trajectory at a time), `summarize` (a trajectory's sums into its summary).
+//! By concern: `stream` (the seeds and streams), `batch` (the settings, [`RolloutSpec`], and
+//! the batch of summaries they produce), `logged` (trajectories sampled elsewhere read into a
+//! batch), `lockstep` and `scalar` (the two simulation engines, over what `engine` gives
+//! both), `summarize` (a trajectory's running sums and its summary).
 
 mod batch;
 mod engine;
+mod lockstep;
+mod logged;
+mod scalar;
 mod stream;
 mod summarize;
 #[cfg(test)]
 mod tests;
 
-pub use batch::{Batch, MAX_BATCH_ENTRIES, Summaries, Trajectory, TrajectorySummary};
+pub use batch::{Batch, MAX_BATCH_ENTRIES, RolloutSpec, Summaries, Trajectory, TrajectorySummary};
 use batch::{bounded, check_sizes};
 pub use stream::Stream;
 
-use engine::{Scratch, lockstep, run_trajectory};
+use engine::Scratch;
+use lockstep::lockstep;
+use scalar::run_trajectory;
 
 use dynamics::Environment;
 use rayon::prelude::*;
@@ -55,21 +61,21 @@ pub fn rollout<E: Environment + ?Sized, F: FeatureMap>(
 ) -> crate::Result<()> {
     check_fit(env, policy)?;
     let (n, d) = (policy.n, policy.dim());
-    check_sizes(count, batch.horizon, d, n, policy.m)?;
+    check_sizes(count, batch.spec.horizon, d, n, policy.m)?;
     batch.trajectories.resize_with(count, || TrajectorySummary::new(d, n));
-    let spec = batch.spec(env, policy);
+    let run = batch.run(env, policy);
     batch.lane_steps = 0;
     // Lanes draw no process noise: an environment with any steps one trajectory at a time.
-    if batch.lockstep && env.lockstep() && env.disturbance_dim() == 0 {
+    if batch.spec.lockstep && env.lockstep() && env.disturbance_dim() == 0 {
         batch.lane_steps = match env.lanes() {
-            16 => lockstep::<16, _, _>(spec, stream, &mut batch.trajectories),
-            _ => lockstep::<8, _, _>(spec, stream, &mut batch.trajectories),
+            16 => lockstep::<16, _, _>(run, stream, &mut batch.trajectories),
+            _ => lockstep::<8, _, _>(run, stream, &mut batch.trajectories),
         };
     } else {
-        let scratch = || Scratch::<_, 1>::new(env, n, spec.horizon, false);
+        let scratch = || Scratch::<_, 1>::new(env, n, run.spec.horizon, false);
         batch.trajectories.par_iter_mut().enumerate().for_each_init(scratch, |s, (index, summary)| {
             let mut rng = stream.trajectory_rng(index as u64);
-            run_trajectory(spec, &mut rng, s, summary, None);
+            run_trajectory(run, &mut rng, s, summary, None);
         });
     }
     Ok(())
@@ -90,8 +96,8 @@ pub fn rollout_recorded<E: Environment + ?Sized, F: FeatureMap>(
 ) -> crate::Result<Vec<Trajectory>> {
     check_fit(env, policy)?;
     let (n, d) = (policy.n, policy.dim());
-    let spec = batch.spec(env, policy);
-    let horizon = spec.horizon;
+    let run = batch.run(env, policy);
+    let horizon = run.spec.horizon;
     check_sizes(count, horizon, d, n, policy.m)?;
     // The records: every step's state and action, for every trajectory.
     bounded("trajectories × horizon × (p + m + 1)", &[count, horizon, env.state_dim() + policy.m + 1])?;
@@ -102,7 +108,7 @@ pub fn rollout_recorded<E: Environment + ?Sized, F: FeatureMap>(
         scratch,
         |s, (index, (summary, trajectory))| {
             let mut rng = stream.trajectory_rng(index as u64);
-            run_trajectory(spec, &mut rng, s, summary, Some(trajectory));
+            run_trajectory(run, &mut rng, s, summary, Some(trajectory));
         },
     );
     Ok(recorded)

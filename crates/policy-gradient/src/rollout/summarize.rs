@@ -1,16 +1,21 @@
 //! A trajectory's per-step sums into its summary.
 
-use super::batch::{Summaries, TrajectorySummary};
-use super::engine::{Record, Sums, dot, dots, row};
+use super::batch::{RolloutSpec, Summaries, TrajectorySummary};
+use dynamics::Environment;
 
-/// The sums over the steps taken that `summaries` asks for: `Σ_h φ_h w_hj`, `Σ_h φ_h γ^h w_hj`
+use super::engine::{Record, dot, dots, row};
+
+/// The sums over the `n` features' and `m` actions' steps taken that `spec.summaries` asks for: `Σ_h φ_h w_hj`, `Σ_h φ_h γ^h w_hj`
 /// and `Σ_h φ_h φ_hᵀ`; the others are left empty.
 pub(crate) fn summarize(
     record: &Record,
     sums: Sums,
-    (n, m, horizon, summaries): (usize, usize, usize, Summaries),
+    n: usize,
+    m: usize,
+    spec: &RolloutSpec,
     out: &mut TrajectorySummary,
 ) {
+    let RolloutSpec { horizon, summaries, .. } = *spec;
     let steps = sums.steps;
     if summaries == Summaries::Rewards {
         out.score_sum.clear();
@@ -55,4 +60,65 @@ pub(crate) fn summarize(
     out.average_reward = sums.total / horizon as f64;
     out.steps = steps;
     out.terminated = sums.terminated;
+}
+
+/// The running sums of one trajectory.
+#[derive(Clone, Copy)]
+pub(crate) struct Sums {
+    pub(crate) discounted_return: f64,
+    pub(crate) total: f64,
+    pub(crate) steps: usize,
+    pub(crate) terminated: bool,
+}
+
+impl Sums {
+    pub(crate) const ZERO: Self = Self { discounted_return: 0.0, total: 0.0, steps: 0, terminated: false };
+
+    /// Adds step `h`'s reward at discount `γ^h`; if the step left the domain, also the
+    /// environment's worst reward for each remaining step.
+    #[inline]
+    pub(crate) fn add<E: Environment + ?Sized>(
+        &mut self,
+        env: &E,
+        h: usize,
+        horizon: usize,
+        gamma: f64,
+        discount: f64,
+        outcome: dynamics::StepOutcome,
+    ) {
+        let worst = if outcome.terminated.is_some() { env.worst_reward() } else { 0.0 };
+        self.add_with(worst, h, horizon, gamma, discount, outcome);
+    }
+
+    /// Adds the reward of a step that stayed in the domain, at its discount.
+    #[inline]
+    pub(crate) fn add_reward(&mut self, discount: f64, reward: f64) {
+        self.discounted_return += discount * reward;
+        self.total += reward;
+        self.steps += 1;
+    }
+
+    /// [`Sums::add`] with the worst reward given.
+    #[inline]
+    pub(crate) fn add_with(
+        &mut self,
+        worst: f64,
+        h: usize,
+        horizon: usize,
+        gamma: f64,
+        discount: f64,
+        outcome: dynamics::StepOutcome,
+    ) {
+        self.add_reward(discount, outcome.reward);
+        if outcome.terminated.is_some() {
+            // The remaining steps earn the worst reward inside the bounds.
+            let mut discount = discount * gamma;
+            for _ in h + 1..horizon {
+                self.discounted_return += discount * worst;
+                self.total += worst;
+                discount *= gamma;
+            }
+            self.terminated = true;
+        }
+    }
 }

@@ -1,6 +1,8 @@
 //! The rollouts' own tests.
 
-use super::engine::{Record, Sums, dot, dots, row};
+use super::batch::RolloutSpec;
+use super::engine::{Record, dot, dots, row};
+use super::summarize::Sums;
 use super::summarize::summarize;
 use super::*;
 use rand::{RngExt, SeedableRng};
@@ -55,7 +57,14 @@ fn summaries_hold_each_sum_in_its_place() {
         let feature = |i| row(&record.features, i, horizon, steps);
         for summaries in [Summaries::Full, Summaries::Scores, Summaries::Rewards] {
             let mut out = TrajectorySummary::new(m * n, n);
-            summarize(&record, sums, (n, m, horizon, summaries), &mut out);
+            summarize(
+                &record,
+                sums,
+                n,
+                m,
+                &RolloutSpec::new(horizon, 1.0).with_summaries(summaries),
+                &mut out,
+            );
             let scores = summaries != Summaries::Rewards;
             assert_eq!(out.score_sum.len(), if scores { m * n } else { 0 });
             assert_eq!(out.discounted_score_sum.len(), if scores { m * n } else { 0 });

@@ -130,7 +130,7 @@ fn largest_fraction_curve(experiment: &Experiment) -> String {
     names[largest].clone()
 }
 
-/// Summarizes the curves of every seed (as [`run`](super::protocol::run) returns them: every
+/// Summarizes the curves of every seed (as [`run_shard`](super::protocol::run_shard) returns them: every
 /// curve for every seed) and the seeds' learning phases.
 pub fn summarize(experiment: &Experiment, curves: &[Curve], learning: &[LearningSummary]) -> Summary {
     let names = curve_names(experiment);
@@ -295,7 +295,7 @@ pub fn write_learned(
                 "tasks": l.tasks.iter().enumerate().map(|(t, task)| serde_json::json!({
                     "task": t,
                     "task_seed": super::protocol::task_seed(l.seed, t),
-                    "params": crate::simulate::params(task).unwrap_or(serde_json::Value::Null),
+                    "params": params(task).unwrap_or(serde_json::Value::Null),
                     "goal": dynamics::Environment::goal(task),
                 })).collect::<Vec<_>>(),
             });
@@ -411,6 +411,12 @@ pub fn write_summary(
 fn git_revision() -> Option<String> {
     let out = std::process::Command::new("git").args(["rev-parse", "--short", "HEAD"]).output().ok()?;
     out.status.success().then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+/// A task's system parameters as JSON (`learned.json` records them, and `simulate` beside its
+/// trajectories).
+pub(crate) fn params(task: &dynamics::AnyTask) -> anyhow::Result<serde_json::Value> {
+    anyhow::Context::context(serde_json::to_value(task.parameters()), "serializing the system's parameters")
 }
 
 /// Which reading of the protocol ran, in words and as keys.

@@ -9,15 +9,14 @@ use records::derive_seed;
 use serde::Serialize;
 
 use super::super::config::{BaseSection, Experiment};
-use super::super::progress::Progress;
 use super::learning::combine;
 use super::tasks::template;
-use super::{EVALUATION, Start, TRAINING};
+use super::{EVALUATION, Start, TRAINING, Tick};
 
 /// Everything the evaluation of one curve reads, and nothing else: [`evaluate_tasks`] sees the
 /// experiment only through it, so two curves with equal inputs are the same curve, bit for bit,
 /// and [`CurveInputs::key`] names it. A study computes such a curve once for all its variants
-/// (see [`run_shard`]'s `shared`).
+/// (see [`run_shard`](super::run_shard)'s `shared`).
 #[derive(Debug, Clone, Serialize)]
 pub struct CurveInputs<'a> {
     /// eNAC iterations per task.
@@ -86,10 +85,10 @@ pub(crate) struct CurvePoints {
 pub(crate) fn evaluate_curve(
     inputs: &CurveInputs<'_>,
     known: &[Known],
-    progress: &Progress,
+    tick: Tick<'_>,
 ) -> anyhow::Result<CurvePoints> {
     let tasks = inputs.tasks;
-    let (checkpoints, per_task) = evaluate_tasks_knowing(inputs, known, progress)?;
+    let (checkpoints, per_task) = evaluate_tasks_knowing(inputs, known, tick)?;
     let mean = |f: &dyn Fn(&policy_gradient::Evaluation) -> f64, i: usize| {
         per_task.iter().map(|v| f(&v[i])).sum::<f64>() / tasks.len() as f64
     };
@@ -108,9 +107,9 @@ pub(crate) type Known = Option<Vec<policy_gradient::Evaluation>>;
 /// task, its evaluation at each of them.
 pub fn evaluate_tasks(
     inputs: &CurveInputs<'_>,
-    progress: &Progress,
+    tick: Tick<'_>,
 ) -> anyhow::Result<(Vec<usize>, Vec<Vec<policy_gradient::Evaluation>>)> {
-    evaluate_tasks_knowing(inputs, &vec![None; inputs.tasks.len()], progress)
+    evaluate_tasks_knowing(inputs, &vec![None; inputs.tasks.len()], tick)
 }
 
 /// [`evaluate_tasks`], taking task `t`'s values from `known[t]` where they are given (eNAC on
@@ -119,7 +118,7 @@ pub fn evaluate_tasks(
 pub(crate) fn evaluate_tasks_knowing(
     inputs: &CurveInputs<'_>,
     known: &[Known],
-    progress: &Progress,
+    tick: Tick<'_>,
 ) -> anyhow::Result<(Vec<usize>, Vec<Vec<policy_gradient::Evaluation>>)> {
     let &CurveInputs {
         iterations,
@@ -143,7 +142,7 @@ pub(crate) fn evaluate_tasks_knowing(
         .enumerate()
         .map(|(t, task)| -> anyhow::Result<Vec<policy_gradient::Evaluation>> {
             if let Some(values) = &known[t] {
-                progress.advance(1);
+                tick();
                 return Ok(values.clone());
             }
             let mut policy = template.clone();
@@ -194,7 +193,7 @@ pub(crate) fn evaluate_tasks_knowing(
                     .with_context(|| format!("task {t}, iteration {it}"))?;
                 }
             }
-            progress.advance(1);
+            tick();
             Ok(values)
         })
         .collect::<anyhow::Result<_>>()?;

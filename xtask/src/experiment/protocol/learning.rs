@@ -1,11 +1,11 @@
-//! A seed's learning phase (paper Algorithm 1 over the session order), its snapshots of the
-//! basis, the controls' own α(t) and random basis, and its diagnostics.
+//! The science of a seed's learning phase, as functions of their inputs: the training of
+//! `alpha = "trained"`, the session schedule, the loop (paper Algorithm 1 over the session
+//! order, [`learn`]), its snapshots of the basis, and the controls' own α(t) and random basis.
+//! No file, claim or progress bar is here: `checkpoints` runs the phase as a unit.
 
 use records::derive_seed;
-use std::path::PathBuf;
-use std::time::Instant;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use dynamics::AnyTask;
 use pgella::{Learner, fit_coefficients};
 use policy_gradient::{AnyEstimator, LinearGaussianPolicy, PolicyGradient, StepRule, Stream};
@@ -13,12 +13,9 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::super::config::{AlphaKind, Experiment, SpaceKind, ValidExperiment};
-use super::super::diagnostics::{self, Diagnostics, Production};
-use super::super::progress::Progress;
-use super::super::state::{load, save};
-use super::checkpoints::Checkpoints;
+use super::super::diagnostics::Diagnostics;
 use super::tasks::{random_basis, session_order, template};
-use super::{EVALUATION, LEARNING, PRETRAINING, Start, UnitTime, unit_time, with_suffix};
+use super::{PRETRAINING, Start, Tick, UnitTime};
 use pgella::FirstVisit;
 
 /// `θ = L s` for a basis `L` (`d × k`, column-major) and coefficients `s`, summed in the
@@ -94,7 +91,7 @@ pub struct Snapshots {
     pub trajectories: u64,
     pub(crate) time: UnitTime,
     /// What explains the verdicts: per task `Γ(t)`, `ĝ(t)`, `J(α(t))` and `α(t)`'s noise.
-    /// Absent from state written before diagnostics existed; [`run_shard`] then computes the
+    /// Absent from state written before diagnostics existed; [`run_shard`](super::run_shard) then computes the
     /// learning phase again, checks it gives the saved result, and adds them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub diagnostics: Option<Diagnostics>,
@@ -102,7 +99,7 @@ pub struct Snapshots {
 
 impl Snapshots {
     /// Whether two learning phases learned the same (their diagnostics and times aside).
-    fn same_learning(&self, other: &Self) -> bool {
+    pub(crate) fn same_learning(&self, other: &Self) -> bool {
         self.bases == other.bases
             && self.own_alpha == other.own_alpha
             && self.random == other.random
@@ -120,35 +117,22 @@ pub(crate) struct Pretraining {
     pub(crate) seconds: f64,
 }
 
-/// The setup shared by a seed's learning phase: the experiment, the tasks and their default
-/// initial policies, the seed, and where its state lives.
-pub(crate) struct Phase<'a> {
-    pub(crate) experiment: &'a ValidExperiment,
-    pub(crate) tasks: &'a [AnyTask],
-    pub(crate) initial: &'a [Vec<f64>],
-    pub(crate) seed: u64,
-    pub(crate) prefix: PathBuf,
-    pub(crate) fingerprint: super::super::state::Fingerprint,
-    pub(crate) resume: bool,
-    pub(crate) progress: &'a Progress,
-}
-
 /// `alpha = "trained"`, as the first author's code does it: for every task and every candidate
 /// rate, `training_iterations` eNAC iterations with that fixed step from the task's default
-/// initial policy (every rate on the same random streams); the task keeps the rate with the
-/// best mean sampled reward over the iterations, and the policy that rate reached.
-pub(crate) fn pretrain(phase: &Phase<'_>) -> anyhow::Result<Pretraining> {
-    let path = with_suffix(&phase.prefix, "-pretraining.json");
-    if let Some(p) = load::<Pretraining>(&path, phase.resume, phase.fingerprint)? {
-        return Ok(p);
-    }
-    let experiment = phase.experiment;
+/// initial policy `initial[t]` (every rate on the same random streams); the task keeps the rate
+/// with the best mean sampled reward over the iterations, and the policy that rate reached.
+/// `tick` is called once per task trained. Returns the policies, the rates and the trajectories
+/// sampled.
+pub(crate) fn train_policies(
+    experiment: &ValidExperiment,
+    tasks: &[AnyTask],
+    initial: &[Vec<f64>],
+    seed: u64,
+    tick: Tick<'_>,
+) -> anyhow::Result<(Vec<Vec<f64>>, Vec<f64>, u64)> {
     let learning = &experiment.learning;
-    let clock = Instant::now();
-    let template = template(&experiment.policy.sigma, &phase.tasks[0])?;
-    phase.progress.phase("training every task's policy (alpha = trained)", phase.tasks.len() as u64);
-    let trained: Vec<(Vec<f64>, f64)> = phase
-        .tasks
+    let template = template(&experiment.policy.sigma, &tasks[0])?;
+    let trained: Vec<(Vec<f64>, f64)> = tasks
         .par_iter()
         .enumerate()
         .map(|(t, task)| -> anyhow::Result<(Vec<f64>, f64)> {
@@ -156,13 +140,13 @@ pub(crate) fn pretrain(phase: &Phase<'_>) -> anyhow::Result<Pretraining> {
             for &rate in &learning.training_rates {
                 let pg = training_learner(experiment, rate);
                 let mut policy = template.clone();
-                policy.theta.clone_from(&phase.initial[t]);
+                policy.theta.clone_from(&initial[t]);
                 let mut batch = pg.batch();
                 let mut total = 0.0;
                 let mut failed = false;
                 for it in 0..learning.training_iterations {
                     let stream = Stream {
-                        seed: derive_seed(phase.seed, PRETRAINING, 0),
+                        seed: derive_seed(seed, PRETRAINING, 0),
                         task: t as u64,
                         iteration: it as u64,
                     };
@@ -179,20 +163,18 @@ pub(crate) fn pretrain(phase: &Phase<'_>) -> anyhow::Result<Pretraining> {
                     best = Some((score, policy.theta, rate));
                 }
             }
-            phase.progress.advance(1);
+            tick();
             let (_, theta, rate) =
                 best.with_context(|| format!("task {t}: training failed at every rate"))?;
             Ok((theta, rate))
         })
         .collect::<anyhow::Result<_>>()?;
     let (policies, rates) = trained.into_iter().unzip();
-    let trajectories = (phase.tasks.len()
+    let trajectories = (tasks.len()
         * learning.training_rates.len()
         * learning.training_iterations
         * learning.training_trajectories) as u64;
-    let result = Pretraining { policies, rates, trajectories, seconds: clock.elapsed().as_secs_f64() };
-    save(&path, phase.fingerprint, &result)?;
-    Ok(result)
+    Ok((policies, rates, trajectories))
 }
 
 /// The base learner of `alpha = "trained"`'s training at `rate`.
@@ -240,38 +222,6 @@ pub(crate) fn snapshot(
         })
         .collect::<anyhow::Result<_>>()?;
     Ok(BasisSnapshot { fraction, basis, coefficients })
-}
-
-/// A seed's learning phase, from its saved result if there is one. A saved result of state
-/// written before diagnostics existed is computed again (from the saved pre-training, if any),
-/// checked to be the same learning bit for bit, and saved with its diagnostics and its first
-/// computation's time.
-pub(crate) fn learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
-    let done_path = with_suffix(&phase.prefix, ".json");
-    let earlier = load::<Snapshots>(&done_path, phase.resume, phase.fingerprint)?;
-    if let Some(s) = earlier.as_ref().filter(|s| s.diagnostics.is_some()) {
-        return Ok(s.clone());
-    }
-    if earlier.is_some() {
-        phase.progress.log(&format!(
-            "{}: saved before diagnostics existed; computing the learning phase again for them",
-            done_path.display()
-        ));
-    }
-    let mut snapshots = compute_learning_phase(phase)?;
-    if let Some(earlier) = earlier {
-        if !earlier.same_learning(&snapshots) {
-            bail!(
-                "{}: the learning phase computed again for its diagnostics differs from the saved one; the code no longer reproduces this run (remove the folder, or run it with the version that wrote it)",
-                done_path.display()
-            );
-        }
-        snapshots.time = earlier.time;
-    }
-    save(&done_path, phase.fingerprint, &snapshots)?;
-    let _ = std::fs::remove_file(with_suffix(&phase.prefix, ".ckpt"));
-    let _ = std::fs::remove_file(with_suffix(&phase.prefix, "-progress.json"));
-    Ok(snapshots)
 }
 
 /// What the learning loop tells whoever runs it, after each session: the runner saves the
@@ -334,8 +284,13 @@ pub(crate) fn learn(
 
 /// The schedule of a seed's learning phase: the sessions' base learners (a fraction of each
 /// task's training rate with `alpha = "trained"`), the first visits, the order, the fractions.
-fn schedule<'a>(phase: &Phase<'a>, pretraining: Option<&'a Pretraining>) -> anyhow::Result<Schedule<'a>> {
-    let (experiment, tasks) = (phase.experiment, phase.tasks);
+pub(crate) fn schedule<'a>(
+    experiment: &ValidExperiment,
+    tasks: &'a [AnyTask],
+    initial: &'a [Vec<f64>],
+    seed: u64,
+    pretraining: Option<&'a Pretraining>,
+) -> anyhow::Result<Schedule<'a>> {
     let learning = &experiment.learning;
     let base = experiment.base.learner(learning.trajectories, learning.horizon);
     let visit_base: Vec<PolicyGradient<AnyEstimator>> = match pretraining {
@@ -356,7 +311,7 @@ fn schedule<'a>(phase: &Phase<'a>, pretraining: Option<&'a Pretraining>) -> anyh
             })
             .collect(),
     };
-    let first_policies: &[Vec<f64>] = pretraining.map_or(phase.initial, |p| &p.policies);
+    let first_policies: &[Vec<f64>] = pretraining.map_or(initial, |p| &p.policies);
     let given = learning.alpha == AlphaKind::Trained || experiment.pgella.first_visit == FirstVisit::Initial;
     // A fraction of all tasks is taken at the end of the phase (after every pass); the others
     // when their share of tasks has first been observed.
@@ -371,7 +326,7 @@ fn schedule<'a>(phase: &Phase<'a>, pretraining: Option<&'a Pretraining>) -> anyh
         base: visit_base,
         first_visit: given.then_some(first_policies),
         template: template(&experiment.policy.sigma, &tasks[0])?,
-        order: session_order(tasks.len(), phase.seed, learning.passes),
+        order: session_order(tasks.len(), seed, learning.passes),
         thresholds,
         refit: experiment.evaluation.refit_s,
     })
@@ -379,7 +334,7 @@ fn schedule<'a>(phase: &Phase<'a>, pretraining: Option<&'a Pretraining>) -> anyh
 
 /// The controls from the final learner: each task's own `α(t)`, and a random basis of the same
 /// `k` with each task's `s_r(t)` fitted to the same `α(t)`, `Γ(t)`.
-fn controls(
+pub(crate) fn controls(
     learner: &Learner,
     tasks: usize,
     k: usize,
@@ -405,67 +360,4 @@ fn controls(
         coefficients_r.push(Some(s));
     }
     Ok((own_alpha, BasisSnapshot { fraction: 1.0, basis: basis_r, coefficients: coefficients_r }))
-}
-
-/// A seed's learning phase computed: the pre-training (`alpha = "trained"`), the sessions
-/// (resumed from the runner's checkpoint where there is one), the snapshots in the
-/// experiment's order, the controls and the diagnostics.
-pub(crate) fn compute_learning_phase(phase: &Phase<'_>) -> anyhow::Result<Snapshots> {
-    let (experiment, tasks, seed) = (phase.experiment, phase.tasks, phase.seed);
-    let learning = &experiment.learning;
-    let pretraining = match learning.alpha {
-        AlphaKind::OneStep => None,
-        AlphaKind::Trained => Some(pretrain(phase)?),
-    };
-    let schedule = schedule(phase, pretraining.as_ref())?;
-    let config = experiment.pgella_config(derive_seed(seed, LEARNING, 0))?;
-    let mut runner = Checkpoints::new(phase, schedule.order.len());
-    let (mut learner, start, mut bases) = match runner.resume()? {
-        Some(resumed) => resumed,
-        None => (Learner::new(config, experiment.dim())?, 0, Vec::new()),
-    };
-    learn(&schedule, &mut learner, start, &mut bases, &mut runner)?;
-    let mut ordered = Vec::new();
-    for &f in &experiment.evaluation.fractions {
-        let basis = bases.iter().find(|b| b.fraction == f).context("a fraction was never reached")?;
-        ordered.push(basis.clone());
-    }
-    let (own_alpha, random) =
-        controls(&learner, tasks.len(), experiment.pgella.k, experiment.pgella.mu, seed)?;
-    let trajectories = (schedule.order.len() * experiment.pgella.inner_steps * learning.trajectories) as u64
-        + pretraining.as_ref().map_or(0, |p| p.trajectories);
-    let progress = phase.progress;
-    progress.phase("diagnostics: Γ(t), ĝ(t) and the noise of α(t)", tasks.len() as u64);
-    let production = match &pretraining {
-        None => Production::Session { base: &schedule.base, inner_steps: experiment.pgella.inner_steps },
-        Some(p) => Production::Training {
-            learners: p.rates.iter().map(|&rate| training_learner(experiment, rate)).collect(),
-            initial: phase.initial,
-            iterations: learning.training_iterations,
-        },
-    };
-    let hessians = (0..tasks.len())
-        .map(|t| learner.task(&format!("task{t}")).map(|s| s.hessian.clone()))
-        .collect::<Option<_>>()
-        .context("every task is observed by the end")?;
-    let inputs = diagnostics::Inputs {
-        experiment,
-        tasks,
-        seed,
-        template: &schedule.template,
-        alpha: &own_alpha,
-        hessians,
-        measurement: derive_seed(seed, EVALUATION, 0),
-        progress,
-    };
-    let diagnostics = diagnostics::measure(inputs, &production)?;
-    Ok(Snapshots {
-        bases: ordered,
-        own_alpha,
-        random,
-        sessions: schedule.order.len(),
-        trajectories,
-        time: unit_time(runner.seconds() + pretraining.as_ref().map_or(0.0, |p| p.seconds)),
-        diagnostics: Some(diagnostics),
-    })
 }

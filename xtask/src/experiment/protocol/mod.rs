@@ -5,8 +5,10 @@
 //! This module runs the units (`run_shard`: claims, resume, the shared-curve cache); the
 //! science is in its parts: `tasks` (the tasks, their initial policies, the session order),
 //! `learning` (the learning phase, whose loop is `learning::learn`, and its snapshots) and
-//! `evaluation` (a curve from its inputs); `checkpoints` runs the learning loop's bookkeeping
-//! (the learner's checkpoints, the progress file, the resume) as its observer.
+//! `evaluation` (a curve from its inputs), functions of their inputs with no file, claim or
+//! progress bar in them (they report work done through a [`Tick`]); `checkpoints` runs a seed's
+//! learning phase as a unit (its saved results, the learner's checkpoints and progress file
+//! as the loop's observer, the resume, the progress bar).
 
 mod checkpoints;
 mod evaluation;
@@ -15,10 +17,10 @@ mod tasks;
 #[cfg(test)]
 mod tests;
 
+use checkpoints::{Phase, learning_phase};
 pub use evaluation::{CurveInputs, evaluate_tasks};
 use evaluation::{CurvePoints, Known, evaluate_curve};
 pub use learning::{BasisSnapshot, Snapshots};
-use learning::{Phase, learning_phase};
 #[cfg(test)]
 pub(crate) use tasks::template;
 pub use tasks::{initial_policy, seed_tasks, task_seed};
@@ -295,7 +297,7 @@ pub fn run_shard(
                     progress.phase(&what, experiment.tasks as u64);
                     let clock = Instant::now();
                     let CurvePoints { points, in_bounds, by_task, by_task_in_bounds } =
-                        evaluate_curve(&inputs, &known, progress)?;
+                        evaluate_curve(&inputs, &known, &|| progress.advance(1))?;
                     Ok(SavedCurve {
                         curve: Curve {
                             name: name.clone(),
@@ -425,6 +427,10 @@ pub fn run_shard(
 fn same_bits(a: &[f64], b: &[f64]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
+
+/// Called by the science once per piece of work done (a task trained or evaluated), so that
+/// its runner can report progress; the science itself holds no progress bar.
+pub type Tick<'a> = &'a (dyn Fn() + Sync);
 
 /// The fingerprint of an experiment: its every key, the base seed included. Every state file
 /// of a run records it, and only files of the same fingerprint are resumed from (or, for a file

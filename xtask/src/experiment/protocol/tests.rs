@@ -9,7 +9,7 @@ use records::derive_seed;
 use super::super::config::AlphaKind;
 use super::super::state;
 use super::checkpoints::LearningProgress;
-use super::learning::pretrain;
+use super::checkpoints::pretrain;
 use super::tasks::session_order;
 use super::*;
 
@@ -92,7 +92,7 @@ fn tasks_that_start_where_enac_does_take_its_values_and_change_nothing() {
             }
         };
         let (_, values) =
-            evaluate_tasks(&CurveInputs::new(&experiment, tasks, &starts, seed), &Progress::new()).unwrap();
+            evaluate_tasks(&CurveInputs::new(&experiment, tasks, &starts, seed), &|| ()).unwrap();
         for (t, v) in values.iter().enumerate() {
             let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
             let fresh: Vec<f64> = v.iter().map(|e| e.average_reward).collect();
