@@ -9,7 +9,8 @@
 //! `REPS` batches (default 2) of 48 trajectories of 150 steps of the zero policy with `σ = 0.5`
 //! on task 1 of `SYSTEM` (default `3cp`), bounds lifted, on one thread; it prints the summed
 //! mean average reward (the same digits before and after a change that keeps the bits) and the
-//! throughput.
+//! throughput. `SUMMARIES=scores` or `SUMMARIES=rewards` keeps fewer of the per-trajectory
+//! sums (`Summaries`; the default is `full`), which measures what the sums cost.
 
 use dynamics::Domain;
 use policy_gradient::{Batch, Stream, rollout};
@@ -21,7 +22,12 @@ fn main() {
         Domain::ALL.into_iter().find(|d| d.name() == s).expect("SYSTEM is sm, cp, 3cp, quad, linear or lq")
     });
     let (task, policy) = benches::rollout_workload(domain);
-    let mut batch = Batch::new(48, 150, 0.99);
+    let summaries = match std::env::var("SUMMARIES").as_deref() {
+        Ok("rewards") => policy_gradient::Summaries::Rewards,
+        Ok("scores") => policy_gradient::Summaries::Scores,
+        _ => policy_gradient::Summaries::Full,
+    };
+    let mut batch = Batch::new(48, 150, 0.99).with_summaries(summaries);
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("one thread");
     let mut sum = 0.0;
     let clock = std::time::Instant::now();
