@@ -5,7 +5,7 @@
 use dynamics::Real;
 use dynamics::{AnyTask, Domain, Environment, LANES, Lanes, StepOutcome, TaskScratch, Width};
 use policy_gradient::{
-    Batch, FeatureMap, Features, LinearGaussianPolicy, Stream, TrajectorySummary, rollout,
+    Batch, FeatureMap, Features, LinearGaussianPolicy, RolloutSpec, Stream, TrajectorySummary, rollout,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -265,7 +265,7 @@ fn partial_summaries_keep_the_bits_of_what_they_hold() {
             batch.spec.lockstep = lockstep;
             rollout(&task, &policy, stream, 13, &mut batch).unwrap();
             let mut want = Batch {
-                spec: full.spec.with_summaries(Summaries::Full).with_lockstep(lockstep),
+                spec: RolloutSpec { lockstep, ..full.spec.with_summaries(Summaries::Full) },
                 ..full.clone()
             };
             rollout(&task, &policy, stream, 13, &mut want).unwrap();

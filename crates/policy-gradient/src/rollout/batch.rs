@@ -126,12 +126,6 @@ impl RolloutSpec {
     pub fn with_summaries(self, summaries: Summaries) -> Self {
         Self { summaries, ..self }
     }
-
-    /// In lockstep or not.
-    #[must_use]
-    pub fn with_lockstep(self, lockstep: bool) -> Self {
-        Self { lockstep, ..self }
-    }
 }
 
 /// `N` trajectory summaries of horizon `H`, reused from iteration to iteration: the output of a
