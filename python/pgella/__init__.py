@@ -93,9 +93,6 @@ def estimate(
     return _estimate(method, logged, gamma, ridge)
 
 
-estimate.__doc__ += "\n\n" + (_estimate.__doc__ or "")
-
-
 def rollout(domain, task_seed, theta, sigma, trajectories, horizon=150, seed=0, iteration=0, gamma=0.99):
     """``trajectories`` trajectories of ``horizon`` steps of the linear-Gaussian policy
     ``a = Θᵀ[x − g, 1] + ε`` (``theta`` column-major, exploration ``sigma``) on task
@@ -122,6 +119,8 @@ def _session_from_trajectories(
 
 
 # The Rust method takes the logged batch as one mapping; the Python signature names its parts.
+_session_from_trajectories.__name__ = "session_from_trajectories"
+_session_from_trajectories.__qualname__ = "Learner.session_from_trajectories"
 Learner.session_from_trajectories = _session_from_trajectories
 
 
