@@ -18,7 +18,7 @@
 //! [[variants]]
 //! name = "trained-alpha"
 //! why = "The first author's code."
-//! "learning.alpha" = "trained"     # dotted keys override the experiment's keys
+//! "learning.alpha" = "trained"     # dotted keys (quoted or not) override the experiment's keys
 //!
 //! [[variants]]
 //! name = "balances"
@@ -316,7 +316,12 @@ impl Study {
                 }
             };
             let mut overrides = Vec::new();
-            for (key, value) in entry.overrides {
+            let written: Vec<(String, toml::Value)> = entry
+                .overrides
+                .into_iter()
+                .flat_map(|(key, value)| dotted(&experiment_table, key, value))
+                .collect();
+            for (key, value) in written {
                 if STUDY_KEYS.contains(&key.as_str()) {
                     bail!(
                         "{what}: key `{key}` = {value}: the domain, seed, seeds and tasks belong to the study (every variant runs on the same tasks)"
@@ -382,6 +387,23 @@ fn check_name(name: &str) -> anyhow::Result<()> {
 fn read_table(path: &Path) -> anyhow::Result<toml::Table> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     toml::from_str(&text).with_context(|| format!("in {}", path.display()))
+}
+
+/// An override as dotted keys: `learning.alpha = "trained"` written without quotes is, to TOML,
+/// the table `learning = { alpha = "trained" }`, which is taken apart along the experiment's own
+/// tables into `("learning.alpha", "trained")` (so that it changes that key, not the whole
+/// table). A value whose place in the experiment is not a table (or not there) is kept whole.
+fn dotted(experiment: &toml::Table, key: String, value: toml::Value) -> Vec<(String, toml::Value)> {
+    let mut at = Some(experiment);
+    for part in key.split('.') {
+        at = at.and_then(|t| t.get(part)).and_then(toml::Value::as_table);
+    }
+    match (value, at) {
+        (toml::Value::Table(inner), Some(_)) => {
+            inner.into_iter().flat_map(|(k, v)| dotted(experiment, format!("{key}.{k}"), v)).collect()
+        }
+        (value, _) => vec![(key, value)],
+    }
 }
 
 /// Replaces the value at the dotted `key` of `table`. The key must exist, or be one of the

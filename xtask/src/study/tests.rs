@@ -45,6 +45,18 @@ fn overrides_change_exactly_their_keys() {
     let message = format!("{:#}", with("reinit_tolerence").unwrap_err());
     assert!(message.contains("unknown field `reinit_tolerence`"), "{message}");
     std::fs::remove_dir_all(&dir).unwrap();
+    // A dotted key written without quotes (a table, to TOML) changes its key, not its table.
+    let s = study("[[variants]]\nname = \"v\"\nlearning.passes = 3\npgella.k = 2\n").unwrap();
+    let (v, base) =
+        (&s.variants[0], ValidExperiment::load(&workspace_root().join("experiments/sm.toml")).unwrap());
+    assert_eq!((v.experiment.learning.passes, v.experiment.pgella.k), (3, 2));
+    assert_eq!(v.experiment.learning.trajectories, base.learning.trajectories);
+    let keys: Vec<&str> = v.overrides.iter().map(|(k, _)| k.as_str()).collect();
+    assert_eq!(keys, ["learning.passes", "pgella.k"]);
+    // A table-valued key is still replaced whole where the experiment holds a table there.
+    let s =
+        study("[[variants]]\nname = \"v\"\n\"pgella.first_visit\" = { random = { scale = 0.5 } }\n").unwrap();
+    assert_eq!(s.variants[0].experiment.pgella.first_visit, pgella::FirstVisit::Random { scale: 0.5 });
     // An optional key the base file omits is set all the same.
     let s = study("[[variants]]\nname = \"refit\"\nwhy = \"w\"\n\"evaluation.refit_s\" = true\n").unwrap();
     assert!(s.variants[0].experiment.evaluation.refit_s);
