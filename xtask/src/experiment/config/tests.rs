@@ -239,3 +239,29 @@ fn the_worked_example_of_a_new_option_names_what_the_code_has() {
         "the example shows the serde attributes"
     );
 }
+
+/// State v2's shape is rebuilt only where it can be (docs/history.md): with the library's
+/// defaults for the options v2 did not have, and with the scale 0.1 that v2's files gave an
+/// `initial` first visit, which did not use it.
+#[test]
+fn the_v2_shape_is_rebuilt_only_where_v2_could_have_written_it() {
+    let lq = ValidExperiment::load(&super::super::experiment_path(Domain::Lq)).unwrap();
+    assert_eq!(lq.pgella.first_visit, FirstVisit::Initial);
+    let json = super::v2::json(&lq).unwrap();
+    assert!(json.contains(r#""first_visit":"initial","first_visit_scale":0.1,"#), "{json}");
+    assert!(!json.contains("pgella") && !json.contains("lasso"), "{json}");
+    let sm = ValidExperiment::load(&super::super::experiment_path(Domain::MassSpring)).unwrap();
+    assert!(super::v2::json(&sm).unwrap().contains(r#""first_visit":"random","first_visit_scale":0.1,"#));
+    for edit in [
+        |c: &mut pgella::Config| c.lasso_tolerance = 1e-9,
+        |c: &mut pgella::Config| c.lasso_max_iterations = 7,
+        |c: &mut pgella::Config| c.reinit_tolerance = 0.0,
+    ] {
+        let mut e = sm.clone().into_inner();
+        edit(&mut e.pgella);
+        let e = e.check().unwrap();
+        assert_eq!(super::v2::json(&e), None);
+        let fingerprint = crate::experiment::protocol::fingerprint(&e);
+        assert!(fingerprint.v2.is_none() && !fingerprint.accepts(2, 0));
+    }
+}

@@ -40,7 +40,7 @@ pub(crate) struct LearningProgress {
 pub(crate) struct Checkpoints<'a> {
     checkpoint: PathBuf,
     progress_path: PathBuf,
-    fingerprint: super::super::state::Fingerprint,
+    fingerprint: state::Fingerprint,
     resume: bool,
     sessions: usize,
     progress: &'a Progress,
@@ -127,7 +127,7 @@ pub(crate) struct Phase<'a> {
     pub(crate) initial: &'a [Vec<f64>],
     pub(crate) seed: u64,
     pub(crate) prefix: PathBuf,
-    pub(crate) fingerprint: super::super::state::Fingerprint,
+    pub(crate) fingerprint: state::Fingerprint,
     pub(crate) resume: bool,
     pub(crate) progress: &'a Progress,
 }
