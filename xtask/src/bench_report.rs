@@ -180,6 +180,17 @@ fn ratios(
         .collect()
 }
 
+/// The shares of a rollout's time `all` that its simulation alone (`simulation`) and its draws
+/// alone (`draws`) take, and what is left of it (the policy, the records, the sums and the
+/// bookkeeping), from the three benchmarks' times per batch.
+fn time_shares(all: f64, simulation: f64, draws: f64) -> serde_json::Value {
+    serde_json::json!({
+        "simulation": simulation / all,
+        "draws": draws / all,
+        "rest": 1.0 - (simulation + draws) / all,
+    })
+}
+
 fn slope(points: &[(f64, f64)]) -> Option<f64> {
     if points.len() < 2 {
         return None;
@@ -249,6 +260,8 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         (serde_json::Map::new(), serde_json::Map::new(), serde_json::Map::new(), serde_json::Map::new());
     let (mut portable, mut lockstep_gain, mut utilization) =
         (serde_json::Map::new(), serde_json::Map::new(), serde_json::Map::new());
+    let (mut simulation, mut draws, mut shares) =
+        (serde_json::Map::new(), serde_json::Map::new(), serde_json::Map::new());
     for system in dynamics::Domain::ALL.map(dynamics::Domain::name) {
         let single = get(&ids::id(ids::ROLLOUTS_SINGLE, system));
         let par = get(&ids::id(ids::ROLLOUTS_PARALLEL, system));
@@ -270,6 +283,17 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         }
         if let (Some(a), Some(b)) = (single, par) {
             speedup.insert(system.into(), serde_json::json!(a / b));
+        }
+        let sim = get(&ids::id(ids::ROLLOUTS_SIMULATION, system));
+        let drawn = get(&ids::id(ids::ROLLOUTS_DRAWS, system));
+        if let Some(t) = sim {
+            simulation.insert(system.into(), serde_json::json!(per_batch / (t * 1e-9)));
+        }
+        if let Some(t) = drawn {
+            draws.insert(system.into(), serde_json::json!(per_batch / (t * 1e-9)));
+        }
+        if let (Some(all), Some(sim), Some(drawn)) = (single, sim, drawn) {
+            shares.insert(system.into(), time_shares(all, sim, drawn));
         }
         if let Some(t) = get(&ids::id(ids::DYNAMICS_STEP, system)) {
             let steps = ids::DYNAMICS_STEPS_PER_ITERATION as f64;
@@ -329,6 +353,9 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
             "portable_steps_per_sec": portable,
             "lockstep_speedup": lockstep_gain,
             "lane_utilization": utilization,
+            "simulation_steps_per_sec": simulation,
+            "draws_steps_per_sec": draws,
+            "time_shares": shares,
             "lane_utilization_batch": "50 trajectories of 150 steps of the zero policy (σ = 0.5) on task 1, inside its bounds",
             "reference_cp_steps_per_sec": reference,
             "ratio_to_reference": {
@@ -414,6 +441,28 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         )
         .unwrap();
     }
+    if !shares.is_empty() {
+        writeln!(md, "\nwhere a rollout's time goes (one thread; the same batch's simulation alone, its draws alone, and the rest: policy, records, sums, bookkeeping)\n\n| system | rollout steps/s | simulation alone | share | draws alone | share | the rest |\n| --- | --- | --- | --- | --- | --- | --- |").unwrap();
+        for (system, v) in &shares {
+            let f = |m: &serde_json::Map<String, serde_json::Value>| {
+                m.get(system)
+                    .and_then(serde_json::Value::as_f64)
+                    .map_or("n/a".to_string(), |v| format!("{:.2}M", v / 1e6))
+            };
+            let pct = |key: &str| v[key].as_f64().map_or("n/a".to_string(), |v| format!("{:.0}%", 100.0 * v));
+            writeln!(
+                md,
+                "| {system} | {} | {} | {} | {} | {} | {} |",
+                f(&steps),
+                f(&simulation),
+                pct("simulation"),
+                f(&draws),
+                pct("draws"),
+                pct("rest")
+            )
+            .unwrap();
+        }
+    }
     if let Some(r) = reference {
         let ratio = steps
             .get("cp")
@@ -484,6 +533,15 @@ mod tests {
         assert_eq!(r["sm"], 3.0);
         assert_eq!(r["cp"], 1.5);
         assert!(ratios(&figures, None).is_empty());
+    }
+
+    #[test]
+    fn a_rollouts_time_is_split_into_its_parts() {
+        // 400 µs a batch, of which 160 µs simulating and 40 µs drawing: the rest is half.
+        let v = time_shares(400.0, 160.0, 40.0);
+        assert_eq!(v["simulation"], 0.4);
+        assert_eq!(v["draws"], 0.1);
+        assert_eq!(v["rest"], 0.5);
     }
 
     #[test]
