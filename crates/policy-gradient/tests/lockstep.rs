@@ -5,7 +5,8 @@
 use dynamics::Real;
 use dynamics::{AnyTask, Domain, Environment, LANES, Lanes, StepOutcome, TaskScratch, Width};
 use policy_gradient::{
-    Batch, FeatureMap, Features, LinearGaussianPolicy, RolloutSpec, Stream, TrajectorySummary, rollout,
+    Batch, FeatureMap, Features, LinearGaussianPolicy, RolloutSpec, Stream, Summaries, TrajectorySummary,
+    rollout,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -81,8 +82,19 @@ fn run<E: Environment, F: FeatureMap>(
     lockstep: bool,
     threads: usize,
 ) -> Batch {
+    run_with(task, policy, count, lockstep, threads, Summaries::Full)
+}
+
+fn run_with<E: Environment, F: FeatureMap>(
+    task: &E,
+    policy: &LinearGaussianPolicy<F>,
+    count: usize,
+    lockstep: bool,
+    threads: usize,
+    summaries: Summaries,
+) -> Batch {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-    let mut batch = Batch::new(count, HORIZON, 0.99);
+    let mut batch = Batch::new(count, HORIZON, 0.99).with_summaries(summaries);
     batch.spec.lockstep = lockstep;
     let stream = Stream { seed: 42, task: 3, iteration: 7 };
     pool.install(|| rollout(task, policy, stream, count, &mut batch)).unwrap();
@@ -124,6 +136,20 @@ fn lockstep_is_bit_identical_to_one_trajectory_at_a_time() {
                             bits(b),
                             "{domain}, policy {k}, {count} trajectories, trajectory {i}, {width} lanes, {threads} threads"
                         );
+                    }
+                }
+                // The other summaries: without `Σφφᵀ`, and without any score sum (where the
+                // lanes record nothing).
+                for summaries in [Summaries::Scores, Summaries::Rewards] {
+                    let reference = run_with(&task, &policy, count, false, 1, summaries);
+                    for (width, threads) in [(8, 1), (16, 2)] {
+                        let task = AtWidth { task: &task, lanes: width };
+                        let lanes = run_with(&task, &policy, count, true, threads, summaries);
+                        for (i, (a, b)) in lanes.trajectories.iter().zip(&reference.trajectories).enumerate()
+                        {
+                            let at = format!("{domain}, policy {k}, {count}, trajectory {i}, {width} lanes");
+                            assert_eq!(bits(a), bits(b), "{summaries:?}: {at}");
+                        }
                     }
                 }
                 terminated += reference.trajectories.iter().filter(|t| t.terminated).count();

@@ -3,6 +3,7 @@
 //! a continued trajectory stands, and the dot products of the sums.
 
 use dynamics::{Environment, Lanes};
+use wide::f64x4;
 
 use super::batch::RolloutSpec;
 use super::summarize::Sums;
@@ -82,22 +83,25 @@ pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// [`dot`] of `a` with each of `K` vectors of its length, in one pass: every product is
 /// [`dot`]'s, in [`dot`]'s order (so the same bits), and the `K` sums are independent chains of
 /// additions, which the processor overlaps where one [`dot`] at a time waits on each addition.
+///
+/// The four partial sums of each are one `f64x4`, so that each chunk is one vector multiply
+/// and add per vector: written on `[f64; 4]`s, the compiler vectorized across the `K` sums
+/// instead, in two-lane halves with a shuffle per product, and the sums took 2.5–3 times as
+/// long (docs/performance.md).
 #[inline]
 pub(crate) fn dots<const K: usize>(a: &[f64], b: [&[f64]; K]) -> [f64; K] {
     let (xs, a_tail) = a.as_chunks::<4>();
     let b = b.map(|b| b[..a.len()].as_chunks::<4>());
-    let mut acc = [[0.0; 4]; K];
+    let mut acc = [f64x4::ZERO; K];
     for (c, x) in xs.iter().enumerate() {
+        let x = f64x4::from(*x);
         for k in 0..K {
-            let y = &b[k].0[c];
-            for l in 0..4 {
-                acc[k][l] += x[l] * y[l];
-            }
+            acc[k] += x * f64x4::from(b[k].0[c]);
         }
     }
     std::array::from_fn(|k| {
         let tail: f64 = a_tail.iter().zip(b[k].1).map(|(x, y)| x * y).sum();
-        let acc = acc[k];
+        let acc = acc[k].to_array();
         (acc[0] + acc[2]) + (acc[1] + acc[3]) + tail
     })
 }
