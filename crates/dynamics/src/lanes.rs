@@ -15,6 +15,8 @@
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
+use wide::f64x8;
+
 /// Trajectories stepped together by default: one [`F64x8`] (a system may ask for another
 /// width, [`System::lanes`](crate::System::lanes)).
 pub const LANES: usize = 8;
@@ -156,6 +158,28 @@ impl<const N: usize> Lanes<N> {
         lanewise!(|l| f64::from_bits(self.0[l].to_bits() ^ (mask.0[l] & (1 << 63))))
     }
 
+    /// The lanes where `self` is finite and within `bound` of `center` (`|x − center| ≤ bound`,
+    /// false for NaN), as a bitmask: bit `l` for lane `l`. Eight lanes at a time, one vector
+    /// comparison each (see [`chunked`]). At most 64 lanes.
+    #[inline(always)]
+    #[must_use]
+    pub fn within(self, center: f64, bound: f64) -> u64 {
+        const { assert!(N <= 64, "a bitmask holds at most 64 lanes") };
+        let (chunks, rest) = self.0.as_chunks::<8>();
+        let (c, b) = (f64x8::splat(center), f64x8::splat(bound));
+        let mut mask = 0u64;
+        for (k, v) in chunks.iter().enumerate() {
+            let v = f64x8::from(*v);
+            let inside = (v - c).abs().simd_le(b) & v.is_finite();
+            mask |= u64::from(inside.to_bitmask()) << (8 * k);
+        }
+        for (k, v) in rest.iter().enumerate() {
+            let inside = v.is_finite() & ((v - center).abs() <= bound);
+            mask |= u64::from(inside) << (8 * chunks.len() + k);
+        }
+        mask
+    }
+
     /// The lanewise absolute value.
     #[inline(always)]
     #[must_use]
@@ -171,13 +195,39 @@ impl<const N: usize> Lanes<N> {
     }
 }
 
+/// `op` of `a` and `b` eight lanes at a time as one `wide::f64x8` (one AVX-512 register, two
+/// AVX2 or four SSE2 ones), any remaining lanes one at a time with `scalar`, the same IEEE
+/// operation. Written as a loop over the lanes, the arithmetic vectorized well inside a
+/// derivative but not in the loops over a state's components around it (RK4's stages, the
+/// bounds), where the compiler vectorized across the components instead and gathered each
+/// lane's values one by one (docs/performance.md).
+#[inline(always)]
+fn chunked<const N: usize>(
+    a: Lanes<N>,
+    b: Lanes<N>,
+    op: impl Fn(f64x8, f64x8) -> f64x8,
+    scalar: impl Fn(f64, f64) -> f64,
+) -> Lanes<N> {
+    let mut out = [0.0; N];
+    let (a8, a_rest) = a.0.as_chunks::<8>();
+    let (b8, b_rest) = b.0.as_chunks::<8>();
+    let (o8, o_rest) = out.as_chunks_mut::<8>();
+    for ((o, a), b) in o8.iter_mut().zip(a8).zip(b8) {
+        *o = op(f64x8::from(*a), f64x8::from(*b)).to_array();
+    }
+    for ((o, a), b) in o_rest.iter_mut().zip(a_rest).zip(b_rest) {
+        *o = scalar(*a, *b);
+    }
+    Lanes(out)
+}
+
 macro_rules! binary {
     ($trait:ident, $method:ident, $op:tt) => {
         impl<const N: usize> $trait for Lanes<N> {
             type Output = Self;
             #[inline(always)]
             fn $method(self, rhs: Self) -> Self {
-                lanewise!(|l| self.0[l] $op rhs.0[l])
+                chunked(self, rhs, |a, b| a $op b, |a, b| a $op b)
             }
         }
     };
@@ -202,7 +252,7 @@ impl<const N: usize> Real for Lanes<N> {
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
-        lanewise!(|l| self.0[l].sqrt())
+        chunked(self, self, |a, _| a.sqrt(), |a, _| a.sqrt())
     }
     #[inline(always)]
     fn sincos(self) -> (Self, Self) {
@@ -421,6 +471,47 @@ mod tests {
     /// neighbourhoods (±64 ulps) of every multiple of π/4 up to 64 π and of every threshold of
     /// fdlibm's case analysis, the doubles next to every multiple of π/2 below 2²⁰ π/2, tiny
     /// and subnormal arguments, zeros, infinities and NaN.
+    /// `within` is the one-lane test `x.is_finite() && |x − c| ≤ b` in every lane, on every
+    /// edge: the bound itself, either side of it, ±0, infinities, NaN, and an infinite bound; in
+    /// the eight-lane chunks and in the lanes after them.
+    #[test]
+    fn within_is_the_one_lane_test_in_every_lane() {
+        let (c, b) = (0.5, 2.0);
+        let edges = [
+            2.5,
+            -1.5,
+            2.5f64.next_up(),
+            (-1.5f64).next_down(),
+            0.0,
+            -0.0,
+            7.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..200 {
+            let x: [f64; 16] = std::array::from_fn(|_| edges[rng.random_range(0..edges.len())]);
+            for bound in [b, f64::INFINITY, 0.0] {
+                let one = |v: f64| v.is_finite() && (v - c).abs() <= bound;
+                let want8 = (0..8).fold(0u64, |m, l| m | (u64::from(one(x[l])) << l));
+                assert_eq!(
+                    Lanes::<8>(x[..8].try_into().unwrap()).within(c, bound),
+                    want8,
+                    "{x:?}, bound {bound}"
+                );
+                let want16 = (0..16).fold(0u64, |m, l| m | (u64::from(one(x[l])) << l));
+                assert_eq!(Lanes(x).within(c, bound), want16, "{x:?}, bound {bound}");
+                let want3 = (0..3).fold(0u64, |m, l| m | (u64::from(one(x[l])) << l));
+                assert_eq!(
+                    Lanes::<3>(x[..3].try_into().unwrap()).within(c, bound),
+                    want3,
+                    "{x:?}, bound {bound}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn sincos_matches_libm() {
         let mut rng = ChaCha8Rng::seed_from_u64(1);

@@ -493,13 +493,9 @@ impl<S: System, R: Reward> Environment for Task<S, R> {
         }
         // One vector test of every bound and of finiteness finds the lanes to look at; only
         // those take the one-state test, which names why.
-        let mut inside = [true; N];
-        for (i, v) in x.iter().enumerate() {
-            let (g, b) = (self.goal[i], self.bounds[i]);
-            for l in 0..N {
-                inside[l] &= v.0[l].is_finite() & ((v.0[l] - g).abs() <= b);
-            }
-        }
+        let inside = (x.iter().zip(&self.goal).zip(&self.bounds))
+            .fold(!0u64, |inside, ((v, &g), &b)| inside & v.within(g, b));
+        let inside: [bool; N] = std::array::from_fn(|l| (inside >> l) & 1 == 1);
         if active.iter().chain(&inside).all(|&b| b) && reward.0.iter().all(|r| r.is_finite()) {
             // Every lane stepped and stayed inside (the common case): nothing to undo or name.
             return std::array::from_fn(|l| StepOutcome { reward: reward.0[l], terminated: None });
