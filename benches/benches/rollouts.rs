@@ -8,13 +8,13 @@
 //!   learner's rollouts run, so the timing holds no hand-off of the batch to the pool.
 //! * `rollouts/portable/<system>`: the same on one thread, one trajectory at a time (the
 //!   portable path, `spec.lockstep = false`, with the same bits).
-//! * `rollouts/simulation/<system>` and `rollouts/draws/<system>`: two parts of
-//!   `rollouts/single` alone, so that the report can say where a rollout's time goes: its
-//!   simulation (the same trajectories' initial states and actions, drawn beforehand and
-//!   replayed through the same lockstep steps, the batch's last trajectories one at a time as
-//!   the rollout takes them) and its standard normal draws (each trajectory's stream seeded and
-//!   drawn from as often as the rollout draws). What is left is the policy, the records, the
-//!   sums and the bookkeeping.
+//! * `rollouts/parts/<system>/{rollout,simulation,draws}`: one batch of `rollouts/single` and
+//!   two of its parts alone, back to back, so that the report can say where a rollout's time
+//!   goes: its simulation (the same trajectories' initial states and actions, drawn beforehand
+//!   and replayed through the same lockstep steps, the batch's last trajectories one at a time
+//!   as the rollout takes them) and its standard normal draws (each trajectory's stream seeded
+//!   and drawn from as often as the rollout draws). What is left is the policy, the records,
+//!   the sums and the bookkeeping. Only the systems that step in lockstep.
 //! * `rollouts/reference/cp`: a plain hand-written RK4 loop of the same cart-pole equations on
 //!   stack arrays, with a fixed linear feedback and no noise, no features, no score and no
 //!   bookkeeping: the ceiling the full rollout is measured against.
@@ -22,8 +22,9 @@
 //!   batch (eNAC: the column-scaled QR least squares).
 
 use benches::ids::{
-    REFERENCE_SYSTEM, ROLLOUT_HORIZON as HORIZON, ROLLOUT_TRAJECTORIES as TRAJECTORIES, ROLLOUTS_DRAWS,
-    ROLLOUTS_PARALLEL, ROLLOUTS_PORTABLE, ROLLOUTS_REFERENCE, ROLLOUTS_SIMULATION, ROLLOUTS_SINGLE,
+    PART_DRAWS, PART_ROLLOUT, PART_SIMULATION, REFERENCE_SYSTEM, ROLLOUT_HORIZON as HORIZON,
+    ROLLOUT_TRAJECTORIES as TRAJECTORIES, ROLLOUTS_PARALLEL, ROLLOUTS_PARTS, ROLLOUTS_PORTABLE,
+    ROLLOUTS_REFERENCE, ROLLOUTS_SINGLE,
 };
 use benches::{criterion_config, rollout_workload};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
@@ -143,30 +144,37 @@ impl Replay {
     }
 }
 
-/// `rollouts/simulation` and `rollouts/draws` (module docs).
+/// `rollouts/parts` (module docs): per system, the whole rollout, its simulation alone and its
+/// draws alone, back to back, so that the three are measured within seconds of each other on a
+/// machine whose speed drifts.
 fn bench_parts(c: &mut Criterion) {
-    let mut group = c.benchmark_group(ROLLOUTS_SIMULATION);
+    let mut group = c.benchmark_group(ROLLOUTS_PARTS);
     group.throughput(Throughput::Elements((TRAJECTORIES * HORIZON) as u64));
+    let single = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
     for domain in Domain::ALL {
         let (task, policy) = rollout_workload(domain);
         // As `rollout` decides: an environment with process noise steps one at a time.
         if !(task.lockstep() && task.disturbance_dim() == 0) {
             continue;
         }
+        let part = |name: &str| BenchmarkId::from_parameter(format!("{}/{name}", domain.name()));
+        let mut batch = Batch::new(TRAJECTORIES, HORIZON, 0.99);
+        group.bench_function(part(PART_ROLLOUT), |b| {
+            single.install(|| {
+                b.iter(|| {
+                    rollout(&task, &policy, STREAM, TRAJECTORIES, &mut batch).unwrap();
+                    std::hint::black_box(batch.mean_average_reward())
+                });
+            });
+        });
         let replay = Replay::new(&task, &policy);
-        group.bench_function(BenchmarkId::from_parameter(domain.name()), |b| match task.lanes() {
+        group.bench_function(part(PART_SIMULATION), |b| match task.lanes() {
             16 => b.iter(|| std::hint::black_box(replay.simulate::<16>(&task))),
             _ => b.iter(|| std::hint::black_box(replay.simulate::<8>(&task))),
         });
-    }
-    group.finish();
-    let mut group = c.benchmark_group(ROLLOUTS_DRAWS);
-    group.throughput(Throughput::Elements((TRAJECTORIES * HORIZON) as u64));
-    for domain in Domain::ALL {
-        let (task, _) = rollout_workload(domain);
-        // The start's draws, then each step's action noise and process noise.
-        let per_trajectory = task.state_dim() + HORIZON * (task.action_dim() + task.disturbance_dim());
-        group.bench_function(BenchmarkId::from_parameter(domain.name()), |b| {
+        // The start's draws, then each step's action noise.
+        let per_trajectory = task.state_dim() + HORIZON * task.action_dim();
+        group.bench_function(part(PART_DRAWS), |b| {
             b.iter(|| {
                 let mut total = 0.0;
                 for t in 0..TRAJECTORIES {

@@ -13,13 +13,18 @@ pub const ROLLOUTS_SINGLE: &str = "rollouts/single";
 pub const ROLLOUTS_PARALLEL: &str = "rollouts/parallel";
 /// The same batch on one thread, one trajectory at a time.
 pub const ROLLOUTS_PORTABLE: &str = "rollouts/portable";
-/// [`ROLLOUTS_SINGLE`]'s simulation alone: the same trajectories' steps (their initial states
-/// and actions replayed, drawn beforehand), in lockstep as the rollout steps them, with no
-/// policy, draws, records or sums.
-pub const ROLLOUTS_SIMULATION: &str = "rollouts/simulation";
-/// [`ROLLOUTS_SINGLE`]'s standard normal draws alone: every trajectory's stream seeded and drawn
-/// from as often as its rollout draws.
-pub const ROLLOUTS_DRAWS: &str = "rollouts/draws";
+/// A batch of [`ROLLOUTS_SINGLE`] and two of its parts alone, back to back; parameter
+/// `{system}/{part}`, the part one of [`PART_ROLLOUT`], [`PART_SIMULATION`] and [`PART_DRAWS`].
+pub const ROLLOUTS_PARTS: &str = "rollouts/parts";
+/// The whole rollout of the batch.
+pub const PART_ROLLOUT: &str = "rollout";
+/// Its simulation alone: the same trajectories' steps (their initial states and actions
+/// replayed, drawn beforehand), in lockstep as the rollout steps them, with no policy, draws,
+/// records or sums.
+pub const PART_SIMULATION: &str = "simulation";
+/// Its standard normal draws alone: every trajectory's stream seeded and drawn from as often as
+/// its rollout draws.
+pub const PART_DRAWS: &str = "draws";
 /// The scalar reference loop (RK4 of the cart-pole on stack arrays, fixed feedback, no noise).
 pub const ROLLOUTS_REFERENCE: &str = "rollouts/reference";
 /// The reference loop's system: its only parameter.

@@ -207,9 +207,14 @@ fn slope(points: &[(f64, f64)]) -> Option<f64> {
 
 pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
     let root = workspace();
+    let target = target_dir(&root)?;
     if !args.no_run {
         let mut cmd = std::process::Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
         cmd.current_dir(&root).args(["bench", "-p", "benches", "--benches"]);
+        // Criterion writes under `CARGO_TARGET_DIR` taken relative to the benchmark's own
+        // directory (`benches/`), cargo relative to the workspace: an absolute path makes them
+        // the same directory, the one read below.
+        cmd.env("CARGO_TARGET_DIR", &target);
         if args.quick {
             // The cells the report's figures use, with criterion's shortest settings.
             cmd.args(["--", "--warm-up-time", "0.1", "--measurement-time", "0.3", ids::QUICK_FILTER]);
@@ -217,7 +222,6 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         let status = cmd.status().context("running cargo bench")?;
         anyhow::ensure!(status.success(), "cargo bench failed");
     }
-    let target = target_dir(&root)?;
     let criterion = target.join("criterion");
     let results = read_results(&criterion)?;
     anyhow::ensure!(
@@ -284,16 +288,19 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         if let (Some(a), Some(b)) = (single, par) {
             speedup.insert(system.into(), serde_json::json!(a / b));
         }
-        let sim = get(&ids::id(ids::ROLLOUTS_SIMULATION, system));
-        let drawn = get(&ids::id(ids::ROLLOUTS_DRAWS, system));
+        let part = |name: &str| get(&ids::id(ids::ROLLOUTS_PARTS, &format!("{system}/{name}")));
+        let (whole, sim, drawn) =
+            (part(ids::PART_ROLLOUT), part(ids::PART_SIMULATION), part(ids::PART_DRAWS));
         if let Some(t) = sim {
             simulation.insert(system.into(), serde_json::json!(per_batch / (t * 1e-9)));
         }
         if let Some(t) = drawn {
             draws.insert(system.into(), serde_json::json!(per_batch / (t * 1e-9)));
         }
-        if let (Some(all), Some(sim), Some(drawn)) = (single, sim, drawn) {
-            shares.insert(system.into(), time_shares(all, sim, drawn));
+        if let (Some(all), Some(sim), Some(drawn)) = (whole, sim, drawn) {
+            let mut split = time_shares(all, sim, drawn);
+            split["rollout_steps_per_sec"] = serde_json::json!(per_batch / (all * 1e-9));
+            shares.insert(system.into(), split);
         }
         if let Some(t) = get(&ids::id(ids::DYNAMICS_STEP, system)) {
             let steps = ids::DYNAMICS_STEPS_PER_ITERATION as f64;
@@ -442,23 +449,28 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         .unwrap();
     }
     if !shares.is_empty() {
-        writeln!(md, "\nwhere a rollout's time goes (one thread; the same batch's simulation alone, its draws alone, and the rest: policy, records, sums, bookkeeping)\n\n| system | rollout steps/s | simulation alone | share | draws alone | share | the rest |\n| --- | --- | --- | --- | --- | --- | --- |").unwrap();
+        writeln!(md, "\nwhere a rollout's time goes (one thread; a batch, its simulation alone and its draws alone, back to back; the rest is the policy, the records, the sums and the bookkeeping)\n\n| system | rollout steps/s | simulation alone | share | draws alone | share | the rest |\n| --- | --- | --- | --- | --- | --- | --- |").unwrap();
         for (system, v) in &shares {
+            let rate = |x: Option<f64>| x.map_or("n/a".to_string(), |v| format!("{:.2}M", v / 1e6));
             let f = |m: &serde_json::Map<String, serde_json::Value>| {
-                m.get(system)
-                    .and_then(serde_json::Value::as_f64)
-                    .map_or("n/a".to_string(), |v| format!("{:.2}M", v / 1e6))
+                rate(m.get(system).and_then(serde_json::Value::as_f64))
             };
             let pct = |key: &str| v[key].as_f64().map_or("n/a".to_string(), |v| format!("{:.0}%", 100.0 * v));
+            // Parts that add up to more than their whole measured something else than the
+            // rollout (a faster spell of the machine, or code compiled differently): flagged.
+            let rest = if v["rest"].as_f64().is_some_and(|r| r < 0.0) {
+                format!("{} (the parts exceed the whole)", pct("rest"))
+            } else {
+                pct("rest")
+            };
             writeln!(
                 md,
-                "| {system} | {} | {} | {} | {} | {} | {} |",
-                f(&steps),
+                "| {system} | {} | {} | {} | {} | {} | {rest} |",
+                rate(v["rollout_steps_per_sec"].as_f64()),
                 f(&simulation),
                 pct("simulation"),
                 f(&draws),
                 pct("draws"),
-                pct("rest")
             )
             .unwrap();
         }
