@@ -467,10 +467,6 @@ mod tests {
         }
     }
 
-    /// Bit-identical to libm: uniform arguments at every scale up to 2²⁰ π/2 and beyond, the
-    /// neighbourhoods (±64 ulps) of every multiple of π/4 up to 64 π and of every threshold of
-    /// fdlibm's case analysis, the doubles next to every multiple of π/2 below 2²⁰ π/2, tiny
-    /// and subnormal arguments, zeros, infinities and NaN.
     /// `within` is the one-lane test `x.is_finite() && |x − c| ≤ b` in every lane, on every
     /// edge: the bound itself, either side of it, ±0, infinities, NaN, and an infinite bound; in
     /// the eight-lane chunks and in the lanes after them.
@@ -512,6 +508,10 @@ mod tests {
         }
     }
 
+    /// Bit-identical to libm: uniform arguments at every scale up to 2²⁰ π/2 and beyond, the
+    /// neighbourhoods (±64 ulps) of every multiple of π/4 up to 64 π and of every threshold of
+    /// fdlibm's case analysis, the doubles next to every multiple of π/2 below 2²⁰ π/2, tiny
+    /// and subnormal arguments, zeros, infinities and NaN.
     #[test]
     fn sincos_matches_libm() {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
