@@ -191,6 +191,22 @@ fn time_shares(all: f64, simulation: f64, draws: f64) -> serde_json::Value {
     })
 }
 
+fn percent(v: Option<f64>) -> String {
+    v.map_or("n/a".to_string(), |v| format!("{:.0}%", 100.0 * v))
+}
+
+/// The "rest" cell of a [`time_shares`] split. Parts that add up to more than their whole
+/// measured something else than the rollout (a faster spell of the machine, or code compiled
+/// differently), and say so.
+fn rest_cell(split: &serde_json::Value) -> String {
+    let rest = split["rest"].as_f64();
+    if rest.is_some_and(|r| r < 0.0) {
+        format!("{} (the parts exceed the whole)", percent(rest))
+    } else {
+        percent(rest)
+    }
+}
+
 fn slope(points: &[(f64, f64)]) -> Option<f64> {
     if points.len() < 2 {
         return None;
@@ -455,22 +471,16 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
             let f = |m: &serde_json::Map<String, serde_json::Value>| {
                 rate(m.get(system).and_then(serde_json::Value::as_f64))
             };
-            let pct = |key: &str| v[key].as_f64().map_or("n/a".to_string(), |v| format!("{:.0}%", 100.0 * v));
-            // Parts that add up to more than their whole measured something else than the
-            // rollout (a faster spell of the machine, or code compiled differently): flagged.
-            let rest = if v["rest"].as_f64().is_some_and(|r| r < 0.0) {
-                format!("{} (the parts exceed the whole)", pct("rest"))
-            } else {
-                pct("rest")
-            };
+            let pct = |key: &str| percent(v[key].as_f64());
             writeln!(
                 md,
-                "| {system} | {} | {} | {} | {} | {} | {rest} |",
+                "| {system} | {} | {} | {} | {} | {} | {} |",
                 rate(v["rollout_steps_per_sec"].as_f64()),
                 f(&simulation),
                 pct("simulation"),
                 f(&draws),
                 pct("draws"),
+                rest_cell(v)
             )
             .unwrap();
         }
@@ -554,6 +564,10 @@ mod tests {
         assert_eq!(v["simulation"], 0.4);
         assert_eq!(v["draws"], 0.1);
         assert_eq!(v["rest"], 0.5);
+        assert_eq!(rest_cell(&v), "50%");
+        // Parts timed in a faster spell than their whole: flagged, not printed as a share.
+        let over = time_shares(400.0, 500.0, 40.0);
+        assert_eq!(rest_cell(&over), "-35% (the parts exceed the whole)");
     }
 
     #[test]
