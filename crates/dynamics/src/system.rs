@@ -95,10 +95,7 @@ pub(crate) fn names(names: &[&str]) -> Vec<String> {
 /// `Rk4<f64>` for one state, `Rk4<Lanes<N>>` for `N` in lockstep.
 #[derive(Debug, Clone)]
 pub struct Rk4<T = f64> {
-    k1: Vec<T>,
-    k2: Vec<T>,
-    k3: Vec<T>,
-    k4: Vec<T>,
+    k: [Vec<T>; 4],
     tmp: Vec<T>,
 }
 
@@ -106,13 +103,20 @@ impl<T: Real> Rk4<T> {
     /// Scratch for states of dimension `state_dim`.
     pub fn new(state_dim: usize) -> Self {
         let z = vec![T::splat(0.0); state_dim];
-        Self { k1: z.clone(), k2: z.clone(), k3: z.clone(), k4: z.clone(), tmp: z }
+        Self { k: [z.clone(), z.clone(), z.clone(), z.clone()], tmp: z }
     }
 
     /// Advances `x` by one classical fourth-order Runge–Kutta step of length `dt`, holding `u`
     /// constant over the step (zero-order hold). Allocates nothing (unless the system's
     /// [`System::derivative_lanes`] is the default). The same operations in the same order
     /// for `f64` and for each lane of `Lanes<N>`.
+    ///
+    /// The four stages are one loop around one evaluation of the derivative, so that the
+    /// compiler inlines the derivative once (it did not inline four calls in a row). Inlined,
+    /// the coefficients that depend only on the system's parameters are computed once per step
+    /// rather than at every stage, and the call's stack frame goes: the three-link cart-pole
+    /// executes 11% fewer instructions. Four inlined copies ran slower than the calls
+    /// (docs/performance.md).
     ///
     /// # Panics
     /// If `x` does not have the dimension this scratch was made for.
@@ -122,21 +126,21 @@ impl<T: Real> Rk4<T> {
         let n = x.len();
         assert!(n == self.tmp.len(), "Rk4 scratch is for dimension {}, state has {n}", self.tmp.len());
         let (half, whole, sixth, two) = (T::splat(0.5 * dt), T::splat(dt), T::splat(dt / 6.0), T::splat(2.0));
-        T::derivative(system, x, u, &mut self.k1);
-        for i in 0..n {
-            self.tmp[i] = x[i] + half * self.k1[i];
+        let Self { k, tmp } = self;
+        for s in 0..4 {
+            // The first stage evaluates at `x`, the others at `tmp`.
+            let at: &[T] = if s == 0 { x } else { tmp };
+            T::derivative(system, at, u, &mut k[s]);
+            // The next stage's state: `x + h/2 k₁`, `x + h/2 k₂`, `x + h k₃`.
+            if let Some(&step) = [half, half, whole].get(s) {
+                for i in 0..n {
+                    tmp[i] = x[i] + step * k[s][i];
+                }
+            }
         }
-        T::derivative(system, &self.tmp, u, &mut self.k2);
+        let [k1, k2, k3, k4] = &*k;
         for i in 0..n {
-            self.tmp[i] = x[i] + half * self.k2[i];
-        }
-        T::derivative(system, &self.tmp, u, &mut self.k3);
-        for i in 0..n {
-            self.tmp[i] = x[i] + whole * self.k3[i];
-        }
-        T::derivative(system, &self.tmp, u, &mut self.k4);
-        for i in 0..n {
-            x[i] = x[i] + sixth * (self.k1[i] + two * self.k2[i] + two * self.k3[i] + self.k4[i]);
+            x[i] = x[i] + sixth * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
         }
     }
 }
