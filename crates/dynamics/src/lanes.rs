@@ -305,10 +305,23 @@ fn below<const N: usize>(a: Lanes<N>, t: f64) -> Mask<N> {
     Mask::from_lanes(|l| a.0[l] < t)
 }
 
-/// Whether `|x|`'s high word equals `high`, lanewise.
-#[inline(always)]
-fn high_is<const N: usize>(ax: Lanes<N>, high: u64) -> Mask<N> {
-    below(ax, f64::from_bits(high << 32)).not().and(below(ax, above(high)))
+/// fdlibm's high-word tests on `|x|` (never negative, so its bits order as its values; NaN
+/// and the infinities have a high word above every threshold): `ix == high` and `ix ≤ high`.
+struct HighWord<const N: usize>([u64; N]);
+
+impl<const N: usize> HighWord<N> {
+    #[inline(always)]
+    fn of(ax: Lanes<N>) -> Self {
+        Self(each!(0, |l| ax.0[l].to_bits() >> 32))
+    }
+    #[inline(always)]
+    fn is(&self, high: u64) -> Mask<N> {
+        Mask::from_lanes(|l| self.0[l] == high)
+    }
+    #[inline(always)]
+    fn at_most(&self, high: u64) -> Mask<N> {
+        Mask::from_lanes(|l| self.0[l] <= high)
+    }
 }
 
 /// fdlibm's test `ex − ey > gap` on the biased exponents of `|x|` and of a reduced argument,
@@ -372,18 +385,19 @@ pub fn sincos_lanes<const N: usize>(x: Lanes<N>) -> (Lanes<N>, Lanes<N>) {
     }
     // fdlibm's direct reductions by ±1…±4 quadrants for |x| ≲ 9π/4, except next to a
     // multiple of π/2, where its medium case (up to three rounds) is taken.
-    let near_multiple = (high_is(ax, 0x3ff9_21fb).or(high_is(ax, 0x4009_21fb)))
-        .or(high_is(ax, 0x4012_d97c).or(high_is(ax, 0x4019_21fb)));
+    let ix = HighWord::of(ax);
+    let near_multiple =
+        (ix.is(0x3ff9_21fb).or(ix.is(0x4009_21fb))).or(ix.is(0x4012_d97c).or(ix.is(0x4019_21fb)));
     let quadrants = Lanes::select(
-        below(ax, above(0x4002_d97c)),
+        ix.at_most(0x4002_d97c),
         splat(1.0),
         Lanes::select(
-            below(ax, above(0x400f_6a7a)),
+            ix.at_most(0x400f_6a7a),
             splat(2.0),
-            Lanes::select(below(ax, above(0x4015_fdbc)), splat(3.0), splat(4.0)),
+            Lanes::select(ix.at_most(0x4015_fdbc), splat(3.0), splat(4.0)),
         ),
     );
-    let direct = near_multiple.not().and(below(ax, above(0x401c_463b)));
+    let direct = near_multiple.not().and(ix.at_most(0x401c_463b));
     let rounded = (x * splat(INV_PIO2) + splat(TO_INT)) - splat(TO_INT);
     let f_n = Lanes::select(direct, quadrants.copysign(x), rounded);
     // The first round (the direct cases are exactly this round with f_n = ±1…±4), then the
@@ -417,7 +431,7 @@ pub fn sincos_lanes<const N: usize>(x: Lanes<N>) -> (Lanes<N>, Lanes<N>) {
         Lanes::select(swap, c, s).negate_where(Mask(each!(0, |l| ((quadrant[l] >> 1) & 1).wrapping_neg())));
     let cos = Lanes::select(swap, s, c)
         .negate_where(Mask(each!(0, |l| (((quadrant[l] + 1) >> 1) & 1).wrapping_neg())));
-    let medium = below(ax, above(0x4139_21fa)); // unset for NaN
+    let medium = ix.at_most(0x4139_21fa); // unset for NaN
     if medium.all() { (sin, cos) } else { large(x, medium, sin, cos) }
 }
 
