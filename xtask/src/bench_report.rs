@@ -48,8 +48,16 @@ fn target_dir_of(mut metadata: std::process::Command) -> anyhow::Result<PathBuf>
     Ok(PathBuf::from(dir))
 }
 
-/// Mean time in nanoseconds of every benchmark, by its full id.
-fn read_results(dir: &Path) -> anyhow::Result<BTreeMap<String, f64>> {
+/// One benchmark's result: its mean time in nanoseconds, and when criterion wrote it (its
+/// `estimates.json`'s modification time).
+#[derive(Debug, Clone, Copy)]
+struct Measured {
+    mean_ns: f64,
+    written: std::time::SystemTime,
+}
+
+/// Every benchmark's result, by its full id.
+fn read_results(dir: &Path) -> anyhow::Result<BTreeMap<String, Measured>> {
     let mut out = BTreeMap::new();
     let mut stack = vec![dir.to_path_buf()];
     while let Some(d) = stack.pop() {
@@ -60,12 +68,13 @@ fn read_results(dir: &Path) -> anyhow::Result<BTreeMap<String, f64>> {
                 if path.file_name().is_some_and(|n| n == "new") {
                     let bench: serde_json::Value =
                         serde_json::from_str(&std::fs::read_to_string(path.join("benchmark.json"))?)?;
-                    let est: serde_json::Value =
-                        serde_json::from_str(&std::fs::read_to_string(path.join("estimates.json"))?)?;
-                    if let (Some(id), Some(mean)) =
+                    let estimates = path.join("estimates.json");
+                    let est: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&estimates)?)?;
+                    let written = std::fs::metadata(&estimates)?.modified()?;
+                    if let (Some(id), Some(mean_ns)) =
                         (bench["full_id"].as_str(), est["mean"]["point_estimate"].as_f64())
                     {
-                        out.insert(id.to_string(), mean);
+                        out.insert(id.to_string(), Measured { mean_ns, written });
                     }
                 } else {
                     stack.push(path);
@@ -74,6 +83,31 @@ fn read_results(dir: &Path) -> anyhow::Result<BTreeMap<String, f64>> {
         }
     }
     Ok(out)
+}
+
+/// How much earlier than the newest result a result may be written and still count as of the
+/// same run: a full run of the benchmarks takes about ten minutes.
+const SAME_RUN: std::time::Duration = std::time::Duration::from_secs(3600);
+
+/// The results written more than [`SAME_RUN`] before the newest, by id: left by an earlier run,
+/// where this one measured only some benchmarks (a filter, `--quick`) or `--no-run` read what
+/// was there. Their figures sit beside this run's in the report, measured on another day or by
+/// another build.
+fn earlier_results(results: &BTreeMap<String, Measured>) -> Vec<String> {
+    let Some(newest) = results.values().map(|m| m.written).max() else { return Vec::new() };
+    results
+        .iter()
+        .filter(|(_, m)| newest.duration_since(m.written).is_ok_and(|gap| gap > SAME_RUN))
+        .map(|(id, _)| id.clone())
+        .collect()
+}
+
+/// The groups of `ids` (their first two components, `rollouts/parallel`), for a short line.
+fn groups(ids: &[String]) -> Vec<String> {
+    let mut out: Vec<String> =
+        ids.iter().map(|id| id.split('/').take(2).collect::<Vec<_>>().join("/")).collect();
+    out.dedup();
+    out
 }
 
 /// The share of lane-steps that simulate a trajectory in its domain, on a batch like a
@@ -245,7 +279,8 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         "no criterion results in {}: run without --no-run",
         criterion.display()
     );
-    let get = |id: &str| results.get(id).copied();
+    let earlier = earlier_results(&results);
+    let get = |id: &str| results.get(id).map(|m| m.mean_ns);
 
     // The revisit update's exponents (the O(k²d³) path: m = 1, the update path chosen by the
     // cost model from k ≥ 32 on; also reported for the always-update crossover group).
@@ -354,7 +389,7 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
             k.starts_with(&format!("{}/", ids::BASIS_TASKS))
                 || k.starts_with(&format!("{}/", ids::PGELLA_SESSION))
         })
-        .map(|(k, v)| (k.clone(), *v))
+        .map(|(k, v)| (k.clone(), v.mean_ns))
         .collect();
     let machine = machine();
     let report = serde_json::json!({
@@ -390,6 +425,7 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         },
         "cost_vs_tasks_ns": tasks,
         "session": sessions,
+        "earlier_results": earlier,
     });
     let out = target.join("bench-report.json");
     write_atomic(&out, serde_json::to_string_pretty(&report)?.as_bytes())?;
@@ -509,6 +545,15 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
     for (id, v) in &tasks {
         writeln!(md, "{id}: {:.1} µs", v / 1e3).unwrap();
     }
+    if !earlier.is_empty() {
+        writeln!(
+            md,
+            "\n{} of these results were written over an hour before the newest, by an earlier run (rerun them to compare them with the rest): {}",
+            earlier.len(),
+            groups(&earlier).join(", ")
+        )
+        .unwrap();
+    }
     println!("{md}");
     eprintln!("wrote {}", out.display());
     Ok(())
@@ -568,6 +613,38 @@ mod tests {
         // Parts timed in a faster spell than their whole: flagged, not printed as a share.
         let over = time_shares(400.0, 500.0, 40.0);
         assert_eq!(rest_cell(&over), "-35% (the parts exceed the whole)");
+    }
+
+    /// A result written two hours before the newest is named as an earlier run's; one five
+    /// minutes before it is of the same run.
+    #[test]
+    fn results_of_an_earlier_run_are_named() {
+        use std::time::{Duration, SystemTime};
+        let dir = std::env::temp_dir().join(format!("pgella-bench-earlier-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let write = |id: &str, mean: f64, age: Duration| {
+            let new = dir.join(id).join("new");
+            std::fs::create_dir_all(&new).unwrap();
+            std::fs::write(new.join("benchmark.json"), serde_json::json!({ "full_id": id }).to_string())
+                .unwrap();
+            let estimates = new.join("estimates.json");
+            let body = serde_json::json!({ "mean": { "point_estimate": mean } });
+            std::fs::write(&estimates, body.to_string()).unwrap();
+            let file = std::fs::File::options().write(true).open(&estimates).unwrap();
+            file.set_modified(SystemTime::now() - age).unwrap();
+        };
+        write("rollouts/single/sm", 250e3, Duration::ZERO);
+        write("rollouts/single/cp", 400e3, Duration::from_secs(300));
+        write("rollouts/parallel/sm", 150e3, Duration::from_secs(7200));
+        write("rollouts/parallel/cp", 260e3, Duration::from_secs(7300));
+        let results = read_results(&dir).unwrap();
+        assert_eq!(results.len(), 4);
+        assert_eq!(results["rollouts/single/cp"].mean_ns, 400e3);
+        let earlier = earlier_results(&results);
+        assert_eq!(earlier, ["rollouts/parallel/cp", "rollouts/parallel/sm"]);
+        assert_eq!(groups(&earlier), ["rollouts/parallel"]);
+        assert!(earlier_results(&BTreeMap::new()).is_empty());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
