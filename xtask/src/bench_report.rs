@@ -70,7 +70,9 @@ fn read_results(dir: &Path) -> anyhow::Result<BTreeMap<String, Measured>> {
                         serde_json::from_str(&std::fs::read_to_string(path.join("benchmark.json"))?)?;
                     let estimates = path.join("estimates.json");
                     let est: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&estimates)?)?;
-                    let written = std::fs::metadata(&estimates)?.modified()?;
+                    let written = std::fs::metadata(&estimates)
+                        .and_then(|m| m.modified())
+                        .with_context(|| format!("reading when {} was written", estimates.display()))?;
                     if let (Some(id), Some(mean_ns)) =
                         (bench["full_id"].as_str(), est["mean"]["point_estimate"].as_f64())
                     {
