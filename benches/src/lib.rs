@@ -68,7 +68,7 @@ pub fn experiment_settings(domain: dynamics::Domain) -> Settings {
     assert_eq!(key("base", "step").as_str(), Some("kl"), "{path}: the session benchmark takes KL steps");
     Settings {
         trajectories: int("learning", "trajectories"),
-        k: int("learning", "k"),
+        k: int("pgella", "k"),
         sigma: key("policy", "sigma").as_array().expect("an array").iter().map(float).collect(),
         epsilon: float(key("base", "step_size")),
     }
@@ -107,4 +107,18 @@ pub fn criterion_config(samples: usize) -> Criterion {
         .sample_size(samples)
         .warm_up_time(Duration::from_millis(300))
         .measurement_time(Duration::from_secs(1))
+}
+
+#[cfg(test)]
+mod tests {
+    /// Every domain's experiment file has the keys the session benchmark reads (a key that
+    /// moves in the files must move here too, or the full `bench-report` stops at `pgella`).
+    #[test]
+    fn every_experiment_file_gives_the_session_settings() {
+        for domain in dynamics::Domain::ALL {
+            let settings = super::experiment_settings(domain);
+            assert!(settings.trajectories > 0 && settings.k > 0 && settings.epsilon > 0.0, "{settings:?}");
+            assert!(!settings.sigma.is_empty(), "{}: no sigma", domain.name());
+        }
+    }
 }
