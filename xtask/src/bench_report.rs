@@ -2,7 +2,8 @@
 //! condenses them into `<target dir>/bench-report.json` (the target directory cargo reports, so `CARGO_TARGET_DIR` is honoured) and a Markdown table: the basis update's
 //! log-log exponents in `k` and `d`, its speedups over the dense refactor, and simulation speed.
 
-use std::collections::BTreeMap;
+use std::cell::RefCell;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -91,15 +92,18 @@ fn read_results(dir: &Path) -> anyhow::Result<BTreeMap<String, Measured>> {
 /// same run: a full run of the benchmarks takes about ten minutes.
 const SAME_RUN: std::time::Duration = std::time::Duration::from_secs(3600);
 
-/// The results written more than [`SAME_RUN`] before the newest, by id: left by an earlier run,
-/// where this one measured only some benchmarks (a filter, `--quick`) or `--no-run` read what
-/// was there. Their figures sit beside this run's in the report, measured on another day or by
-/// another build.
-fn earlier_results(results: &BTreeMap<String, Measured>) -> Vec<String> {
+/// The results the report `read` that were written more than [`SAME_RUN`] before the newest,
+/// by id: left by an earlier run, where this one measured only some benchmarks (a filter,
+/// `--quick`) or `--no-run` read what was there. Their figures sit beside this run's in the
+/// report, measured on another day or by another build. Results the report does not read (a
+/// benchmark since renamed or removed leaves its directory behind) are not named.
+fn earlier_results(results: &BTreeMap<String, Measured>, read: &BTreeSet<String>) -> Vec<String> {
     let Some(newest) = results.values().map(|m| m.written).max() else { return Vec::new() };
     results
         .iter()
-        .filter(|(_, m)| newest.duration_since(m.written).is_ok_and(|gap| gap > SAME_RUN))
+        .filter(|(id, m)| {
+            read.contains(*id) && newest.duration_since(m.written).is_ok_and(|gap| gap > SAME_RUN)
+        })
         .map(|(id, _)| id.clone())
         .collect()
 }
@@ -281,8 +285,12 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         "no criterion results in {}: run without --no-run",
         criterion.display()
     );
-    let earlier = earlier_results(&results);
-    let get = |id: &str| results.get(id).map(|m| m.mean_ns);
+    // Every id the report reads, for `earlier_results`.
+    let read = RefCell::new(BTreeSet::new());
+    let get = |id: &str| {
+        read.borrow_mut().insert(id.to_owned());
+        results.get(id).map(|m| m.mean_ns)
+    };
 
     // The revisit update's exponents (the O(k²d³) path: m = 1, the update path chosen by the
     // cost model from k ≥ 32 on; also reported for the always-update crossover group).
@@ -393,6 +401,8 @@ pub fn run(args: &BenchReportArgs) -> anyhow::Result<()> {
         })
         .map(|(k, v)| (k.clone(), v.mean_ns))
         .collect();
+    read.borrow_mut().extend(tasks.keys().cloned());
+    let earlier = earlier_results(&results, &read.borrow());
     let machine = machine();
     let report = serde_json::json!({
         "machine": machine,
@@ -618,7 +628,7 @@ mod tests {
     }
 
     /// A result written two hours before the newest is named as an earlier run's; one five
-    /// minutes before it is of the same run.
+    /// minutes before it is of the same run; one the report does not read is not named.
     #[test]
     fn results_of_an_earlier_run_are_named() {
         use std::time::{Duration, SystemTime};
@@ -639,13 +649,16 @@ mod tests {
         write("rollouts/single/cp", 400e3, Duration::from_secs(300));
         write("rollouts/parallel/sm", 150e3, Duration::from_secs(7200));
         write("rollouts/parallel/cp", 260e3, Duration::from_secs(7300));
+        // A benchmark since renamed: its old result stays on disk, and the report reads none.
+        write("rollouts/draws/cp", 40e3, Duration::from_secs(7400));
         let results = read_results(&dir).unwrap();
-        assert_eq!(results.len(), 4);
+        assert_eq!(results.len(), 5);
         assert_eq!(results["rollouts/single/cp"].mean_ns, 400e3);
-        let earlier = earlier_results(&results);
+        let read: BTreeSet<String> = results.keys().filter(|id| !id.contains("draws")).cloned().collect();
+        let earlier = earlier_results(&results, &read);
         assert_eq!(earlier, ["rollouts/parallel/cp", "rollouts/parallel/sm"]);
         assert_eq!(groups(&earlier), ["rollouts/parallel"]);
-        assert!(earlier_results(&BTreeMap::new()).is_empty());
+        assert!(earlier_results(&BTreeMap::new(), &read).is_empty());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
