@@ -306,7 +306,8 @@ fn below<const N: usize>(a: Lanes<N>, t: f64) -> Mask<N> {
 }
 
 /// fdlibm's high-word tests on `|x|` (never negative, so its bits order as its values; NaN
-/// and the infinities have a high word above every threshold): `ix == high` and `ix ≤ high`.
+/// and the infinities have a high word above every threshold): `ix == high`, `ix & 0xfffff ==
+/// low` and `ix ≤ high`.
 struct HighWord<const N: usize>([u64; N]);
 
 impl<const N: usize> HighWord<N> {
@@ -317,6 +318,11 @@ impl<const N: usize> HighWord<N> {
     #[inline(always)]
     fn is(&self, high: u64) -> Mask<N> {
         Mask::from_lanes(|l| self.0[l] == high)
+    }
+    /// The high word's low 20 bits (the mantissa's top) are `low`.
+    #[inline(always)]
+    fn low_bits_are(&self, low: u64) -> Mask<N> {
+        Mask::from_lanes(|l| self.0[l] & 0xf_ffff == low)
     }
     #[inline(always)]
     fn at_most(&self, high: u64) -> Mask<N> {
@@ -386,8 +392,9 @@ pub fn sincos_lanes<const N: usize>(x: Lanes<N>) -> (Lanes<N>, Lanes<N>) {
     // fdlibm's direct reductions by ±1…±4 quadrants for |x| ≲ 9π/4, except next to a
     // multiple of π/2, where its medium case (up to three rounds) is taken.
     let ix = HighWord::of(ax);
-    let near_multiple =
-        (ix.is(0x3ff9_21fb).or(ix.is(0x4009_21fb))).or(ix.is(0x4012_d97c).or(ix.is(0x4019_21fb)));
+    // fdlibm's `(ix & 0xfffff) == 0x921fb` (π/2, π and 2π, and high words below π/4 that
+    // the small lanes ignore) and `ix == 0x4012d97c` (3π/2).
+    let near_multiple = ix.low_bits_are(0x921fb).or(ix.is(0x4012_d97c));
     let quadrants = Lanes::select(
         ix.at_most(0x4002_d97c),
         splat(1.0),
@@ -398,17 +405,22 @@ pub fn sincos_lanes<const N: usize>(x: Lanes<N>) -> (Lanes<N>, Lanes<N>) {
         ),
     );
     let direct = near_multiple.not().and(ix.at_most(0x401c_463b));
-    let rounded = (x * splat(INV_PIO2) + splat(TO_INT)) - splat(TO_INT);
-    let f_n = Lanes::select(direct, quadrants.copysign(x), rounded);
+    let direct_f_n = quadrants.copysign(x);
     // The first round (the direct cases are exactly this round with f_n = ±1…±4), then the
-    // second and the third, each kept only where fdlibm takes it.
-    let r1 = x - f_n * splat(PIO2_1);
-    let w1 = f_n * splat(PIO2_1T);
-    let y01 = r1 - w1;
-    let (r, w, y0) = if direct.all() {
-        // Every lane reduced directly (|x| ≲ 9π/4 away from multiples of π/2): one round.
-        (r1, w1, y01)
+    // second and the third, each kept only where fdlibm takes it. Every lane reduced directly
+    // (|x| ≲ 9π/4 away from multiples of π/2, the common case) takes one round and is inside
+    // the medium range, so neither the rounded quotient nor the range is looked at.
+    let first = |f_n: Lanes<N>| {
+        let r1 = x - f_n * splat(PIO2_1);
+        let w1 = f_n * splat(PIO2_1T);
+        (r1, w1, r1 - w1)
+    };
+    let (f_n, (r, w, y0), medium) = if direct.all() {
+        (direct_f_n, first(direct_f_n), None)
     } else {
+        let rounded = (x * splat(INV_PIO2) + splat(TO_INT)) - splat(TO_INT);
+        let f_n = Lanes::select(direct, direct_f_n, rounded);
+        let (r1, w1, y01) = first(f_n);
         let r2 = r1 - f_n * splat(PIO2_2);
         let w2 = f_n * splat(PIO2_2T) - ((r1 - r2) - f_n * splat(PIO2_2));
         let y02 = r2 - w2;
@@ -419,7 +431,8 @@ pub fn sincos_lanes<const N: usize>(x: Lanes<N>) -> (Lanes<N>, Lanes<N>) {
         let third = second.and(exponent_gap_exceeds(ax, y02, 49));
         let pick =
             |a: Lanes<N>, b: Lanes<N>, c: Lanes<N>| Lanes::select(third, c, Lanes::select(second, b, a));
-        (pick(r1, r2, r3), pick(w1, w2, w3), pick(y01, y02, y03))
+        let medium = ix.at_most(0x4139_21fa); // unset for NaN
+        (f_n, (pick(r1, r2, r3), pick(w1, w2, w3), pick(y01, y02, y03)), Some(medium))
     };
     let y1 = Lanes::select(small, splat(0.0), (r - y0) - w);
     let y0 = Lanes::select(small, x, y0);
@@ -431,8 +444,10 @@ pub fn sincos_lanes<const N: usize>(x: Lanes<N>) -> (Lanes<N>, Lanes<N>) {
         Lanes::select(swap, c, s).negate_where(Mask(each!(0, |l| ((quadrant[l] >> 1) & 1).wrapping_neg())));
     let cos = Lanes::select(swap, s, c)
         .negate_where(Mask(each!(0, |l| (((quadrant[l] + 1) >> 1) & 1).wrapping_neg())));
-    let medium = ix.at_most(0x4139_21fa); // unset for NaN
-    if medium.all() { (sin, cos) } else { large(x, medium, sin, cos) }
+    match medium {
+        Some(medium) if !medium.all() => large(x, medium, sin, cos),
+        _ => (sin, cos),
+    }
 }
 
 /// libm's own `sincos` in the lanes outside `medium` (beyond `2²⁰ π/2`, or not finite).
