@@ -275,6 +275,25 @@ macro_rules! dispatch {
     };
 }
 
+/// One system's lockstep step, compiled as a function of its own for each system and width.
+/// Inlined together into [`AnyTask`]'s dispatch, the six systems' steps shared one function's
+/// registers and stack frame, so that a change to one system's code moved the others' spills:
+/// speeding up the cart-pole's `sincos` slowed the linear system by a quarter on AVX-512
+/// (docs/performance.md). The call costs one per step of all the lanes.
+#[inline(never)]
+fn step_lanes_apart<E: Environment, const N: usize>(
+    task: &E,
+    x: &mut [Lanes<N>],
+    a: &[Lanes<N>],
+    active: [bool; N],
+    scratch: &mut E::Scratch,
+) -> [StepOutcome; N]
+where
+    Lanes<N>: crate::task::Width,
+{
+    task.step_lanes(x, a, active, scratch)
+}
+
 impl AnyTask {
     /// The time step.
     pub fn dt(&self) -> f64 {
@@ -405,7 +424,7 @@ impl Environment for AnyTask {
     where
         Lanes<N>: crate::task::Width,
     {
-        dispatch!(self, t => t.step_lanes(x, a, active, scratch))
+        dispatch!(self, t => step_lanes_apart(t, x, a, active, scratch))
     }
     #[inline]
     fn worst_reward(&self) -> f64 {
