@@ -92,18 +92,16 @@ fn read_results(dir: &Path) -> anyhow::Result<BTreeMap<String, Measured>> {
 /// same run: a full run of the benchmarks takes about ten minutes.
 const SAME_RUN: std::time::Duration = std::time::Duration::from_secs(3600);
 
-/// The results the report `read` that were written more than [`SAME_RUN`] before the newest,
-/// by id: left by an earlier run, where this one measured only some benchmarks (a filter,
+/// The results the report `read` that were written more than [`SAME_RUN`] before the newest of
+/// them, by id: left by an earlier run, where this one measured only some benchmarks (a filter,
 /// `--quick`) or `--no-run` read what was there. Their figures sit beside this run's in the
 /// report, measured on another day or by another build. Results the report does not read (a
 /// benchmark since renamed or removed leaves its directory behind) are not named.
 fn earlier_results(results: &BTreeMap<String, Measured>, read: &BTreeSet<String>) -> Vec<String> {
-    let Some(newest) = results.values().map(|m| m.written).max() else { return Vec::new() };
-    results
-        .iter()
-        .filter(|(id, m)| {
-            read.contains(*id) && newest.duration_since(m.written).is_ok_and(|gap| gap > SAME_RUN)
-        })
+    let read_ones = || results.iter().filter(|(id, _)| read.contains(*id));
+    let Some(newest) = read_ones().map(|(_, m)| m.written).max() else { return Vec::new() };
+    read_ones()
+        .filter(|(_, m)| newest.duration_since(m.written).is_ok_and(|gap| gap > SAME_RUN))
         .map(|(id, _)| id.clone())
         .collect()
 }
@@ -628,7 +626,8 @@ mod tests {
     }
 
     /// A result written two hours before the newest is named as an earlier run's; one five
-    /// minutes before it is of the same run; one the report does not read is not named.
+    /// minutes before it is of the same run; one the report does not read is not named, nor
+    /// counts as the newest.
     #[test]
     fn results_of_an_earlier_run_are_named() {
         use std::time::{Duration, SystemTime};
@@ -659,6 +658,11 @@ mod tests {
         assert_eq!(earlier, ["rollouts/parallel/cp", "rollouts/parallel/sm"]);
         assert_eq!(groups(&earlier), ["rollouts/parallel"]);
         assert!(earlier_results(&BTreeMap::new(), &read).is_empty());
+        // Read alone, the two of the earlier run are of one run: a newer result the report does
+        // not read makes neither of them earlier.
+        let parallel: BTreeSet<String> =
+            results.keys().filter(|id| id.contains("parallel")).cloned().collect();
+        assert!(earlier_results(&results, &parallel).is_empty());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
