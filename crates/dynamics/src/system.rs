@@ -113,10 +113,10 @@ impl<T: Real> Rk4<T> {
     ///
     /// The four stages are one loop around one evaluation of the derivative, so that the
     /// compiler inlines the derivative once (it did not inline four calls in a row). Inlined,
-    /// the coefficients that depend only on the system's parameters are computed once per step
-    /// rather than at every stage, and the call's stack frame goes: the three-link cart-pole
-    /// executes 11% fewer instructions. Four inlined copies ran slower than the calls
-    /// (docs/performance.md).
+    /// the coefficients that depend only on the system's parameters are computed outside the
+    /// stages (the compiler hoists them out of the rollout's steps too), and the call's stack
+    /// frame goes: the three-link cart-pole executes 11% fewer instructions. Four inlined
+    /// copies ran slower than the calls (docs/performance.md).
     ///
     /// # Panics
     /// If `x` does not have the dimension this scratch was made for.
