@@ -160,7 +160,7 @@ impl<const N: usize> Lanes<N> {
 
     /// The lanes where `self` is finite and within `bound` of `center` (`|x − center| ≤ bound`,
     /// false for NaN), as a bitmask: bit `l` for lane `l`. Eight lanes at a time, one vector
-    /// comparison each (see [`chunked`]). At most 64 lanes.
+    /// comparison each (as the arithmetic is, in `chunked`). At most 64 lanes.
     #[inline(always)]
     #[must_use]
     pub fn within(self, center: f64, bound: f64) -> u64 {
