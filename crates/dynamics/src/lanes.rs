@@ -15,7 +15,7 @@
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
-use wide::f64x8;
+use wide::{f64x8, i64x8, u64x8};
 
 /// Trajectories stepped together by default: one [`F64x8`] (a system may ask for another
 /// width, [`System::lanes`](crate::System::lanes)).
@@ -97,6 +97,31 @@ macro_rules! each {
     }};
 }
 
+/// Lanes `8k … 8k + 7` of `v`.
+#[inline(always)]
+fn eight<T: Copy, const N: usize>(v: &[T; N], k: usize) -> [T; 8] {
+    v.as_chunks::<8>().0[k]
+}
+
+/// `chunk(k)` for each eight lanes `8k … 8k + 7` (one `wide` vector), `lane(l)` for any
+/// remaining lanes one at a time.
+#[inline(always)]
+fn by_eights<T: Copy + Default, const N: usize>(
+    chunk: impl Fn(usize) -> [T; 8],
+    lane: impl Fn(usize) -> T,
+) -> [T; N] {
+    let mut out = [T::default(); N];
+    let (o8, rest) = out.as_chunks_mut::<8>();
+    let done = 8 * o8.len();
+    for (k, o) in o8.iter_mut().enumerate() {
+        *o = chunk(k);
+    }
+    for (i, o) in rest.iter_mut().enumerate() {
+        *o = lane(done + i);
+    }
+    out
+}
+
 /// `Lanes` of `e(l)` for every lane `l`.
 macro_rules! lanewise {
     (|$l:ident| $e:expr) => {
@@ -104,17 +129,20 @@ macro_rules! lanewise {
     };
 }
 
-/// A lane mask: all ones where a condition holds, zero elsewhere, so that selecting is
-/// bitwise arithmetic and never a branch.
+/// A lane mask: all ones where a condition holds, zero elsewhere, so that selecting is a
+/// blend and never a branch. Every mask is made here, from comparisons and their bitwise
+/// combinations, so each lane is all ones or all zeros: a blend reads only a lane's sign bit
+/// where the bitwise selection of the lanes beyond the last whole eight reads every bit, and
+/// both agree on such lanes.
+///
+/// The masks are compared and combined eight lanes at a time as `wide` vectors: built from
+/// `bool`s lane by lane, the compiler packed each eight-lane mask into one narrow vector and
+/// unpacked it again for every select, which on AVX2 cost the three-link cart-pole 4% of its
+/// instructions (docs/performance.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Mask<const N: usize>(pub [u64; N]);
+pub(crate) struct Mask<const N: usize>([u64; N]);
 
 impl<const N: usize> Mask<N> {
-    /// The mask of `condition(l)` for each lane.
-    #[inline(always)]
-    fn from_lanes(condition: impl Fn(usize) -> bool) -> Self {
-        Self(each!(0, |l| u64::from(condition(l)).wrapping_neg()))
-    }
     #[inline(always)]
     fn and(self, other: Self) -> Self {
         Self(each!(0, |l| self.0[l] & other.0[l]))
@@ -130,7 +158,8 @@ impl<const N: usize> Mask<N> {
     /// Whether every lane is set.
     #[inline(always)]
     fn all(self) -> bool {
-        self.0.iter().fold(!0, |acc, m| acc & m) == !0
+        let (eights, rest) = self.0.as_chunks::<8>();
+        eights.iter().all(|m| f64x8::from_bits(u64x8::from(*m)).all()) && rest.iter().all(|&m| m == !0)
     }
 }
 
@@ -142,12 +171,17 @@ impl<const N: usize> Lanes<N> {
         lanewise!(|l| f(l))
     }
 
-    /// Lane `l` of `if_true` where `mask` is set, of `if_false` elsewhere.
+    /// Lane `l` of `if_true` where `mask` is set, of `if_false` elsewhere, eight lanes at a
+    /// time as one `wide` select (a blend).
     #[inline(always)]
     #[must_use]
-    pub fn select(mask: Mask<N>, if_true: Self, if_false: Self) -> Self {
-        lanewise!(|l| f64::from_bits(
-            (mask.0[l] & if_true.0[l].to_bits()) | (!mask.0[l] & if_false.0[l].to_bits())
+    pub(crate) fn select(mask: Mask<N>, if_true: Self, if_false: Self) -> Self {
+        Lanes(by_eights(
+            |k| {
+                let m = f64x8::from_bits(u64x8::from(eight(&mask.0, k)));
+                m.select(f64x8::from(eight(&if_true.0, k)), f64x8::from(eight(&if_false.0, k))).to_array()
+            },
+            |l| f64::from_bits((mask.0[l] & if_true.0[l].to_bits()) | (!mask.0[l] & if_false.0[l].to_bits())),
         ))
     }
 
@@ -302,7 +336,10 @@ const fn above(high: u64) -> f64 {
 /// Lanewise `a < t`.
 #[inline(always)]
 fn below<const N: usize>(a: Lanes<N>, t: f64) -> Mask<N> {
-    Mask::from_lanes(|l| a.0[l] < t)
+    Mask(by_eights(
+        |k| f64x8::from(eight(&a.0, k)).simd_lt(f64x8::splat(t)).to_bits().to_array(),
+        |l| u64::from(a.0[l] < t).wrapping_neg(),
+    ))
 }
 
 /// fdlibm's high-word tests on `|x|` (never negative, so its bits order as its values; NaN
@@ -317,16 +354,34 @@ impl<const N: usize> HighWord<N> {
     }
     #[inline(always)]
     fn is(&self, high: u64) -> Mask<N> {
-        Mask::from_lanes(|l| self.0[l] == high)
+        Mask(by_eights(
+            |k| u64x8::from(eight(&self.0, k)).simd_eq(u64x8::splat(high)).to_array(),
+            |l| u64::from(self.0[l] == high).wrapping_neg(),
+        ))
     }
     /// The high word's low 20 bits (the mantissa's top) are `low`.
     #[inline(always)]
     fn low_bits_are(&self, low: u64) -> Mask<N> {
-        Mask::from_lanes(|l| self.0[l] & 0xf_ffff == low)
+        Mask(by_eights(
+            |k| {
+                (u64x8::from(eight(&self.0, k)) & u64x8::splat(0xf_ffff))
+                    .simd_eq(u64x8::splat(low))
+                    .to_array()
+            },
+            |l| u64::from(self.0[l] & 0xf_ffff == low).wrapping_neg(),
+        ))
     }
+    /// `ix ≤ high` (as signed integers: a high word is below 2³²).
     #[inline(always)]
     fn at_most(&self, high: u64) -> Mask<N> {
-        Mask::from_lanes(|l| self.0[l] <= high)
+        Mask(by_eights(
+            |k| {
+                let above =
+                    u64x8::from(eight(&self.0, k)).cast_signed().simd_gt(i64x8::splat(high.cast_signed()));
+                (!above).cast_unsigned().to_array()
+            },
+            |l| u64::from(self.0[l] <= high).wrapping_neg(),
+        ))
     }
 }
 
@@ -342,13 +397,14 @@ fn exponent_gap_exceeds<const N: usize>(ax: Lanes<N>, y: Lanes<N>, gap: i64) -> 
 }
 
 /// fdlibm's kernels on the reduced argument `y0 + y1`: `k_sin` (with `iy = 0` where the
-/// argument was not reduced, 1 elsewhere) and `k_cos`; `x` itself where it is tiny.
+/// argument was not reduced, the lanes of `small`, 1 elsewhere; `None` where no lane was
+/// reduced) and `k_cos`; `x` itself where it is tiny.
 #[inline(always)]
 fn kernels<const N: usize>(
     x: Lanes<N>,
     y0: Lanes<N>,
     y1: Lanes<N>,
-    small: Mask<N>,
+    small: Option<Mask<N>>,
     tiny: Mask<N>,
 ) -> (Lanes<N>, Lanes<N>) {
     let splat = Lanes::<N>::splat;
@@ -356,11 +412,13 @@ fn kernels<const N: usize>(
     let zz = z * z;
     let rs = splat(S2) + z * (splat(S3) + z * splat(S4)) + z * zz * (splat(S5) + z * splat(S6));
     let vv = z * y0;
-    let s = Lanes::select(
-        small,
-        y0 + vv * (splat(S1) + z * rs),
-        y0 - ((z * (splat(0.5) * y1 - vv * rs) - y1) - vv * splat(S1)),
-    );
+    let unreduced = y0 + vv * (splat(S1) + z * rs);
+    let s = match small {
+        None => unreduced,
+        Some(small) => {
+            Lanes::select(small, unreduced, y0 - ((z * (splat(0.5) * y1 - vv * rs) - y1) - vv * splat(S1)))
+        }
+    };
     let rc = z * (splat(C1) + z * (splat(C2) + z * splat(C3)))
         + zz * zz * (splat(C4) + z * (splat(C5) + z * splat(C6)));
     let hz = splat(0.5) * z;
@@ -387,7 +445,7 @@ pub fn sincos_lanes<const N: usize>(x: Lanes<N>) -> (Lanes<N>, Lanes<N>) {
     let tiny = below(ax, f64::from_bits(0x3e46_a09e << 32));
     if small.all() {
         // Every lane below π/4 (a pendulum near upright): the kernels alone, as in libm.
-        return kernels(x, x, splat(0.0), small, tiny);
+        return kernels(x, x, splat(0.0), None, tiny);
     }
     // fdlibm's direct reductions by ±1…±4 quadrants for |x| ≲ 9π/4, except next to a
     // multiple of π/2, where its medium case (up to three rounds) is taken.
@@ -437,7 +495,7 @@ pub fn sincos_lanes<const N: usize>(x: Lanes<N>) -> (Lanes<N>, Lanes<N>) {
     let y1 = Lanes::select(small, splat(0.0), (r - y0) - w);
     let y0 = Lanes::select(small, x, y0);
     let quadrant: [u64; N] = each!(0, |l| (f_n.0[l] + TO_INT).to_bits() & 3 & !small.0[l]);
-    let (s, c) = kernels(x, y0, y1, small, tiny);
+    let (s, c) = kernels(x, y0, y1, Some(small), tiny);
     // Quadrants 0…3: (s, c), (c, −s), (−s, −c), (−c, s).
     let swap = Mask(each!(0, |l| (quadrant[l] & 1).wrapping_neg()));
     let sin =
@@ -599,5 +657,9 @@ mod tests {
         // meets other neighbours in its vector.
         values.rotate_left(5);
         check::<16>(&values);
+        // Twelve: one vector of eight and four lanes one at a time (the masks' and selects'
+        // path for lanes beyond the last whole eight).
+        values.rotate_left(3);
+        check::<12>(&values);
     }
 }
