@@ -139,6 +139,8 @@ impl<T: Real> Rk4<T> {
             }
         }
         let [k1, k2, k3, k4] = &*k;
+        // Sliced to `n` first, so that the loop's indices need no bounds checks.
+        let (k1, k2, k3, k4) = (&k1[..n], &k2[..n], &k3[..n], &k4[..n]);
         for i in 0..n {
             x[i] = x[i] + sixth * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
         }
