@@ -131,9 +131,9 @@ macro_rules! lanewise {
 
 /// A lane mask: all ones where a condition holds, zero elsewhere, so that selecting is a
 /// blend and never a branch. Every mask is made here, from comparisons and their bitwise
-/// combinations, so each lane is all ones or all zeros: a blend reads only a lane's sign bit
-/// where the bitwise selection of the lanes beyond the last whole eight reads every bit, and
-/// both agree on such lanes.
+/// combinations, so each lane is all ones or all zeros: a blend reads only a lane's sign bit,
+/// a bitwise selection (of the lanes beyond the last whole eight, or in `wide` without SSE4.1)
+/// every bit, and on such masks the two agree.
 ///
 /// The masks are compared and combined eight lanes at a time as `wide` vectors: built from
 /// `bool`s lane by lane, the compiler packed each eight-lane mask into one narrow vector and
