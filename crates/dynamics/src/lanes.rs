@@ -193,8 +193,8 @@ impl<const N: usize> Lanes<N> {
     }
 
     /// The lanes where `self` is finite and within `bound` of `center` (`|x − center| ≤ bound`,
-    /// false for NaN), as a bitmask: bit `l` for lane `l`. Eight lanes at a time, one vector
-    /// comparison each (as the arithmetic is, in `chunked`). At most 64 lanes.
+    /// false for NaN), as a bitmask: bit `l` for lane `l`. Eight lanes at a time, two vector
+    /// comparisons each (as the arithmetic is, in `chunked`). At most 64 lanes.
     #[inline(always)]
     #[must_use]
     pub fn within(self, center: f64, bound: f64) -> u64 {
@@ -204,7 +204,9 @@ impl<const N: usize> Lanes<N> {
         let mut mask = 0u64;
         for (k, v) in chunks.iter().enumerate() {
             let v = f64x8::from(*v);
-            let inside = (v - c).abs().simd_le(b) & v.is_finite();
+            // Finite as `|v| < ∞` (false for NaN): one comparison, where `is_finite` takes four
+            // integer operations.
+            let inside = (v - c).abs().simd_le(b) & v.abs().simd_lt(f64x8::splat(f64::INFINITY));
             mask |= u64::from(inside.to_bitmask()) << (8 * k);
         }
         for (k, v) in rest.iter().enumerate() {
