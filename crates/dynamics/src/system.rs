@@ -125,25 +125,68 @@ impl<T: Real> Rk4<T> {
     pub fn step<S: System + ?Sized>(&mut self, system: &S, x: &mut [T], u: &[T], dt: f64) {
         let n = x.len();
         assert!(n == self.tmp.len(), "Rk4 scratch is for dimension {}, state has {n}", self.tmp.len());
-        let (half, whole, sixth, two) = (T::splat(0.5 * dt), T::splat(dt), T::splat(dt / 6.0), T::splat(2.0));
-        let Self { k, tmp } = self;
-        for s in 0..4 {
-            // The first stage evaluates at `x`, the others at `tmp`.
-            let at: &[T] = if s == 0 { x } else { tmp };
-            T::derivative(system, at, u, &mut k[s]);
-            // The next stage's state: `x + h/2 k₁`, `x + h/2 k₂`, `x + h k₃`.
-            if let Some(&step) = [half, half, whole].get(s) {
-                for i in 0..n {
-                    tmp[i] = x[i] + step * k[s][i];
-                }
+        // The crate's systems state their dimension as a constant, so after inlining one arm
+        // remains. In the arms of a known dimension the stages are arrays of that length:
+        // their loops unroll and their indices need no bounds checks (AVX2: SM and the
+        // quadrotor 4%, CP 2% and the linear oscillators 15% fewer instructions;
+        // docs/performance.md). The three-link cart-pole (eight) takes the general arm: with an
+        // arm of its own it executed 13% more. Every arm does the same operations in the same
+        // order.
+        match system.state_dim() {
+            2 if n == 2 => self.fixed::<S, 2>(system, x, u, dt),
+            4 if n == 4 => self.fixed::<S, 4>(system, x, u, dt),
+            6 if n == 6 => self.fixed::<S, 6>(system, x, u, dt),
+            _ => stages(system, x, u, dt, &mut self.k, &mut self.tmp),
+        }
+    }
+
+    /// [`Rk4::step`] for states of dimension `P` (`x.len() == P`), with the scratch as arrays.
+    #[inline]
+    fn fixed<S: System + ?Sized, const P: usize>(&mut self, system: &S, x: &mut [T], u: &[T], dt: f64) {
+        fn array<T, const P: usize>(v: &mut [T]) -> &mut [T; P] {
+            v.try_into().expect("the scratch has the state's dimension")
+        }
+        let Self { k: [k1, k2, k3, k4], tmp } = self;
+        let mut k: [&mut [T; P]; 4] = [array(k1), array(k2), array(k3), array(k4)];
+        stages(system, x, u, dt, &mut k, &mut array::<T, P>(tmp));
+    }
+}
+
+/// The four stages of [`Rk4::step`] and its final sum, into `x`; `k` and `tmp` are the state's
+/// length.
+///
+/// Inlined always: with two callers, marked only `#[inline]`, it cost the three-link cart-pole
+/// 19% more instructions.
+#[allow(clippy::inline_always)]
+#[inline(always)]
+fn stages<T: Real, S: System + ?Sized, K: AsRef<[T]> + AsMut<[T]>>(
+    system: &S,
+    x: &mut [T],
+    u: &[T],
+    dt: f64,
+    k: &mut [K; 4],
+    tmp: &mut K,
+) {
+    let n = x.len();
+    let tmp = &mut tmp.as_mut()[..n];
+    let (half, whole, sixth, two) = (T::splat(0.5 * dt), T::splat(dt), T::splat(dt / 6.0), T::splat(2.0));
+    for s in 0..4 {
+        // The first stage evaluates at `x`, the others at `tmp`.
+        let at: &[T] = if s == 0 { x } else { tmp };
+        T::derivative(system, at, u, k[s].as_mut());
+        // The next stage's state: `x + h/2 k₁`, `x + h/2 k₂`, `x + h k₃`.
+        if let Some(&step) = [half, half, whole].get(s) {
+            let ks = k[s].as_ref();
+            for i in 0..n {
+                tmp[i] = x[i] + step * ks[i];
             }
         }
-        let [k1, k2, k3, k4] = &*k;
-        // Sliced to `n` first, so that the loop's indices need no bounds checks.
-        let (k1, k2, k3, k4) = (&k1[..n], &k2[..n], &k3[..n], &k4[..n]);
-        for i in 0..n {
-            x[i] = x[i] + sixth * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
-        }
+    }
+    let [k1, k2, k3, k4] = &*k;
+    // Sliced to `n` first, so that the loop's indices need no bounds checks.
+    let (k1, k2, k3, k4) = (&k1.as_ref()[..n], &k2.as_ref()[..n], &k3.as_ref()[..n], &k4.as_ref()[..n]);
+    for i in 0..n {
+        x[i] = x[i] + sixth * (k1[i] + two * k2[i] + two * k3[i] + k4[i]);
     }
 }
 
@@ -164,5 +207,58 @@ impl<const N: usize> Derivative for Lanes<N> {
     #[inline]
     fn derivative<S: System + ?Sized>(system: &S, x: &[Self], u: &[Self], dx: &mut [Self]) {
         system.derivative_lanes(x, u, dx);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+
+    /// One step of `system` from `x` by [`Rk4::step`] (the arm of the system's dimension) and by
+    /// the general arm, as bits.
+    fn both_arms<T: Real, S: System>(system: &S, x: &[T], u: &[T]) -> (Vec<T>, Vec<T>) {
+        let mut rk4 = Rk4::new(x.len());
+        let (mut by_step, mut general) = (x.to_vec(), x.to_vec());
+        rk4.step(system, &mut by_step, u, 0.02);
+        stages(system, &mut general, u, 0.02, &mut rk4.k, &mut rk4.tmp);
+        (by_step, general)
+    }
+
+    /// The arms of a known dimension give the general arm's bits, for one state and for eight
+    /// in lockstep, on every system that takes one (dimensions 2, 4 and 6).
+    fn arms_agree<S: System>(system: &S) {
+        let (p, m) = (system.state_dim(), system.action_dim());
+        let mut rng = ChaCha8Rng::seed_from_u64(p as u64);
+        let mut draw =
+            |k: usize, scale: f64| -> Vec<f64> { (0..k).map(|_| rng.random_range(-scale..scale)).collect() };
+        for _ in 0..200 {
+            let (x, u) = (draw(p, 3.0), draw(m, 10.0));
+            let (a, b) = both_arms(system, &x, &u);
+            assert_eq!(
+                a.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                b.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+            );
+            let lanes =
+                |k: usize, scale: f64, draw: &mut dyn FnMut(usize, f64) -> Vec<f64>| -> Vec<Lanes<8>> {
+                    let columns: Vec<Vec<f64>> = (0..8).map(|_| draw(k, scale)).collect();
+                    (0..k).map(|i| Lanes::from_fn(|l| columns[l][i])).collect()
+                };
+            let (x, u) = (lanes(p, 3.0, &mut draw), lanes(m, 10.0, &mut draw));
+            let (a, b) = both_arms(system, &x, &u);
+            for (a, b) in a.iter().zip(&b) {
+                assert_eq!(a.0.map(f64::to_bits), b.0.map(f64::to_bits));
+            }
+        }
+    }
+
+    #[test]
+    fn the_arms_of_a_known_dimension_give_the_general_bits() {
+        arms_agree(&crate::mass_spring::MassSpringRanges::default().sample(1).expect("valid").system);
+        arms_agree(&crate::cart_pole::CartPoleRanges::default().sample(1).expect("valid").system);
+        arms_agree(&crate::quadrotor::QuadrotorRanges::default().sample(1).expect("valid").system);
+        arms_agree(&crate::linear::LinearSystem::sample_oscillator(1).system);
     }
 }
