@@ -10,14 +10,47 @@ use super::summarize::Sums;
 use crate::policy::LinearGaussianPolicy;
 
 /// One trajectory's record (features and score weights per step, one row per component),
-/// from which its sums are formed once it ends.
-pub(crate) struct Record {
+/// from which its sums are formed once it ends; `Record<Vec<f64>>` may hold several (one per
+/// lane, [`Record::lane_mut`]).
+pub(crate) struct Record<S = Vec<f64>> {
     /// `φ_h[i]` at `i·H + h`.
-    pub(crate) features: Vec<f64>,
+    pub(crate) features: S,
     /// `ε_hj/σ_j` at `j·H + h`.
-    pub(crate) weights: Vec<f64>,
+    pub(crate) weights: S,
     /// `γ^h ε_hj/σ_j` at `j·H + h`.
-    pub(crate) discounted_weights: Vec<f64>,
+    pub(crate) discounted_weights: S,
+}
+
+impl Record {
+    /// `lanes` records of `n` features and `m` actions over `horizon` steps, one after another
+    /// in each buffer, so that a lockstep step writes every lane's values through one slice.
+    pub(crate) fn zeros(lanes: usize, n: usize, m: usize, horizon: usize) -> Self {
+        Self {
+            features: vec![0.0; lanes * n * horizon],
+            weights: vec![0.0; lanes * m * horizon],
+            discounted_weights: vec![0.0; lanes * m * horizon],
+        }
+    }
+
+    /// Record `l` of those of [`Record::zeros`] with `n` features and `m` actions.
+    pub(crate) fn lane(&self, l: usize, n: usize, m: usize, horizon: usize) -> Record<&[f64]> {
+        let (f, w) = (n * horizon, m * horizon);
+        Record {
+            features: &self.features[l * f..(l + 1) * f],
+            weights: &self.weights[l * w..(l + 1) * w],
+            discounted_weights: &self.discounted_weights[l * w..(l + 1) * w],
+        }
+    }
+
+    /// [`Record::lane`], to be written.
+    pub(crate) fn lane_mut(&mut self, l: usize, n: usize, m: usize, horizon: usize) -> Record<&mut [f64]> {
+        let (f, w) = (n * horizon, m * horizon);
+        Record {
+            features: &mut self.features[l * f..(l + 1) * f],
+            weights: &mut self.weights[l * w..(l + 1) * w],
+            discounted_weights: &mut self.discounted_weights[l * w..(l + 1) * w],
+        }
+    }
 }
 
 /// Per-thread scratch of a rollout: the environment's scratch, the state, features, action
@@ -34,7 +67,8 @@ pub(crate) struct Scratch<S, const N: usize> {
     pub(crate) lx: Vec<Lanes<N>>,
     pub(crate) lphi: Vec<Lanes<N>>,
     pub(crate) la: Vec<Lanes<N>>,
-    pub(crate) records: [Record; N],
+    /// One record per lane ([`Record::lane_mut`]).
+    pub(crate) records: Record,
 }
 
 impl<S, const N: usize> Scratch<S, N> {
@@ -58,11 +92,7 @@ impl<S, const N: usize> Scratch<S, N> {
             lx: vec![Lanes::default(); width * p],
             lphi: vec![Lanes::default(); width * n],
             la: vec![Lanes::default(); width * m],
-            records: std::array::from_fn(|_| Record {
-                features: vec![0.0; n * horizon],
-                weights: vec![0.0; m * horizon],
-                discounted_weights: vec![0.0; m * horizon],
-            }),
+            records: Record::zeros(N, n, m, horizon),
         }
     }
 }

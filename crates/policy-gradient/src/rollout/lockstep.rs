@@ -69,7 +69,7 @@ where
     if horizon == 0 {
         // No step to take: every summary is empty, as on the portable path.
         for summary in out.iter_mut() {
-            summarize(&s.records[0], Sums::ZERO, n, m, &spec, summary);
+            summarize(&s.records.lane(0, n, m, horizon), Sums::ZERO, n, m, &spec, summary);
         }
         return 0;
     }
@@ -128,11 +128,20 @@ where
         }
         policy.features.write(&s.lx, goal, &mut s.lphi);
         // Every lane is recorded: an idle lane's step is 0, and its record is never read again.
+        // The lanes' records lie one after another in each buffer (`Record::zeros`), so that
+        // every value is stored through one slice: where each lane had buffers of its own, their
+        // start and length were loaded again for every value (AVX2: CP 1.4%, the quadrotor 3.1%
+        // fewer instructions).
+        let r = &mut s.records;
+        let (features, weights, discounted_weights) =
+            (&mut r.features[..], &mut r.weights[..], &mut r.discounted_weights[..]);
+        let at: [usize; N] = std::array::from_fn(|l| l * n * horizon + step[l]);
         for (i, f) in s.lphi.iter().enumerate() {
-            for (l, record) in s.records.iter_mut().enumerate() {
-                record.features[i * horizon + step[l]] = f.0[l];
+            for l in 0..N {
+                features[at[l] + i * horizon] = f.0[l];
             }
         }
+        let at: [usize; N] = std::array::from_fn(|l| l * m * horizon + step[l]);
         let lane_discount = Lanes(discount);
         for j in 0..m {
             let mut eps = [0.0; N];
@@ -146,9 +155,9 @@ where
             // ε/σ, as in the scalar rollout: the score weight of `score_weights`, from the noise.
             let w = eps / sigma;
             let dw = lane_discount * w;
-            for (l, record) in s.records.iter_mut().enumerate() {
-                record.weights[j * horizon + step[l]] = w.0[l];
-                record.discounted_weights[j * horizon + step[l]] = dw.0[l];
+            for l in 0..N {
+                weights[at[l] + j * horizon] = w.0[l];
+                discounted_weights[at[l] + j * horizon] = dw.0[l];
             }
         }
         let outcomes = env.step_lanes(&mut s.lx, &s.la, active, &mut s.env);
@@ -171,7 +180,7 @@ where
             step[l] += 1;
             discount[l] *= gamma;
             if sums[l].terminated || step[l] == horizon {
-                summarize(&s.records[l], sums[l], n, m, &spec, &mut out[index]);
+                summarize(&s.records.lane(l, n, m, horizon), sums[l], n, m, &spec, &mut out[index]);
                 (step[l], discount[l], sums[l]) = (0, 1.0, Sums::ZERO);
                 running[l] = start(l, s, &mut rngs);
             }

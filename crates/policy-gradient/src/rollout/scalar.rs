@@ -29,7 +29,7 @@ pub(crate) fn run_trajectory<const N: usize, E: Environment + ?Sized, F: Feature
 }
 
 /// A trajectory from step `first` (its discount and sums so far, its state in `s.x`, its record
-/// `s.records[record]` filled up to `first`) to its end, one step at a time, and its summary
+/// `record` of `s.records` filled up to `first`) to its end, one step at a time, and its summary
 /// into `out`; returns the steps taken here. A trajectory that a lane began ends here with the
 /// same bits.
 pub(crate) fn steps_from<const N: usize, E: Environment + ?Sized, F: FeatureMap>(
@@ -45,7 +45,7 @@ pub(crate) fn steps_from<const N: usize, E: Environment + ?Sized, F: FeatureMap>
     let RolloutSpec { horizon, gamma, .. } = spec;
     let Partial { step: first, mut discount, mut sums } = from;
     let (n, m) = (policy.n, policy.m);
-    let record = &mut s.records[record];
+    let record = s.records.lane_mut(record, n, m, horizon);
     for h in first..horizon {
         policy.features.write(&s.x, env.goal(), &mut s.phi);
         for (i, &f) in s.phi.iter().enumerate() {
@@ -86,6 +86,6 @@ pub(crate) fn steps_from<const N: usize, E: Environment + ?Sized, F: FeatureMap>
         }
     }
     let taken = sums.steps - first;
-    summarize(record, sums, n, m, &spec, out);
+    summarize(&record, sums, n, m, &spec, out);
     taken
 }

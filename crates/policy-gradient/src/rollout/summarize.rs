@@ -7,8 +7,8 @@ use super::engine::{Record, dot, dots, row};
 
 /// The sums over the `n` features' and `m` actions' steps taken that `spec.summaries` asks for: `Σ_h φ_h w_hj`, `Σ_h φ_h γ^h w_hj`
 /// and `Σ_h φ_h φ_hᵀ`; the others are left empty.
-pub(crate) fn summarize(
-    record: &Record,
+pub(crate) fn summarize<S: AsRef<[f64]>>(
+    record: &Record<S>,
     sums: Sums,
     n: usize,
     m: usize,
@@ -16,6 +16,8 @@ pub(crate) fn summarize(
     out: &mut TrajectorySummary,
 ) {
     let RolloutSpec { horizon, summaries, .. } = *spec;
+    let (features, weights, discounted_weights) =
+        (record.features.as_ref(), record.weights.as_ref(), record.discounted_weights.as_ref());
     let steps = sums.steps;
     if summaries == Summaries::Rewards {
         out.score_sum.clear();
@@ -24,10 +26,10 @@ pub(crate) fn summarize(
         out.score_sum.resize(m * n, 0.0);
         out.discounted_score_sum.resize(m * n, 0.0);
         for j in 0..m {
-            let w = row(&record.weights, j, horizon, steps);
-            let dw = row(&record.discounted_weights, j, horizon, steps);
+            let w = row(weights, j, horizon, steps);
+            let dw = row(discounted_weights, j, horizon, steps);
             for i in 0..n {
-                let [s, ds] = dots(row(&record.features, i, horizon, steps), [w, dw]);
+                let [s, ds] = dots(row(features, i, horizon, steps), [w, dw]);
                 out.score_sum[j * n + i] = s;
                 out.discounted_score_sum[j * n + i] = ds;
             }
@@ -35,7 +37,7 @@ pub(crate) fn summarize(
     }
     if summaries == Summaries::Full {
         out.feature_outer.resize(n * n, 0.0);
-        let feature = |i| row(&record.features, i, horizon, steps);
+        let feature = |i| row(features, i, horizon, steps);
         for c in 0..n {
             // Four rows at a time against row `c`, then the rest one by one.
             let mut r = 0;
