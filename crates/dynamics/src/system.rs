@@ -128,13 +128,13 @@ impl<T: Real> Rk4<T> {
     pub fn step<S: System + ?Sized>(&mut self, system: &S, x: &mut [T], u: &[T], dt: f64) {
         let n = x.len();
         assert!(n == self.tmp.len(), "Rk4 scratch is for dimension {}, state has {n}", self.tmp.len());
-        // The crate's systems state their dimension as a constant, so after inlining one arm
-        // remains. In the arms of a known dimension the stages are arrays of that length:
-        // their loops unroll and their indices need no bounds checks (AVX2: SM and the
-        // quadrotor 4%, CP 2% and the linear oscillators 15% fewer instructions;
-        // docs/performance.md). The three-link cart-pole (eight) takes the general arm: with an
-        // arm of its own it executed 13% more. Every arm does the same operations in the same
-        // order.
+        // Where a system states its dimension as a constant (SM, CP, 3CP, the quadrotor), one
+        // arm remains after inlining; elsewhere the match runs at each step. In the arms of a
+        // known dimension the stages are arrays of that length: their loops unroll and their
+        // indices need no bounds checks (AVX2: SM and the quadrotor 4%, CP 2% and the linear
+        // oscillators 15% fewer instructions; docs/performance.md). The three-link cart-pole
+        // (eight) takes the general arm: with an arm of its own it executed 13% more. Every arm
+        // does the same operations in the same order.
         match system.state_dim() {
             2 if n == 2 => self.fixed::<S, 2>(system, x, u, dt),
             4 if n == 4 => self.fixed::<S, 4>(system, x, u, dt),

@@ -10,8 +10,8 @@ use super::summarize::Sums;
 use crate::policy::LinearGaussianPolicy;
 
 /// One trajectory's record (features and score weights per step, one row per component),
-/// from which its sums are formed once it ends; `Record<Vec<f64>>` may hold several (one per
-/// lane, [`Record::lane_mut`]).
+/// from which its sums are formed once it ends; `Record<Vec<f64>>` may hold several, one per
+/// lane ([`Record::zeros`]).
 pub(crate) struct Record<S = Vec<f64>> {
     /// `φ_h[i]` at `i·H + h`.
     pub(crate) features: S,
@@ -67,7 +67,7 @@ pub(crate) struct Scratch<S, const N: usize> {
     pub(crate) lx: Vec<Lanes<N>>,
     pub(crate) lphi: Vec<Lanes<N>>,
     pub(crate) la: Vec<Lanes<N>>,
-    /// One record per lane ([`Record::lane_mut`]).
+    /// One record per lane ([`Record::zeros`]).
     pub(crate) records: Record,
 }
 

@@ -135,13 +135,14 @@ where
         let r = &mut s.records;
         let (features, weights, discounted_weights) =
             (&mut r.features[..], &mut r.weights[..], &mut r.discounted_weights[..]);
-        let at: [usize; N] = std::array::from_fn(|l| l * n * horizon + step[l]);
+        // Where each lane's first feature and first weight of this step go.
+        let feature_at: [usize; N] = std::array::from_fn(|l| l * n * horizon + step[l]);
+        let weight_at: [usize; N] = std::array::from_fn(|l| l * m * horizon + step[l]);
         for (i, f) in s.lphi.iter().enumerate() {
             for l in 0..N {
-                features[at[l] + i * horizon] = f.0[l];
+                features[feature_at[l] + i * horizon] = f.0[l];
             }
         }
-        let at: [usize; N] = std::array::from_fn(|l| l * m * horizon + step[l]);
         let lane_discount = Lanes(discount);
         for j in 0..m {
             let mut eps = [0.0; N];
@@ -156,8 +157,8 @@ where
             let w = eps / sigma;
             let dw = lane_discount * w;
             for l in 0..N {
-                weights[at[l] + j * horizon] = w.0[l];
-                discounted_weights[at[l] + j * horizon] = dw.0[l];
+                weights[weight_at[l] + j * horizon] = w.0[l];
+                discounted_weights[weight_at[l] + j * horizon] = dw.0[l];
             }
         }
         let outcomes = env.step_lanes(&mut s.lx, &s.la, active, &mut s.env);
