@@ -383,6 +383,17 @@ impl<S: System, R: Reward> Task<S, R> {
         self.reward.reward(x, &self.goal)
     }
 
+    /// Panics unless a state of `len` components is the system's. Stated at the top of each
+    /// step, it also tells the compiler the state's length, a constant for most systems, so
+    /// that the loops over the state (the reward, the saved copy, the bounds) unroll: AVX2, 3CP
+    /// 3.6%, CP 3.3% and SM 1.8% fewer instructions (docs/performance.md).
+    #[inline]
+    #[track_caller]
+    fn check_dimension(&self, len: usize) {
+        let p = self.system.state_dim();
+        assert!(len == p, "the state has {len} components, the system {p}");
+    }
+
     /// The lowest reward a state inside the bounds can earn, earned by every step after
     /// leaving (for the default reward `−‖bounds‖`, the box's farthest corner from the goal).
     /// Infinite if a bound is infinite; every system of this crate has finite bounds.
@@ -439,6 +450,7 @@ impl<S: System, R: Reward> Environment for Task<S, R> {
 
     #[inline]
     fn step(&self, x: &mut [f64], a: &[f64], scratch: &mut TaskScratch) -> StepOutcome {
+        self.check_dimension(x.len());
         let reward = self.reward(x);
         if !reward.is_finite() {
             // A state that is not finite (one the caller set): nothing to integrate, and the
@@ -484,6 +496,7 @@ impl<S: System, R: Reward> Environment for Task<S, R> {
     where
         Lanes<N>: Width,
     {
+        self.check_dimension(x.len());
         let reward = self.reward.reward(x, &self.goal);
         let scratch = Lanes::<N>::scratch(scratch);
         scratch.saved.copy_from_slice(x);

@@ -92,3 +92,23 @@ fn no_state_inside_the_bounds_earns_less_than_leaving() {
     let corner: Vec<f64> = (0..4).map(|i| goal[i] + bounds[i]).collect();
     assert_eq!(task.reward(&corner), worst[0]);
 }
+
+/// A state of the wrong length is refused by name before anything is integrated, one state or
+/// eight in lockstep (the check also lets the compiler unroll the loops over the state).
+#[test]
+fn a_step_of_a_state_of_the_wrong_length_panics_naming_both_lengths() {
+    use dynamics::Lanes;
+    let task = Task::new(cart_pole(), 0.02, vec![5.0, 20.0, 1.5, 20.0]).unwrap();
+    let mut scratch = task.scratch();
+    let one = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        task.step(&mut [0.0; 3], &[0.0], &mut scratch);
+    }));
+    let lanes = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        task.step_lanes(&mut [Lanes::<8>::default(); 5], &[Lanes::<8>::default()], [true; 8], &mut scratch);
+    }));
+    for (outcome, len) in [(one, 3), (lanes, 5)] {
+        let payload = outcome.expect_err("a state of the wrong length panics");
+        let message = payload.downcast_ref::<String>().expect("a formatted message");
+        assert_eq!(message, &format!("the state has {len} components, the system 4"));
+    }
+}
