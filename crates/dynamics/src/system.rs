@@ -117,9 +117,8 @@ impl<T: Real> Rk4<T> {
     /// stages (the compiler hoists them out of the rollout's steps too), and the call's stack
     /// frame goes: the three-link cart-pole executes 11% fewer instructions. Four inlined
     /// copies ran slower than the calls (docs/performance.md). Where the dimension is known
-    /// (below) the compiler unrolls the loop; it then inlines the small derivatives (SM, the
-    /// linear oscillators) and calls the others once per stage, which for CP executed as many
-    /// instructions as four inlined copies and ran as fast.
+    /// (below) the compiler may unroll the loop and call the derivative once per stage
+    /// instead; which it does depends on the code around the step (docs/performance.md).
     ///
     /// # Panics
     /// If `x` does not have the dimension this scratch was made for.
