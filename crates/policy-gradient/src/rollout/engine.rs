@@ -34,23 +34,29 @@ impl Record {
 
     /// Record `l` of those of [`Record::zeros`] with `n` features and `m` actions.
     pub(crate) fn lane(&self, l: usize, n: usize, m: usize, horizon: usize) -> Record<&[f64]> {
-        let (f, w) = (n * horizon, m * horizon);
+        let (f, w) = blocks(l, n, m, horizon);
         Record {
-            features: &self.features[l * f..(l + 1) * f],
-            weights: &self.weights[l * w..(l + 1) * w],
-            discounted_weights: &self.discounted_weights[l * w..(l + 1) * w],
+            features: &self.features[f],
+            weights: &self.weights[w.clone()],
+            discounted_weights: &self.discounted_weights[w],
         }
     }
 
     /// [`Record::lane`], to be written.
     pub(crate) fn lane_mut(&mut self, l: usize, n: usize, m: usize, horizon: usize) -> Record<&mut [f64]> {
-        let (f, w) = (n * horizon, m * horizon);
+        let (f, w) = blocks(l, n, m, horizon);
         Record {
-            features: &mut self.features[l * f..(l + 1) * f],
-            weights: &mut self.weights[l * w..(l + 1) * w],
-            discounted_weights: &mut self.discounted_weights[l * w..(l + 1) * w],
+            features: &mut self.features[f],
+            weights: &mut self.weights[w.clone()],
+            discounted_weights: &mut self.discounted_weights[w],
         }
     }
+}
+
+/// Where record `l` lies in the feature buffer and in each weight buffer of [`Record::zeros`].
+fn blocks(l: usize, n: usize, m: usize, horizon: usize) -> (std::ops::Range<usize>, std::ops::Range<usize>) {
+    let (f, w) = (n * horizon, m * horizon);
+    (l * f..(l + 1) * f, l * w..(l + 1) * w)
 }
 
 /// Per-thread scratch of a rollout: the environment's scratch, the state, features, action
