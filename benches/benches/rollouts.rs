@@ -191,44 +191,11 @@ fn bench_parts(c: &mut Criterion) {
     group.finish();
 }
 
-/// The cart-pole's equations written out on `[f64; 4]` (as in `dynamics::cart_pole::CartPole`).
-#[allow(clippy::inline_always)]
-#[inline(always)]
-fn cart_pole(p: &dynamics::cart_pole::CartPole, x: [f64; 4], u: f64) -> [f64; 4] {
-    let (s, c) = libm::sincos(x[2]);
-    let ml = p.mp * p.l;
-    let (m11, m12, m22) = (p.mc + p.mp, ml * c, p.i + ml * p.l);
-    let r1 = u - p.d * x[1] + ml * s * x[3] * x[3];
-    let r2 = ml * dynamics::GRAVITY * s;
-    let inv_det = 1.0 / (m11 * m22 - m12 * m12);
-    [x[1], (m22 * r1 - m12 * r2) * inv_det, x[3], (m11 * r2 - m12 * r1) * inv_det]
-}
-
 fn bench_reference(c: &mut Criterion) {
-    let dynamics::AnyTask::CartPole(task) = Domain::CartPole.sample(1) else { unreachable!() };
-    let (p, dt) = (task.system, task.dt);
+    let reference = benches::Reference::new();
     let mut group = c.benchmark_group(ROLLOUTS_REFERENCE);
     group.throughput(Throughput::Elements((TRAJECTORIES * HORIZON) as u64));
-    group.bench_function(REFERENCE_SYSTEM, |b| {
-        b.iter(|| {
-            let mut total = 0.0;
-            for _ in 0..TRAJECTORIES {
-                let mut x = std::hint::black_box([0.1, 0.0, 0.1, 0.0]);
-                for _ in 0..HORIZON {
-                    let u = -(x[0] + 2.0 * x[1] + 20.0 * x[2] + 3.0 * x[3]);
-                    let k1 = cart_pole(&p, x, u);
-                    let k2 = cart_pole(&p, std::array::from_fn(|i| x[i] + 0.5 * dt * k1[i]), u);
-                    let k3 = cart_pole(&p, std::array::from_fn(|i| x[i] + 0.5 * dt * k2[i]), u);
-                    let k4 = cart_pole(&p, std::array::from_fn(|i| x[i] + dt * k3[i]), u);
-                    for i in 0..4 {
-                        x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-                    }
-                    total -= x.iter().map(|v| v * v).sum::<f64>().sqrt();
-                }
-            }
-            std::hint::black_box(total)
-        });
-    });
+    group.bench_function(REFERENCE_SYSTEM, |b| b.iter(|| std::hint::black_box(reference.batch())));
     group.finish();
 }
 

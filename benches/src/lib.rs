@@ -32,6 +32,72 @@ pub fn rollout_workload(
     (task, policy)
 }
 
+/// The scalar reference loop (`rollouts/reference/cp`): task 1 of the cart-pole, its equations
+/// written out on `[f64; 4]` and stepped by RK4 on stack arrays, with a fixed linear feedback
+/// and no noise, features, score or bookkeeping. The same on any x86-64, so a rollout's rate
+/// divided by this loop's, measured on the same machine at the same time, compares across
+/// machines.
+#[derive(Debug, Clone)]
+pub struct Reference {
+    system: dynamics::cart_pole::CartPole,
+    dt: f64,
+}
+
+impl Reference {
+    /// The reference loop on task 1 of the cart-pole.
+    ///
+    /// # Panics
+    /// Never: the cart-pole domain samples cart-pole tasks.
+    pub fn new() -> Self {
+        let dynamics::AnyTask::CartPole(task) = dynamics::Domain::CartPole.sample(1) else {
+            unreachable!("the cart-pole domain samples cart-poles")
+        };
+        Self { system: task.system, dt: task.dt }
+    }
+
+    /// One batch: [`ids::ROLLOUT_TRAJECTORIES`] trajectories of [`ids::ROLLOUT_HORIZON`] steps
+    /// from the same initial state (through `black_box`, so that none is computed ahead); the
+    /// negated sum of the states' norms, to keep the work.
+    pub fn batch(&self) -> f64 {
+        let (p, dt) = (&self.system, self.dt);
+        let mut total = 0.0;
+        for _ in 0..ids::ROLLOUT_TRAJECTORIES {
+            let mut x = std::hint::black_box([0.1, 0.0, 0.1, 0.0]);
+            for _ in 0..ids::ROLLOUT_HORIZON {
+                let u = -(x[0] + 2.0 * x[1] + 20.0 * x[2] + 3.0 * x[3]);
+                let k1 = cart_pole(p, x, u);
+                let k2 = cart_pole(p, std::array::from_fn(|i| x[i] + 0.5 * dt * k1[i]), u);
+                let k3 = cart_pole(p, std::array::from_fn(|i| x[i] + 0.5 * dt * k2[i]), u);
+                let k4 = cart_pole(p, std::array::from_fn(|i| x[i] + dt * k3[i]), u);
+                for i in 0..4 {
+                    x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+                }
+                total -= x.iter().map(|v| v * v).sum::<f64>().sqrt();
+            }
+        }
+        total
+    }
+}
+
+impl Default for Reference {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The cart-pole's equations written out on `[f64; 4]` (as in `dynamics::cart_pole::CartPole`).
+#[allow(clippy::inline_always)]
+#[inline(always)]
+fn cart_pole(p: &dynamics::cart_pole::CartPole, x: [f64; 4], u: f64) -> [f64; 4] {
+    let (s, c) = libm::sincos(x[2]);
+    let ml = p.mp * p.l;
+    let (m11, m12, m22) = (p.mc + p.mp, ml * c, p.i + ml * p.l);
+    let r1 = u - p.d * x[1] + ml * s * x[3] * x[3];
+    let r2 = ml * dynamics::GRAVITY * s;
+    let inv_det = 1.0 / (m11 * m22 - m12 * m12);
+    [x[1], (m22 * r1 - m12 * r2) * inv_det, x[3], (m11 * r2 - m12 * r1) * inv_det]
+}
+
 /// The settings of `experiments/<domain>.toml` that a benchmark of one learning session uses.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Settings {
