@@ -6,54 +6,41 @@ use dynamics::{Environment, Lanes};
 use wide::f64x4;
 
 use super::batch::RolloutSpec;
-use super::summarize::Sums;
+use super::summarize::{Discounting, Sums};
 use crate::policy::LinearGaussianPolicy;
 
 /// One trajectory's record (features and score weights per step, one row per component),
 /// from which its sums are formed once it ends; `Record<Vec<f64>>` may hold several, one per
-/// lane ([`Record::zeros`]).
+/// lane ([`Record::zeros`]). The discounted weights `γ^h ε_hj/σ_j` are not recorded: the sums
+/// form them from the weights ([`Discounting`](super::summarize::Discounting)).
 pub(crate) struct Record<S = Vec<f64>> {
     /// `φ_h[i]` at `i·H + h`.
     pub(crate) features: S,
     /// `ε_hj/σ_j` at `j·H + h`.
     pub(crate) weights: S,
-    /// `γ^h ε_hj/σ_j` at `j·H + h`.
-    pub(crate) discounted_weights: S,
 }
 
 impl Record {
     /// `lanes` records of `n` features and `m` actions over `horizon` steps, one after another
     /// in each buffer, so that a lockstep step writes every lane's values through one slice.
     pub(crate) fn zeros(lanes: usize, n: usize, m: usize, horizon: usize) -> Self {
-        Self {
-            features: vec![0.0; lanes * n * horizon],
-            weights: vec![0.0; lanes * m * horizon],
-            discounted_weights: vec![0.0; lanes * m * horizon],
-        }
+        Self { features: vec![0.0; lanes * n * horizon], weights: vec![0.0; lanes * m * horizon] }
     }
 
     /// Record `l` of those of [`Record::zeros`] with `n` features and `m` actions.
     pub(crate) fn lane(&self, l: usize, n: usize, m: usize, horizon: usize) -> Record<&[f64]> {
         let (f, w) = blocks(l, n, m, horizon);
-        Record {
-            features: &self.features[f],
-            weights: &self.weights[w.clone()],
-            discounted_weights: &self.discounted_weights[w],
-        }
+        Record { features: &self.features[f], weights: &self.weights[w] }
     }
 
     /// [`Record::lane`], to be written.
     pub(crate) fn lane_mut(&mut self, l: usize, n: usize, m: usize, horizon: usize) -> Record<&mut [f64]> {
         let (f, w) = blocks(l, n, m, horizon);
-        Record {
-            features: &mut self.features[f],
-            weights: &mut self.weights[w.clone()],
-            discounted_weights: &mut self.discounted_weights[w],
-        }
+        Record { features: &mut self.features[f], weights: &mut self.weights[w] }
     }
 }
 
-/// Where record `l` lies in the feature buffer and in each weight buffer of [`Record::zeros`].
+/// Where record `l` lies in the feature buffer and in the weight buffer of [`Record::zeros`].
 fn blocks(l: usize, n: usize, m: usize, horizon: usize) -> (std::ops::Range<usize>, std::ops::Range<usize>) {
     let (f, w) = (n * horizon, m * horizon);
     (l * f..(l + 1) * f, l * w..(l + 1) * w)
@@ -75,17 +62,20 @@ pub(crate) struct Scratch<S, const N: usize> {
     pub(crate) la: Vec<Lanes<N>>,
     /// One record per lane ([`Record::zeros`]).
     pub(crate) records: Record,
+    /// The discounts of the sums (the rollout's `γ`).
+    pub(crate) discounting: Discounting,
 }
 
 impl<S, const N: usize> Scratch<S, N> {
-    /// Scratch for `n` features and horizon `horizon` on `env` (the lane buffers only if
-    /// `lanes`).
+    /// Scratch for `n` features and the horizon and discount of `spec` on `env` (the lane
+    /// buffers only if `lanes`).
     pub(crate) fn new<E: Environment<Scratch = S> + ?Sized>(
         env: &E,
         n: usize,
-        horizon: usize,
+        spec: &RolloutSpec,
         lanes: bool,
     ) -> Self {
+        let horizon = spec.horizon;
         let (p, m) = (env.state_dim(), env.action_dim());
         let width = usize::from(lanes);
         Self {
@@ -99,6 +89,7 @@ impl<S, const N: usize> Scratch<S, N> {
             lphi: vec![Lanes::default(); width * n],
             la: vec![Lanes::default(); width * m],
             records: Record::zeros(N, n, m, horizon),
+            discounting: Discounting::new(spec.gamma, horizon),
         }
     }
 }

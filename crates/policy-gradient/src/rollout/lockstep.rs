@@ -32,7 +32,7 @@ where
     let count = trajectories.len();
     let chunks = rayon::current_num_threads().min(count / (2 * N)).max(1);
     let size = count.div_ceil(chunks).next_multiple_of(N).max(N);
-    let scratch = || Scratch::<_, N>::new(env, policy.n, run.spec.horizon, true);
+    let scratch = || Scratch::<_, N>::new(env, policy.n, &run.spec, true);
     trajectories
         .par_chunks_mut(size)
         .enumerate()
@@ -69,7 +69,15 @@ where
     if horizon == 0 {
         // No step to take: every summary is empty, as on the portable path.
         for summary in out.iter_mut() {
-            summarize(&s.records.lane(0, n, m, horizon), Sums::ZERO, n, m, &spec, summary);
+            summarize(
+                &s.records.lane(0, n, m, horizon),
+                Sums::ZERO,
+                n,
+                m,
+                &spec,
+                &mut s.discounting,
+                summary,
+            );
         }
         return 0;
     }
@@ -132,9 +140,7 @@ where
         // every value is stored through one slice: where each lane had buffers of its own, their
         // start and length were loaded again for every value (AVX2: CP 1.4%, the quadrotor 3.1%
         // fewer instructions).
-        let r = &mut s.records;
-        let (features, weights, discounted_weights) =
-            (&mut r.features[..], &mut r.weights[..], &mut r.discounted_weights[..]);
+        let (features, weights) = (&mut s.records.features[..], &mut s.records.weights[..]);
         // Where each lane's first feature and first weight of this step go.
         let feature_at: [usize; N] = std::array::from_fn(|l| l * n * horizon + step[l]);
         let weight_at: [usize; N] = std::array::from_fn(|l| l * m * horizon + step[l]);
@@ -143,7 +149,6 @@ where
                 features[feature_at[l] + i * horizon] = f.0[l];
             }
         }
-        let lane_discount = Lanes(discount);
         for j in 0..m {
             let mut eps = [0.0; N];
             for l in (0..N).filter(|&l| active[l]) {
@@ -155,10 +160,8 @@ where
             s.la[j] = mean + sigma * eps;
             // ε/σ, as in the scalar rollout: the score weight of `score_weights`, from the noise.
             let w = eps / sigma;
-            let dw = lane_discount * w;
             for l in 0..N {
                 weights[weight_at[l] + j * horizon] = w.0[l];
-                discounted_weights[weight_at[l] + j * horizon] = dw.0[l];
             }
         }
         let outcomes = env.step_lanes(&mut s.lx, &s.la, active, &mut s.env);
@@ -181,7 +184,8 @@ where
             step[l] += 1;
             discount[l] *= gamma;
             if sums[l].terminated || step[l] == horizon {
-                summarize(&s.records.lane(l, n, m, horizon), sums[l], n, m, &spec, &mut out[index]);
+                let record = s.records.lane(l, n, m, horizon);
+                summarize(&record, sums[l], n, m, &spec, &mut s.discounting, &mut out[index]);
                 (step[l], discount[l], sums[l]) = (0, 1.0, Sums::ZERO);
                 running[l] = start(l, s, &mut rngs);
             }

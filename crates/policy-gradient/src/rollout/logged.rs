@@ -2,7 +2,7 @@
 
 use super::batch::{Batch, Trajectory, TrajectorySummary, check_sizes};
 use super::engine::Record;
-use super::summarize::{Sums, summarize};
+use super::summarize::{Discounting, Sums, summarize};
 use crate::policy::{FeatureMap, LinearGaussianPolicy};
 
 impl Batch {
@@ -37,11 +37,8 @@ impl Batch {
         }
         check_sizes(trajectories.len(), horizon, policy.dim(), n, m)?;
         let mut batch = Self::new(trajectories.len(), horizon, gamma);
-        let mut record = Record {
-            features: vec![0.0; n * horizon],
-            weights: vec![0.0; m * horizon],
-            discounted_weights: vec![0.0; m * horizon],
-        };
+        let mut record = Record { features: vec![0.0; n * horizon], weights: vec![0.0; m * horizon] };
+        let mut discounting = Discounting::new(gamma, horizon);
         let (mut phi, mut w) = (vec![0.0; n], vec![0.0; m]);
         for t in trajectories {
             let steps = t.steps();
@@ -81,7 +78,6 @@ impl Batch {
                 policy.score_weights(&phi, &t.actions[h * m..(h + 1) * m], &mut w);
                 for (j, &w) in w.iter().enumerate() {
                     record.weights[j * horizon + h] = w;
-                    record.discounted_weights[j * horizon + h] = discount * w;
                 }
                 let terminated = (t.terminated && h + 1 == steps).then_some(dynamics::Termination::NonFinite);
                 let outcome = dynamics::StepOutcome { reward: t.rewards[h], terminated };
@@ -89,7 +85,7 @@ impl Batch {
                 discount *= gamma;
             }
             let mut summary = TrajectorySummary::new(policy.dim(), n);
-            summarize(&record, sums, n, m, &batch.spec, &mut summary);
+            summarize(&record, sums, n, m, &batch.spec, &mut discounting, &mut summary);
             batch.trajectories.push(summary);
         }
         Ok(batch)

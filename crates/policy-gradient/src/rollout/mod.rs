@@ -72,7 +72,7 @@ pub fn rollout<E: Environment + ?Sized, F: FeatureMap>(
             _ => lockstep::<8, _, _>(run, stream, &mut batch.trajectories),
         };
     } else {
-        let scratch = || Scratch::<_, 1>::new(env, n, run.spec.horizon, false);
+        let scratch = || Scratch::<_, 1>::new(env, n, &run.spec, false);
         batch.trajectories.par_iter_mut().enumerate().for_each_init(scratch, |s, (index, summary)| {
             let mut rng = stream.trajectory_rng(index as u64);
             run_trajectory(run, &mut rng, s, summary, None);
@@ -103,7 +103,7 @@ pub fn rollout_recorded<E: Environment + ?Sized, F: FeatureMap>(
     bounded("trajectories × horizon × (p + m + 1)", &[count, horizon, env.state_dim() + policy.m + 1])?;
     batch.trajectories.resize_with(count, || TrajectorySummary::new(d, n));
     let mut recorded = vec![Trajectory::default(); count];
-    let scratch = || Scratch::<_, 1>::new(env, n, horizon, false);
+    let scratch = || Scratch::<_, 1>::new(env, n, &run.spec, false);
     batch.trajectories.par_iter_mut().zip(recorded.par_iter_mut()).enumerate().for_each_init(
         scratch,
         |s, (index, (summary, trajectory))| {

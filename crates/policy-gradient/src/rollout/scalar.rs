@@ -59,7 +59,6 @@ pub(crate) fn steps_from<const N: usize, E: Environment + ?Sized, F: FeatureMap>
             // action was drawn with: (a_j − μ_j)/σ_j² = ε_j/σ_j, without the cancellation.
             let w = eps / policy.sigma[j];
             record.weights[j * horizon + h] = w;
-            record.discounted_weights[j * horizon + h] = discount * w;
         }
         if let Some(t) = recorded.as_deref_mut() {
             t.states.extend_from_slice(&s.x);
@@ -86,6 +85,6 @@ pub(crate) fn steps_from<const N: usize, E: Environment + ?Sized, F: FeatureMap>
         }
     }
     let taken = sums.steps - first;
-    summarize(&record, sums, n, m, &spec, out);
+    summarize(&record, sums, n, m, &spec, &mut s.discounting, out);
     taken
 }

@@ -5,19 +5,62 @@ use dynamics::Environment;
 
 use super::engine::{Record, dot, dots, row};
 
+/// `γ^h` for each step `h < H`, formed as a trajectory's running discount is (from 1, times
+/// `γ` at each step, so the same bits), and a row in which the sums form `γ^h w_hj`.
+///
+/// The rollouts used to record `γ^h w_hj` at each step beside `w_hj`; a lockstep step stored
+/// it lane by lane, one store per lane and action. Formed here, once a trajectory has ended, it
+/// is one vector multiplication per four steps (docs/performance.md).
+pub(crate) struct Discounting {
+    gamma: f64,
+    powers: Vec<f64>,
+    row: Vec<f64>,
+}
+
+impl Discounting {
+    /// The discounts `γ^h` of `horizon` steps.
+    pub(crate) fn new(gamma: f64, horizon: usize) -> Self {
+        let mut discount = 1.0;
+        let powers = (0..horizon)
+            .map(|_| {
+                let d = discount;
+                discount *= gamma;
+                d
+            })
+            .collect();
+        Self { gamma, powers, row: vec![0.0; horizon] }
+    }
+
+    /// `γ^h w_h` for each of the steps of `w`.
+    fn discounted(&mut self, w: &[f64]) -> &[f64] {
+        let row = &mut self.row[..w.len()];
+        for ((d, &p), &w) in row.iter_mut().zip(&self.powers).zip(w) {
+            *d = p * w;
+        }
+        row
+    }
+}
+
 /// The sums over the `n` features' and `m` actions' steps taken that `spec.summaries` asks for: `Σ_h φ_h w_hj`, `Σ_h φ_h γ^h w_hj`
-/// and `Σ_h φ_h φ_hᵀ`; the others are left empty.
+/// and `Σ_h φ_h φ_hᵀ`; the others are left empty. `discounting` holds the discounts of
+/// `spec`'s `γ` over its horizon.
 pub(crate) fn summarize<S: AsRef<[f64]>>(
     record: &Record<S>,
     sums: Sums,
     n: usize,
     m: usize,
     spec: &RolloutSpec,
+    discounting: &mut Discounting,
     out: &mut TrajectorySummary,
 ) {
-    let RolloutSpec { horizon, summaries, .. } = *spec;
-    let (features, weights, discounted_weights) =
-        (record.features.as_ref(), record.weights.as_ref(), record.discounted_weights.as_ref());
+    let RolloutSpec { horizon, gamma, summaries, .. } = *spec;
+    assert!(
+        discounting.gamma.to_bits() == gamma.to_bits() && discounting.powers.len() == horizon,
+        "the discounts are of γ = {} over {} steps, the rollout's γ = {gamma} over {horizon}",
+        discounting.gamma,
+        discounting.powers.len()
+    );
+    let (features, weights) = (record.features.as_ref(), record.weights.as_ref());
     let steps = sums.steps;
     if summaries == Summaries::Rewards {
         out.score_sum.clear();
@@ -27,7 +70,7 @@ pub(crate) fn summarize<S: AsRef<[f64]>>(
         out.discounted_score_sum.resize(m * n, 0.0);
         for j in 0..m {
             let w = row(weights, j, horizon, steps);
-            let dw = row(discounted_weights, j, horizon, steps);
+            let dw = discounting.discounted(w);
             for i in 0..n {
                 let [s, ds] = dots(row(features, i, horizon, steps), [w, dw]);
                 out.score_sum[j * n + i] = s;

@@ -2,8 +2,8 @@
 
 use super::batch::RolloutSpec;
 use super::engine::{Record, dot, dots, row};
-use super::summarize::Sums;
 use super::summarize::summarize;
+use super::summarize::{Discounting, Sums};
 use super::*;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -44,17 +44,19 @@ fn dots_sum_each_product_in_the_order_of_one_dot() {
 }
 
 /// Every sum of a summary lands in its own place, for each kind of summary, with the bits of
-/// one [`dot`] at a time.
+/// one [`dot`] at a time; the discounted sums with the weights times `γ^h`, formed as a
+/// trajectory's running discount is (from 1, times `γ` at each step).
 #[test]
 fn summaries_hold_each_sum_in_its_place() {
     let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let gamma = 0.97;
     for (n, m, horizon, steps) in [(1, 1, 5, 5), (2, 1, 9, 4), (5, 1, 20, 13), (7, 4, 30, 30), (3, 2, 11, 1)]
     {
         let mut v = |len| (0..len).map(|_| rng.random_range(-10.0..10.0)).collect::<Vec<f64>>();
-        let record =
-            Record { features: v(n * horizon), weights: v(m * horizon), discounted_weights: v(m * horizon) };
+        let record = Record { features: v(n * horizon), weights: v(m * horizon) };
         let sums = Sums { steps, ..Sums::ZERO };
         let feature = |i| row(&record.features, i, horizon, steps);
+        let mut discounting = Discounting::new(gamma, horizon);
         for summaries in [Summaries::Full, Summaries::Scores, Summaries::Rewards] {
             let mut out = TrajectorySummary::new(m * n, n);
             summarize(
@@ -62,7 +64,8 @@ fn summaries_hold_each_sum_in_its_place() {
                 sums,
                 n,
                 m,
-                &RolloutSpec::new(horizon, 1.0).with_summaries(summaries),
+                &RolloutSpec::new(horizon, gamma).with_summaries(summaries),
+                &mut discounting,
                 &mut out,
             );
             let scores = summaries != Summaries::Rewards;
@@ -72,10 +75,18 @@ fn summaries_hold_each_sum_in_its_place() {
             assert_eq!(out.steps, steps);
             for (j, i) in (0..m).flat_map(|j| (0..n).map(move |i| (j, i))).filter(|_| scores) {
                 let w = row(&record.weights, j, horizon, steps);
-                let dw = row(&record.discounted_weights, j, horizon, steps);
+                let mut discount = 1.0;
+                let dw: Vec<f64> = w
+                    .iter()
+                    .map(|w| {
+                        let dw = discount * w;
+                        discount *= gamma;
+                        dw
+                    })
+                    .collect();
                 let at = format!("n = {n}, m = {m}, action {j}, feature {i}");
                 assert_eq!(out.score_sum[j * n + i].to_bits(), reference(feature(i), w).to_bits(), "{at}");
-                let want = reference(feature(i), dw).to_bits();
+                let want = reference(feature(i), &dw).to_bits();
                 assert_eq!(out.discounted_score_sum[j * n + i].to_bits(), want, "{at}");
             }
             let outer = (0..n).flat_map(|r| (0..n).map(move |c| (r, c)));
