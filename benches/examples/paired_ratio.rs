@@ -7,8 +7,8 @@
 //!
 //! `bench-report`'s "÷ reference" columns divide two criterion means measured minutes apart.
 //! On a machine whose speed moves between levels within seconds (the virtual machines this
-//! project is measured on move between about 17 and 27 M steps/s for the cart-pole), such a
-//! ratio is as noisy as the two figures. Here each round times about 50 ms of rollouts of
+//! project is measured on ran the cart-pole's rollouts at 12 to 27 M steps/s within minutes,
+//! docs/performance.md), such a ratio is as noisy as the two figures. Here each round times about 50 ms of rollouts of
 //! `rollouts/single`'s workload (50 trajectories of 150 steps, one thread, the lanes in
 //! lockstep) and about 50 ms of the reference loop, in alternating order, and the ratio of the
 //! two rates is taken per round. It prints, for each system (default: all), the medians of
